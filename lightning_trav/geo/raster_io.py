@@ -1,0 +1,79 @@
+"""GeoTIFF read/write: tiled, compressed, with CRS and nodata; writes are atomic (temp + rename)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import rasterio
+
+from lightning_trav.geo.grid import SceneGrid
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temp path beside ``path``; rename onto it only if the block succeeds."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_geotiff(
+    path: str | Path,
+    data: np.ndarray,
+    grid: SceneGrid,
+    nodata: float | int | None = None,
+    band_names: list[str] | None = None,
+    tags: dict | None = None,
+) -> Path:
+    """Write a (H, W) or (B, H, W) array on ``grid`` as a tiled, deflate-compressed GeoTIFF."""
+    arr = data[None] if data.ndim == 2 else data
+    if arr.shape[1:] != grid.shape:
+        raise ValueError(f"{path}: array shape {arr.shape[1:]} does not match grid {grid.shape}")
+    profile = {
+        "driver": "GTiff",
+        "width": grid.width,
+        "height": grid.height,
+        "count": arr.shape[0],
+        "dtype": arr.dtype.name,
+        "crs": grid.crs,
+        "transform": grid.transform,
+        "compress": "deflate",
+        "nodata": nodata,
+    }
+    if grid.width >= 256 and grid.height >= 256:
+        profile.update(tiled=True, blockxsize=256, blockysize=256)
+    if arr.dtype.kind == "f":
+        profile["predictor"] = 3
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with rasterio.open(tmp, "w", **profile) as dst:
+            dst.write(arr)
+            if band_names:
+                for i, name in enumerate(band_names, start=1):
+                    dst.set_band_description(i, name)
+            if tags:
+                dst.update_tags(**{k: str(v) for k, v in tags.items()})
+    return path
+
+
+def read_geotiff(path: str | Path, masked_nan: bool = False) -> tuple[np.ndarray, SceneGrid]:
+    """Read all bands as (B, H, W) (squeezed to (H, W) for one band) with the grid."""
+    with rasterio.open(path) as src:
+        arr = src.read()
+        grid = SceneGrid.from_transform(src.crs, src.transform, src.width, src.height)
+        if masked_nan and src.nodata is not None and arr.dtype.kind == "f":
+            arr[arr == src.nodata] = np.nan
+    return (arr[0] if arr.shape[0] == 1 else arr), grid
