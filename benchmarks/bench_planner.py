@@ -1,0 +1,219 @@
+"""Planner timings side by side with compiled references, in one run, on the same costmaps.
+
+Rows: our A* and our Dijkstra field; scikit-image MCP_Geometric (compiled Dijkstra with the
+same edge rule when given cost + length_weight); scipy.sparse.csgraph.dijkstra (C, plus its
+graph build); networkx A* on a smaller grid; exact Yen K=4 on 256 x 256; distinct K=4 on the
+full grid. Every reference's route cost is checked against ours. Timings: best of --repeat.
+Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations bypass
+tracemalloc), with the search's own arrays stated beside.
+
+    .venv/bin/python benchmarks/bench_planner.py [--size 1024] [--repeat 3] [--seeds 0 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import threading
+import time
+
+import numpy as np
+import psutil
+from scipy.ndimage import gaussian_filter
+
+from lightning_trav.planning import (
+    astar,
+    dijkstra_field,
+    distinct_alternatives,
+    max_pairwise_overlap,
+    yen_k_shortest,
+)
+
+LW = 0.05
+
+
+def terrain(n: int, seed: int) -> np.ndarray:
+    """Random-ish off-road costmap in [0, 1]: multi-scale smooth noise, cheap tracks, lethal blobs."""
+    rng = np.random.default_rng(seed)
+    c = sum(gaussian_filter(rng.random((n, n)), s) * w for s, w in ((n / 32, 1.0), (n / 128, 0.5), (2, 0.15)))
+    c = (c - c.min()) / (c.max() - c.min())
+    c = 0.15 + 0.75 * c**1.5
+    rr, cc = np.mgrid[0:n, 0:n]
+    for _ in range(4):  # a few winding tracks of low cost
+        a, b, ph = rng.uniform(0.2, 0.8) * n, rng.uniform(0.05, 0.15) * n, rng.uniform(0, 2 * np.pi)
+        track = np.abs(rr - (a + b * np.sin(2 * np.pi * cc / n * rng.uniform(1, 3) + ph))) < max(1.5, n / 400)
+        c[track if rng.random() < 0.5 else track.T] = 0.05
+    blobs = gaussian_filter(rng.random((n, n)), n / 100)
+    c[blobs > np.quantile(blobs, 0.93)] = 1.0  # lethal: ~7 % of the map
+    c[:8, :8] = c[-8:, -8:] = 0.2
+    return c.astype(np.float32)
+
+
+class PeakRSS:
+    """Context manager sampling this process's RSS; ``.rise_mb`` = peak minus start."""
+
+    def __enter__(self):
+        self.proc = psutil.Process()
+        self.start = self.peak = self.proc.memory_info().rss
+        self.stop = False
+        self.thread = threading.Thread(target=self._poll, daemon=True)
+        self.thread.start()
+        return self
+
+    def _poll(self):
+        while not self.stop:
+            self.peak = max(self.peak, self.proc.memory_info().rss)
+            time.sleep(0.002)
+
+    def __exit__(self, *exc):
+        self.stop = True
+        self.thread.join()
+        self.peak = max(self.peak, self.proc.memory_info().rss)
+        self.rise_mb = (self.peak - self.start) / 2**20
+
+
+def best_of(fn, repeat: int):
+    """(best seconds, last result, peak RSS rise MB over all repeats)."""
+    times = []
+    with PeakRSS() as mem:
+        for _ in range(repeat):
+            t = time.perf_counter()
+            out = fn()
+            times.append(time.perf_counter() - t)
+    return min(times), out, mem.rise_mb
+
+
+def grid_csr(c: np.ndarray):
+    """scipy CSR graph of the costmap with our edge weights (both directions)."""
+    from scipy.sparse import csr_matrix
+
+    n, m = c.shape
+    w = np.where(c < 1.0, c.astype(np.float64), np.inf)
+    idx = np.arange(n * m).reshape(n, m)
+    rows, cols, vals = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a0 = idx[: n - dr, max(0, -dc) : m - max(0, dc)]
+        b0 = idx[dr:, max(0, dc) : m + min(0, dc)]
+        wa, wb = w.ravel()[a0.ravel()], w.ravel()[b0.ravel()]
+        ok = np.isfinite(wa) & np.isfinite(wb)
+        e = (0.5 * (wa + wb) + LW) * (math.sqrt(2.0) if dr and dc else 1.0)
+        rows += [a0.ravel()[ok], b0.ravel()[ok]]
+        cols += [b0.ravel()[ok], a0.ravel()[ok]]
+        vals += [e[ok], e[ok]]
+    return csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n * m, n * m))
+
+
+def networkx_astar(c: np.ndarray, start, goal):
+    """(graph build s, search s, cost) with networkx on the same weights."""
+    import networkx as nx
+
+    t = time.perf_counter()
+    g = nx.Graph()
+    n, m = c.shape
+    for r in range(n):
+        for q in range(m):
+            if c[r, q] >= 1.0:
+                continue
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                r2, q2 = r + dr, q + dc
+                if 0 <= r2 < n and 0 <= q2 < m and c[r2, q2] < 1.0:
+                    st = math.sqrt(2.0) if dr and dc else 1.0
+                    g.add_edge((r, q), (r2, q2), weight=(0.5 * (float(c[r, q]) + float(c[r2, q2])) + LW) * st)
+    build = time.perf_counter() - t
+    hs = float(c[c < 1.0].min()) + LW
+
+    def h(a, b):
+        ar, ac = abs(a[0] - b[0]), abs(a[1] - b[1])
+        return (max(ar, ac) - min(ar, ac) + math.sqrt(2.0) * min(ar, ac)) * hs
+
+    t = time.perf_counter()
+    cost = nx.astar_path_length(g, start, goal, heuristic=h, weight="weight")
+    return build, time.perf_counter() - t, cost
+
+
+def row(name: str, seconds: float, cost: float | None, mem: float | None = None, note: str = "") -> None:
+    cs = f"{cost:12.4f}" if cost is not None else " " * 12
+    ms = f"{mem:8.1f}" if mem is not None else " " * 8
+    print(f"  {name:<44s} {seconds * 1e3:10.1f} ms  {cs}  {ms}  {note}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--yen-size", type=int, default=256)
+    ap.add_argument("--nx-size", type=int, default=256, help="networkx grid size (0 skips)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    args = ap.parse_args(argv)
+    from skimage.graph import MCP_Geometric
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+
+    warm = terrain(64, 0)
+    astar(warm, (0, 0), (63, 63))
+    dijkstra_field(warm, (0, 0))
+    yen_k_shortest(warm, (0, 0), (63, 63), 2)
+    distinct_alternatives(warm, (0, 0), (63, 63), 2)  # numba compile / cache load off the clock
+    n = args.size
+    print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
+    print(f"  {'':<44s} {'time':>13s}  {'route cost':>12s}  {'RSS +MB':>8s}")
+    for seed in args.seeds:
+        c = terrain(n, seed)
+        s, t = (3, 3), (n - 4, n - 4)
+        print(f"\n{n}x{n} terrain seed {seed} ({np.mean(c >= 1):.1%} lethal), start {s} goal {t}")
+        ta, pa, ma = best_of(lambda: astar(c, s, t, length_weight=LW), args.repeat)
+        row("ours: A* (numba, octile heuristic)", ta, pa.cost, ma, f"{len(pa)} cells")
+        td, fd, md = best_of(lambda: dijkstra_field(c, s, length_weight=LW), args.repeat)
+        row("ours: Dijkstra field (numba)", td, float(fd[t]), md, "whole grid")
+        mcp_cost = np.where(c < 1.0, c.astype(np.float64) + LW, np.inf)
+
+        def mcp():
+            m = MCP_Geometric(mcp_cost)
+            cum, _ = m.find_costs([s], [t])
+            return float(cum[t])
+
+        tm, cm, mm = best_of(mcp, args.repeat)
+        row("skimage MCP_Geometric (compiled Dijkstra)", tm, cm, mm, f"A*/MCP = {ta / tm:.2f}x")
+        tb, graph, mb = best_of(lambda: grid_csr(c), 1)
+        row("scipy csgraph: graph build", tb, None, mb)
+        tsp, dsp, msp = best_of(lambda: sp_dijkstra(graph, indices=s[0] * n + s[1]), args.repeat)
+        row("scipy csgraph.dijkstra (C, search only)", tsp, float(dsp[t[0] * n + t[1]]), msp,
+            f"A*/scipy = {ta / tsp:.2f}x")
+        for name, v in (("MCP", cm), ("scipy", float(dsp[t[0] * n + t[1]]))):
+            assert abs(v - pa.cost) < 1e-6 * pa.cost, f"{name} cost {v} != ours {pa.cost}"
+        del graph, dsp
+        tk, alts, mk = best_of(lambda: distinct_alternatives(c, s, t, 4, length_weight=LW), args.repeat)
+        stretch = max(p.cost for p in alts) / alts[0].cost - 1
+        row("ours: distinct K=4 (penalty re-planning)", tk, alts[0].cost, mk,
+            f"{len(alts)} routes, max overlap {max_pairwise_overlap([p.cells for p in alts], 8):.2f}, "
+            f"max stretch {stretch:.1%}")
+        print(f"  search arrays of one {n}x{n} search: {n * n * (8 + 4 + 4 + 8 + 8 + 4) / 2**20:.0f} MB"
+              f" (g, parent, heap slot, heap f/g/node); weights {n * n * 8 / 2**20:.0f} MB")
+
+    ny = args.yen_size
+    c = terrain(ny, args.seeds[0])
+    s, t = (3, 3), (ny - 4, ny - 4)
+    print(f"\n{ny}x{ny} terrain seed {args.seeds[0]}")
+    ty, ys, my = best_of(lambda: yen_k_shortest(c, s, t, 4, length_weight=LW), args.repeat)
+    row("ours: exact Yen K=4 (A* spur searches)", ty, ys[-1].cost, my,
+        f"costs {', '.join(f'{p.cost:.4f}' for p in ys)}; max overlap(8) "
+        f"{max_pairwise_overlap([p.cells for p in ys], 8):.2f}")
+    td, alts, md = best_of(lambda: distinct_alternatives(c, s, t, 4, length_weight=LW), args.repeat)
+    row("ours: distinct K=4", td, alts[-1].cost, md,
+        f"costs {', '.join(f'{p.cost:.4f}' for p in alts)}; max overlap(8) "
+        f"{max_pairwise_overlap([p.cells for p in alts], 8):.2f}")
+    if args.nx_size:
+        nn = args.nx_size
+        c = terrain(nn, args.seeds[0])
+        s, t = (3, 3), (nn - 4, nn - 4)
+        print(f"\n{nn}x{nn} terrain seed {args.seeds[0]} (networkx is pure Python)")
+        build, search, cost = networkx_astar(c, s, t)
+        row("networkx: graph build", build, None)
+        row("networkx: A* (same octile heuristic)", search, cost)
+        ta, pa, _ = best_of(lambda: astar(c, s, t, length_weight=LW), args.repeat)
+        row("ours: A*", ta, pa.cost, None, f"networkx/ours = {search / ta:.0f}x (search only)")
+        assert abs(cost - pa.cost) < 1e-9 * cost
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,56 @@
+# Ablation E: single head: corridor terms on T directly from all trajectories, no goal conditioning.
+# Same data, network and schedule as default.yaml; only the loss and the single head differ.
+#   python -m lightning_trav fit --config configs/ablation_E.yaml --data.init_args.scenes_root DIR
+seed_everything: 0
+trainer:
+  accelerator: cpu
+  devices: 1
+  max_epochs: 8
+  log_every_n_steps: 4
+  default_root_dir: runs/ablation_E
+  logger:
+    class_path: lightning.pytorch.loggers.WandbLogger
+    init_args:
+      project: lightning_trav
+      name: ablation_E
+      save_dir: runs
+      offline: true
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/ablation_E/checkpoints
+        monitor: val_loss
+        mode: min
+        save_top_k: 1
+        save_last: true
+        filename: "{epoch}-{val_loss:.4f}"
+    - class_path: lightning_trav.predict_writer.TravPredictionWriter
+      init_args:
+        output_dir: null  # default: <default_root_dir>/predictions
+model:
+  class_path: lightning_trav.module.TravTask
+  init_args:
+    network:
+      image_encoder: small_cnn
+      image_scale: 2
+      fusion_stride: 4
+      single_head: true
+    loss:
+      variant: E
+      warmup_epochs: 3
+    optimizer: adamw
+    lr: 0.002
+    weight_decay: 0.0001
+    scheduler: cosine
+    warmup_steps: 10
+    predict_tile: 256
+    predict_overlap: 32
+data:
+  class_path: lightning_trav.data.datamodule.TravDataModule
+  init_args:
+    scenes_root: data/synth_default/scenes
+    crop: 64
+    batch_size: 8
+    samples_per_epoch: 256
+    eval_samples_per_scene: 16
+    num_workers: 0

@@ -1,0 +1,57 @@
+# Default: trains on the embedded synthetic world on a CPU in a few minutes.
+#   python -m lightning_trav fit --config configs/default.yaml [--data.init_args.scenes_root DIR]
+#   python -m lightning_trav predict --config configs/default.yaml --ckpt_path runs/.../last.ckpt
+# Logging: wandb, offline by default (no account; runs land in runs/wandb and can be synced
+# later with `wandb sync`). Online: --trainer.logger.init_args.offline false with WANDB_API_KEY
+# set (or `wandb login`). A plain CSV log instead: --trainer.logger configs/logger_csv.yaml.
+seed_everything: 0
+trainer:
+  accelerator: cpu
+  devices: 1
+  max_epochs: 8
+  log_every_n_steps: 4
+  default_root_dir: runs/default
+  logger:
+    class_path: lightning.pytorch.loggers.WandbLogger
+    init_args:
+      project: lightning_trav
+      save_dir: runs
+      offline: true
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/default/checkpoints
+        monitor: val_loss
+        mode: min
+        save_top_k: 1
+        save_last: true
+        filename: "{epoch}-{val_loss:.4f}"
+    - class_path: lightning_trav.predict_writer.TravPredictionWriter
+      init_args:
+        output_dir: null  # default: <default_root_dir>/predictions
+model:
+  class_path: lightning_trav.module.TravTask
+  init_args:
+    network:
+      image_encoder: small_cnn
+      image_scale: 2
+      fusion_stride: 4
+    loss:
+      variant: D
+      warmup_epochs: 3
+    optimizer: adamw
+    lr: 0.002
+    weight_decay: 0.0001
+    scheduler: cosine
+    warmup_steps: 10
+    predict_tile: 256
+    predict_overlap: 32
+data:
+  class_path: lightning_trav.data.datamodule.TravDataModule
+  init_args:
+    scenes_root: data/synth_default/scenes
+    crop: 64
+    batch_size: 8
+    samples_per_epoch: 256
+    eval_samples_per_scene: 16
+    num_workers: 0

@@ -1,0 +1,231 @@
+"""Onboard planning: ONNX model over the whole scene -> costmap -> K distinct routes -> waypoints.
+
+``python -m deploy.onboard --model model.onnx --scene SCENE --goal LAT,LON --out DIR``
+
+* ``SCENE`` is a PREPARED scene folder (``python -m lightning_trav prepare`` turns raw LAZ +
+  orthophoto + OSM into one); the same rasters and channel order as training, read with
+  ``lightning_trav.data.scene.load_scene``.
+* Start: ``--start LAT,LON`` / ``--start-utm E,N``; when omitted, the scene centre (snapped to
+  the nearest traversable cell within ``--snap-radius``). Pose and goal on lethal terrain are
+  snapped the same way; beyond the radius it is an error.
+* Inference is tiled (``lightning_trav.inference.tiled_predict``) at the model's tile unless
+  ``--tile`` says otherwise; cost C = 1 - T; routes from the shared planner
+  (``lightning_trav.planning.plan_routes``).
+* Writes into DIR (each file atomically, all only after planning succeeded): ``route.geojson``
+  (lon/lat: every alternative + the chosen route's waypoints), ``route.gpx``, ``route.csv`` (UTM
+  easting/northing at full precision, zone, EPSG), ``costmap.tif`` (float32) and
+  ``costmap_nav2.tif`` (uint8 nav2 coding; 255 where the scene has no LiDAR), ``routes.png``,
+  ``summary.json``.
+* ``--jsonl`` then serves replanning messages on stdin/stdout (see ``deploy.replan``) on the
+  same costmap, without running the network again; the human-readable report goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import lightning_trav
+from deploy.costmap_io import write_costmaps
+from deploy.replan import Replanner, Route, serve
+from deploy.session import ModelSession
+from deploy.waypoints import write_gpx, write_routes_geojson, write_waypoints_csv
+from lightning_trav import InputError
+from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
+from lightning_trav.data.scene import Scene, load_scene
+from lightning_trav.geo.crs import linear_unit_to_metres
+from lightning_trav.geo.raster_io import atomic_path
+from lightning_trav.inference import tiled_predict
+
+
+def parse_pair(text: str, what: str) -> tuple[float, float]:
+    """'A,B' -> (A, B) floats; InputError naming the option otherwise."""
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{what}: expected two comma-separated numbers, got {text!r}") from None
+    if not (np.isfinite(a) and np.isfinite(b)):
+        raise InputError(f"{what}: non-finite coordinates {text!r}")
+    return a, b
+
+
+def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source: str) -> np.ndarray:
+    """The scene imagery resampled from ``img_factor`` to the model's ``image_scale`` pixels per cell."""
+    if img_factor == image_scale:
+        return rgb
+    if img_factor % image_scale == 0:  # finer than the model wants: block mean
+        f = img_factor // image_scale
+        c, h, w = rgb.shape
+        return rgb.reshape(c, h // f, f, w // f, f).mean(axis=(2, 4)).round().astype(np.uint8)
+    if image_scale % img_factor == 0:  # coarser: repeat pixels
+        f = image_scale // img_factor
+        return np.repeat(np.repeat(rgb, f, axis=1), f, axis=2)
+    raise InputError(f"{source}: imagery has {img_factor} px per cell, the model needs {image_scale} (not an integer ratio)")
+
+
+def check_scene_matches(scene: Scene, session: ModelSession) -> None:
+    """InputError when the scene's grid or channels do not match the model's metadata."""
+    m = session.meta
+    if list(m.lidar_channels) != list(LIDAR_CHANNELS):
+        raise InputError(f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}")
+    g_res_m = scene.grid.res * linear_unit_to_metres(scene.grid.crs)
+    if m.g_res is not None and abs(g_res_m - m.g_res) > 0.01 * m.g_res:
+        raise InputError(f"{scene.path}: scene cell size {g_res_m:.3f} m differs from the model's G_res {m.g_res:.3f} m")
+
+
+def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap: int | None, progress: bool = True) -> np.ndarray:
+    """Traversability (H, W) of a whole scene by tiled onnxruntime inference."""
+    m = session.meta
+    check_scene_matches(scene, session)
+    image = imagery_at_scale(scene.rgb, scene.meta.img_factor, m.image_scale, str(scene.path))
+    lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
+    t = m.tile if (m.fixed_tile or tile is None) else int(tile)
+    if m.fixed_tile and tile is not None and int(tile) != m.tile:
+        raise InputError(f"{session.path}: model is fixed to {m.tile}x{m.tile} tiles; --tile {tile} is not possible")
+    ov = max(m.multiple, t // 8) if overlap is None else int(overlap)
+    return tiled_predict(session.traversability, image, lidar, m.image_scale, tile=t, overlap=ov,
+                         fixed_tile=m.fixed_tile, multiple=m.multiple, progress=progress)
+
+
+def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], start, goal) -> Path:
+    """PNG: the routes over the imagery (left) and over the costmap (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h, w = cost.shape
+    rgb = scene.rgb
+    step = max(1, int(np.ceil(max(rgb.shape[1:]) / 1600)))
+    img = np.moveaxis(rgb[:, ::step, ::step], 0, -1)
+    cstep = max(1, int(np.ceil(max(h, w) / 1600)))
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7 * h / max(w, 1) + 0.8), dpi=110)
+    axes[0].imshow(img, extent=(0, w, h, 0))
+    im = axes[1].imshow(cost[::cstep, ::cstep], extent=(0, w, h, 0), cmap="magma", vmin=0, vmax=1)
+    fig.colorbar(im, ax=axes[1], fraction=0.046, label="cost C = 1 - T")
+    colors = ["#00e5ff", "#ffd400", "#ff4fd8", "#7cff4f", "#ff8c00", "#ffffff"]
+    for ax, title in zip(axes, ("routes over imagery", "routes over costmap")):
+        for r in reversed(routes):
+            ax.plot(r.cells[:, 1] + 0.5, r.cells[:, 0] + 0.5, color=colors[r.rank % len(colors)],
+                    lw=2.6 if r.rank == 0 else 1.4, label=f"#{r.rank} {r.length_m:.0f} m, mean C {r.mean_cost:.3f}")
+        ax.plot(start[1] + 0.5, start[0] + 0.5, "o", color="lime", mec="k", ms=8)
+        ax.plot(goal[1] + 0.5, goal[0] + 0.5, "*", color="red", mec="k", ms=13)
+        ax.set_title(title)
+        ax.set_xlim(0, w)
+        ax.set_ylim(h, 0)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    handles, labels = axes[0].get_legend_handles_labels()
+    axes[0].legend(handles[::-1], labels[::-1], loc="lower left", fontsize=8, framealpha=0.8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the onboard CLI."""
+    ap = argparse.ArgumentParser(prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model.")
+    ap.add_argument("--model", required=True, help="ONNX file written by `python -m export`")
+    ap.add_argument("--scene", required=True, help="prepared scene folder (output of `prepare`)")
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--goal", help="goal as LAT,LON (WGS84)")
+    g.add_argument("--goal-utm", help="goal as EASTING,NORTHING in the scene's UTM zone")
+    s = ap.add_mutually_exclusive_group()
+    s.add_argument("--start", help="start as LAT,LON (default: scene centre)")
+    s.add_argument("--start-utm", help="start as EASTING,NORTHING in the scene's UTM zone")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--k", type=int, default=4, help="number of distinct alternatives")
+    ap.add_argument("--mode", choices=("distinct", "exact"), default="distinct")
+    ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m)")
+    ap.add_argument("--tile", type=int, default=None, help="inference tile in LiDAR cells (default: model's)")
+    ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: tile/8)")
+    ap.add_argument("--snap-radius", type=float, default=5.0, help="max snap of start/goal off lethal cells (m)")
+    ap.add_argument("--inscribed-radius", type=float, default=0.0, help="robot inscribed radius (m) for nav2 code 253")
+    ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
+    ap.add_argument("--no-png", action="store_true", help="skip the PNG")
+    ap.add_argument("--jsonl", action="store_true", help="then serve replanning messages on stdin/stdout")
+    return ap
+
+
+def run(args: argparse.Namespace) -> int:
+    """The onboard pipeline; raises InputError on bad input before any file is written."""
+    log = sys.stderr if args.jsonl else sys.stdout
+    if args.k < 1 or args.spacing <= 0:
+        raise InputError(f"arguments: --k must be >= 1 and --spacing > 0 (got {args.k}, {args.spacing})")
+    session = ModelSession(args.model, intra_threads=args.threads)
+    scene = load_scene(args.scene)
+    goal_xy = parse_pair(args.goal, "--goal")[::-1] if args.goal else parse_pair(args.goal_utm, "--goal-utm")
+    start_arg = args.start or args.start_utm
+    start_xy = None
+    if start_arg:
+        start_xy = parse_pair(args.start, "--start")[::-1] if args.start else parse_pair(args.start_utm, "--start-utm")
+
+    t0 = time.perf_counter()
+    trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl)
+    t_inf = time.perf_counter() - t0
+    cost = np.clip(1.0 - trav, 0.0, 1.0).astype(np.float32)
+
+    planner = Replanner(cost, scene.grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
+    planner.set_goal(*goal_xy, lonlat=bool(args.goal))
+    if start_xy is None:
+        planner.set_pose_cell((scene.grid.height // 2, scene.grid.width // 2))
+    else:
+        planner.set_pose(*start_xy, lonlat=bool(args.start))
+    t1 = time.perf_counter()
+    routes = planner.plan()
+    t_plan = time.perf_counter() - t1
+    start_cell, goal_cell = tuple(routes[0].cells[0]), tuple(routes[0].cells[-1])
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    chosen = routes[0].waypoints
+    unknown = ~scene.rasters["valid"].astype(bool)
+    inscribed = args.inscribed_radius / planner.res_m
+    write_costmaps(out, cost, scene.grid, unknown=unknown, inscribed_cells=inscribed,
+                   tags={"model": Path(args.model).name, "config_hash": session.meta.training_config_hash})
+    geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
+    write_routes_geojson(out / "route.geojson", geo_routes, chosen)
+    write_gpx(out / "route.gpx", chosen, name=f"{scene.scene_id} route 0")
+    write_waypoints_csv(out / "route.csv", chosen)
+    if not args.no_png:
+        render_png(out / "routes.png", scene, cost, routes, start_cell, goal_cell)
+    summary = {
+        "scene": scene.scene_id, "model": str(args.model), "config_hash": session.meta.training_config_hash,
+        "version": lightning_trav.__version__, "utm_epsg": chosen.epsg, "utm_zone": chosen.zone,
+        "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
+        "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
+    }
+    with atomic_path(out / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2))
+
+    print(f"scene {scene.scene_id}: {scene.grid.width}x{scene.grid.height} cells at {planner.res_m:.2f} m; "
+          f"inference {t_inf:.2f} s, planning {t_plan:.2f} s", file=log)
+    print(f"{'route':>5} {'length_m':>10} {'mean_cost':>10} {'cost_per_m':>11} {'waypoints':>9}", file=log)
+    for r in routes:
+        print(f"{r.rank:>5} {r.length_m:>10.1f} {r.mean_cost:>10.4f} {r.cost_per_m:>11.4f} {len(r.waypoints):>9}", file=log)
+    print(f"wrote {out}/route.geojson, route.gpx, route.csv (UTM {chosen.zone}, EPSG:{chosen.epsg}), costmap.tif, "
+          f"costmap_nav2.tif{'' if args.no_png else ', routes.png'}, summary.json", file=log)
+    if args.jsonl:
+        return serve(planner, sys.stdin, sys.stdout)
+    return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Entry point: plan on a scene; ``error: ...`` and exit 2 on bad input."""
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

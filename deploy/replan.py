@@ -1,0 +1,269 @@
+"""Replanning on a fixed costmap without the network: Python API and a JSON-lines loop (no torch).
+
+A local planner sends ``pose``, ``goal`` and ``obstacle`` messages (one JSON object per line
+on stdin) and gets a ``route`` reply (or an ``error`` reply; the loop keeps running) on stdout::
+
+    {"type": "pose", "x": E, "y": N}               UTM easting/northing (the waypoint CSV's CRS)
+    {"type": "goal", "lat": LAT, "lon": LON}       or WGS84
+    {"type": "obstacle", "x": E, "y": N, "radius": R_m [, "cost": 1.0]}   lethal disk by default
+    {"type": "clear_obstacles"} | {"type": "plan"} | {"type": "quit"}
+
+Each pose/goal/obstacle message replans once both pose and goal are known (else ``ack``).
+Fallbacks: a pose or goal on lethal terrain is snapped to the nearest traversable cell within
+``snap_radius_m`` (reported as ``snapped``); beyond it, an error. Run standalone on the costmap
+GeoTIFF written by ``deploy.onboard``: ``python -m deploy.replan --costmap OUT/costmap.tif``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import IO
+
+import numpy as np
+from rasterio.crs import CRS
+
+from deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
+from lightning_trav import InputError
+from lightning_trav.geo.crs import linear_unit_to_metres, transformer
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.planning import plan_routes, snap_to_traversable
+from lightning_trav.planning.metrics import path_length, path_mean_cost
+
+
+@dataclass
+class Route:
+    """One planned alternative: grid cells, objective, metrics, and its waypoints."""
+
+    rank: int
+    cells: np.ndarray
+    cost: float  # planner objective in cell units
+    length_m: float
+    mean_cost: float  # length-weighted mean of C along the route
+    cost_per_m: float  # planner objective per metre driven
+    waypoints: Waypoints
+
+    def summary(self) -> dict:
+        """JSON-ready properties (no geometry)."""
+        return {"rank": self.rank, "length_m": round(self.length_m, 3), "mean_cost": round(self.mean_cost, 5),
+                "cost_per_m": round(self.cost_per_m, 5), "n_waypoints": len(self.waypoints)}
+
+
+class Replanner:
+    """K distinct routes from the current pose to the goal on a costmap with injectable obstacles."""
+
+    def __init__(
+        self,
+        costmap: np.ndarray,
+        grid: SceneGrid,
+        *,
+        k: int = 4,
+        mode: str = "distinct",
+        lethal: float = 1.0,
+        length_weight: float = 0.05,
+        spacing_m: float = 10.0,
+        snap_radius_m: float = 3.0,
+        utm_crs: CRS | None = None,
+        **planner_kw,
+    ) -> None:
+        cost = np.asarray(costmap, dtype=np.float32)
+        if cost.shape != grid.shape:
+            raise InputError(f"costmap: shape {cost.shape} does not match its grid {grid.shape}")
+        self.base = cost.copy()
+        self.cost = cost.copy()  # base with the obstacles burnt in; what the planner sees
+        self.grid = grid
+        self.k, self.mode, self.lethal, self.length_weight = k, mode, lethal, length_weight
+        self.spacing_m = spacing_m
+        self.planner_kw = planner_kw
+        self.metres_per_unit = linear_unit_to_metres(grid.crs)
+        self.res_m = grid.res * self.metres_per_unit
+        self.snap_cells = snap_radius_m / self.res_m
+        self.utm_crs = utm_crs or utm_crs_of(grid)
+        self._from_utm = transformer(self.utm_crs, grid.crs)
+        self._from_wgs = transformer(4326, grid.crs)
+        self.pose: tuple[int, int] | None = None
+        self.goal: tuple[int, int] | None = None
+        self.obstacles: list[dict] = []
+
+    # -- positions -------------------------------------------------------------------------
+    def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
+        """Grid cell of a UTM (x=easting, y=northing) or WGS84 (x=lon, y=lat) position; InputError off the map."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(f"{what}: non-finite coordinates ({x}, {y})")
+        gx, gy = (self._from_wgs if lonlat else self._from_utm).transform(x, y)
+        r, c = self.grid.world_to_cell(gx, gy)
+        r, c = int(r), int(c)
+        if not self.grid.contains_cell(r, c):
+            unit = "lon/lat" if lonlat else f"UTM EPSG:{self.utm_crs.to_epsg()}"
+            left, bottom, right, top = self.grid.bounds
+            raise InputError(
+                f"{what}: ({x:.6f}, {y:.6f}) {unit} is outside the costmap "
+                f"(bounds {left:.1f}, {bottom:.1f}, {right:.1f}, {top:.1f} in the map CRS)"
+            )
+        return r, c
+
+    def _snap(self, cell: tuple[int, int], what: str) -> tuple[int, int]:
+        return snap_to_traversable(self.cost, cell, self.snap_cells, self.lethal, name=f"{what} on lethal terrain")
+
+    def set_pose(self, x: float, y: float, *, lonlat: bool = False) -> tuple[int, int]:
+        """Set the robot position (snapped within ``snap_radius_m`` when on lethal terrain)."""
+        self.pose = self.to_cell(x, y, lonlat=lonlat, what="pose")
+        return self.pose
+
+    def set_goal(self, x: float, y: float, *, lonlat: bool = False) -> tuple[int, int]:
+        """Set the goal position."""
+        self.goal = self.to_cell(x, y, lonlat=lonlat, what="goal")
+        return self.goal
+
+    def set_pose_cell(self, cell: tuple[int, int]) -> None:
+        """Set the robot position as a grid cell."""
+        self.pose = (int(cell[0]), int(cell[1]))
+
+    def set_goal_cell(self, cell: tuple[int, int]) -> None:
+        """Set the goal as a grid cell."""
+        self.goal = (int(cell[0]), int(cell[1]))
+
+    # -- obstacles -------------------------------------------------------------------------
+    def add_obstacle(self, x: float, y: float, radius: float, *, lonlat: bool = False, cost: float | None = None) -> int:
+        """Burn a disk of ``radius`` metres (cost ``cost``, default lethal) into the costmap; cells changed."""
+        if not (radius > 0 and math.isfinite(radius)):
+            raise InputError(f"obstacle: radius must be a positive number of metres, got {radius}")
+        r0, c0 = self.to_cell(x, y, lonlat=lonlat, what="obstacle")
+        value = self.lethal if cost is None else float(cost)
+        if not 0 <= value:
+            raise InputError(f"obstacle: cost must be >= 0, got {value}")
+        rc = radius / self.res_m
+        k = int(math.ceil(rc))
+        h, w = self.grid.shape
+        ra, rb, ca, cb = max(0, r0 - k), min(h, r0 + k + 1), max(0, c0 - k), min(w, c0 + k + 1)
+        rr, cc = np.mgrid[ra:rb, ca:cb]
+        # A cell is hit when any part of it is within the radius (centre distance - half a diagonal).
+        disk = np.hypot(rr - r0, cc - c0) <= rc + 0.5 * math.sqrt(2.0)
+        win = self.cost[ra:rb, ca:cb]
+        before = win.copy()
+        np.copyto(win, np.maximum(np.nan_to_num(win, nan=value), value), where=disk)
+        self.obstacles.append({"row": r0, "col": c0, "radius_m": radius, "cost": value})
+        return int((win != before).sum())
+
+    def clear_obstacles(self) -> None:
+        """Back to the network's costmap."""
+        self.cost = self.base.copy()
+        self.obstacles.clear()
+
+    # -- planning --------------------------------------------------------------------------
+    def plan(self) -> list[Route]:
+        """K routes (best first) from the pose to the goal; InputError if unset or unreachable."""
+        if self.pose is None or self.goal is None:
+            raise InputError(f"replan: {'pose' if self.pose is None else 'goal'} not set")
+        start = self._snap(self.pose, "pose")
+        goal = self._snap(self.goal, "goal")
+        paths = plan_routes(self.cost, start, goal, k=self.k, mode=self.mode, length_weight=self.length_weight,
+                            lethal=self.lethal, **self.planner_kw)
+        if not paths:
+            raise InputError(f"replan: goal cell {goal} is unreachable from pose cell {start} (lethal terrain in between)")
+        routes = []
+        for i, p in enumerate(paths):
+            length = path_length(p.cells, self.res_m)
+            routes.append(Route(
+                rank=i, cells=p.cells, cost=float(p.cost), length_m=length,
+                mean_cost=path_mean_cost(self.cost, p.cells),
+                cost_per_m=float(p.cost) * self.res_m / length if length > 0 else 0.0,
+                waypoints=route_waypoints(p.cells, self.grid, self.spacing_m, self.utm_crs),
+            ))
+        return routes
+
+
+# -- JSON lines ------------------------------------------------------------------------------
+def _xy(msg: dict) -> tuple[float, float, bool]:
+    if "lat" in msg and "lon" in msg:
+        return float(msg["lon"]), float(msg["lat"]), True
+    if "x" in msg and "y" in msg:
+        return float(msg["x"]), float(msg["y"]), False
+    raise InputError(f"{msg.get('type')}: needs 'x','y' (UTM) or 'lat','lon'")
+
+
+def route_reply(routes: list[Route], planner: Replanner, seconds: float) -> dict:
+    """The ``route`` message: every alternative with UTM and lon/lat waypoints, best first."""
+    out = []
+    for r in routes:
+        wp = r.waypoints
+        out.append({**r.summary(), "utm": np.stack([wp.easting, wp.northing], 1).round(4).tolist(),
+                    "lonlat": np.stack([wp.lon, wp.lat], 1).round(9).tolist()})
+    return {"type": "route", "utm_epsg": planner.utm_crs.to_epsg(), "plan_s": round(seconds, 4),
+            "obstacles": len(planner.obstacles), "routes": out}
+
+
+def handle(planner: Replanner, msg: dict) -> dict | None:
+    """Apply one message; the reply (None for ``quit``)."""
+    kind = msg.get("type")
+    if kind == "quit":
+        return None
+    if kind == "pose":
+        planner.set_pose(*_xy(msg)[:2], lonlat=_xy(msg)[2])
+    elif kind == "goal":
+        planner.set_goal(*_xy(msg)[:2], lonlat=_xy(msg)[2])
+    elif kind == "obstacle":
+        x, y, ll = _xy(msg)
+        if "radius" not in msg:
+            raise InputError("obstacle: needs 'radius' (metres)")
+        planner.add_obstacle(x, y, float(msg["radius"]), lonlat=ll, cost=msg.get("cost"))
+    elif kind == "clear_obstacles":
+        planner.clear_obstacles()
+    elif kind != "plan":
+        raise InputError(f"message: unknown type {kind!r} (pose, goal, obstacle, clear_obstacles, plan, quit)")
+    if planner.pose is None or planner.goal is None:
+        return {"type": "ack", "of": kind, "need": "pose" if planner.pose is None else "goal"}
+    t0 = time.perf_counter()
+    routes = planner.plan()
+    return route_reply(routes, planner, time.perf_counter() - t0)
+
+
+def serve(planner: Replanner, stdin: IO[str], stdout: IO[str]) -> int:
+    """Read messages line by line until EOF or ``quit``; every line gets exactly one reply line."""
+    errors = 0
+    for line in stdin:
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            msg = json.loads(line)
+            if not isinstance(msg, dict):
+                raise InputError("message: expected a JSON object")
+            reply = handle(planner, msg)
+        except json.JSONDecodeError as exc:
+            reply, errors = {"type": "error", "message": f"message: invalid JSON ({exc.msg})"}, errors + 1
+        except (InputError, ValueError, TypeError) as exc:
+            reply, errors = {"type": "error", "message": str(exc)}, errors + 1
+        if reply is None:
+            break
+        stdout.write(json.dumps(reply) + "\n")
+        stdout.flush()
+    return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """``python -m deploy.replan --costmap costmap.tif``: JSON-lines replanning on a written costmap."""
+    from deploy.costmap_io import read_costmap
+
+    ap = argparse.ArgumentParser(prog="python -m deploy.replan", description=cli.__doc__)
+    ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by deploy.onboard")
+    ap.add_argument("--k", type=int, default=4)
+    ap.add_argument("--mode", choices=("distinct", "exact"), default="distinct")
+    ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m)")
+    ap.add_argument("--snap-radius", type=float, default=3.0, help="max snap of pose/goal off lethal cells (m)")
+    args = ap.parse_args(argv)
+    try:
+        cost, grid = read_costmap(args.costmap)
+        planner = Replanner(cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return serve(planner, sys.stdin, sys.stdout)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -1,0 +1,132 @@
+"""Routes as waypoints: grid cells -> scene CRS -> UTM -> WGS84, resampled at a fixed spacing,
+and the GeoJSON / GPX / CSV writers (no torch)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+import numpy as np
+from pyproj import CRS as PCRS
+from rasterio.crs import CRS
+
+import lightning_trav
+from lightning_trav.geo.crs import to_wgs84, transformer, utm_crs_for
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.raster_io import atomic_path
+
+
+@dataclass
+class Waypoints:
+    """A route as waypoints: UTM (easting, northing) in ``utm_crs`` and WGS84 (lon, lat)."""
+
+    easting: np.ndarray
+    northing: np.ndarray
+    lon: np.ndarray
+    lat: np.ndarray
+    utm_crs: CRS
+
+    def __len__(self) -> int:
+        return int(self.easting.size)
+
+    @property
+    def epsg(self) -> int | None:
+        """EPSG code of the UTM CRS."""
+        return self.utm_crs.to_epsg()
+
+    @property
+    def zone(self) -> str:
+        """UTM zone such as '10N'."""
+        return PCRS.from_user_input(self.utm_crs.to_wkt()).utm_zone or "?"
+
+
+def utm_crs_of(grid: SceneGrid) -> CRS:
+    """The grid's own CRS when it is UTM, else the UTM zone holding the grid centre."""
+    pc = PCRS.from_user_input(grid.crs.to_wkt())
+    if pc.utm_zone:
+        return grid.crs
+    left, bottom, right, top = grid.bounds
+    lon, lat = to_wgs84(grid.crs, np.array([(left + right) / 2]), np.array([(bottom + top) / 2]))
+    return utm_crs_for(float(lon[0]), float(lat[0]))
+
+
+def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every ``spacing`` along a polyline (by arc length), first and last point kept."""
+    xy = np.asarray(xy, dtype=np.float64)
+    if spacing <= 0:
+        raise ValueError(f"waypoint spacing must be positive, got {spacing}")
+    if len(xy) < 2:
+        return xy.copy()
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = s[-1]
+    if total == 0:
+        return xy[[0, -1]]
+    n = int(np.floor(total / spacing + 1e-9))
+    targets = np.arange(n + 1) * spacing
+    if total - targets[-1] > 1e-6 * spacing:
+        targets = np.append(targets, total)
+    keep = np.concatenate([[True], seg > 0])  # drop repeated points so s is strictly increasing
+    return np.stack([np.interp(targets, s[keep], xy[keep, 0]), np.interp(targets, s[keep], xy[keep, 1])], axis=1)
+
+
+def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None) -> Waypoints:
+    """Waypoints every ``spacing_m`` metres (measured in UTM) along a route of grid cells."""
+    utm = utm_crs or utm_crs_of(grid)
+    x, y = grid.cell_to_world(cells[:, 0], cells[:, 1])
+    e, n = transformer(grid.crs, utm).transform(x, y)
+    pts = resample_polyline(np.stack([np.asarray(e), np.asarray(n)], axis=1), spacing_m)
+    lon, lat = transformer(utm, 4326).transform(pts[:, 0], pts[:, 1])
+    return Waypoints(pts[:, 0], pts[:, 1], np.asarray(lon), np.asarray(lat), utm)
+
+
+def write_waypoints_csv(path: str | Path, wp: Waypoints) -> Path:
+    """CSV of waypoints: UTM easting/northing at full precision (repr), zone, EPSG, lon, lat."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["index", "easting", "northing", "utm_zone", "epsg", "lon", "lat"])
+            for i in range(len(wp)):
+                w.writerow([i, repr(float(wp.easting[i])), repr(float(wp.northing[i])), wp.zone, wp.epsg,
+                            repr(float(wp.lon[i])), repr(float(wp.lat[i]))])
+    return Path(path)
+
+
+def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints) -> Path:
+    """GeoJSON (RFC 7946, lon/lat): every alternative as a LineString, the chosen route's waypoints
+    as Points. ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties."""
+    feats = []
+    for r in routes:
+        props = {k: v for k, v in r.items() if k != "lonlat"}
+        feats.append({"type": "Feature", "properties": {"kind": "route", **props},
+                      "geometry": {"type": "LineString", "coordinates": np.asarray(r["lonlat"]).tolist()}})
+    for i in range(len(chosen)):
+        feats.append({"type": "Feature",
+                      "properties": {"kind": "waypoint", "index": i, "easting": float(chosen.easting[i]),
+                                     "northing": float(chosen.northing[i]), "utm_epsg": chosen.epsg},
+                      "geometry": {"type": "Point", "coordinates": [float(chosen.lon[i]), float(chosen.lat[i])]}})
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return Path(path)
+
+
+def write_gpx(path: str | Path, wp: Waypoints, name: str = "route") -> Path:
+    """GPX 1.1 with the chosen route as an <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm)."""
+    now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<gpx version="1.1" creator="lightning_trav {lightning_trav.__version__}" '
+        'xmlns="http://www.topografix.com/GPX/1/1">',
+        f"  <metadata><name>{escape(name)}</name><time>{now}</time></metadata>",
+        f"  <rte><name>{escape(name)}</name>",
+    ]
+    for i in range(len(wp)):
+        lines.append(f'    <rtept lat="{wp.lat[i]:.9f}" lon="{wp.lon[i]:.9f}"><name>WP{i:03d}</name></rtept>')
+    lines += ["  </rte>", "</gpx>", ""]
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
+    return Path(path)

@@ -1,0 +1,56 @@
+"""``python -m export --ckpt CKPT --out model.onnx``: checkpoint -> checked, parity-tested ONNX."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from lightning_trav import InputError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the export CLI."""
+    ap = argparse.ArgumentParser(prog="python -m export", description="Export a TravTask checkpoint to ONNX.")
+    ap.add_argument("--ckpt", required=True, help="Lightning checkpoint of a TravTask")
+    ap.add_argument("--out", required=True, help="output .onnx file (written atomically)")
+    ap.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
+    ap.add_argument("--tile", type=int, default=None,
+                    help="tile in LiDAR cells recorded for deploy (dynamic models) or required (fixed-tile encoders)")
+    ap.add_argument("--exporter", choices=("dynamo", "torchscript"), default="dynamo",
+                    help="torch.onnx exporter (default dynamo: see export/onnx_export.py)")
+    ap.add_argument("--g-res", type=float, default=None, help="training LiDAR cell size (m), if not in the checkpoint")
+    prec = ap.add_mutually_exclusive_group()
+    prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
+    prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")
+    ap.add_argument("--trusted", action="store_true", help="allow pickled objects in the checkpoint (trusted files only)")
+    return ap
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Entry point: 0 on success, 2 on bad input, 1 when the exported graph fails its checks."""
+    args = build_parser().parse_args(argv)
+    from export.onnx_export import ExportError, export_checkpoint
+
+    if not args.out.endswith(".onnx"):
+        print(f"error: {args.out}: output must end with .onnx", file=sys.stderr)
+        return 2
+    precision = "fp16" if args.fp16 else "int8" if args.int8 else None
+    try:
+        res = export_checkpoint(args.ckpt, args.out, trusted=args.trusted, opset=args.opset, tile=args.tile,
+                                exporter=args.exporter, g_res=args.g_res, precision=precision)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ExportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    m = res.meta
+    print(f"wrote {res.path} (opset {m.opset}, {m.exporter}, {'fixed ' + str(m.tile) + ' tile' if m.fixed_tile else 'dynamic H/W, tile ' + str(m.tile)}, "
+          f"x{m.multiple}, config {m.training_config_hash[:12]})")
+    if res.variant_path:
+        print(f"wrote {res.variant_path} (max|diff| vs fp32 {res.variant_max_abs_diff:.2e})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -1,0 +1,247 @@
+"""Checkpoint -> ONNX: the inference graph with named inputs/outputs, dynamic H/W, metadata, checks.
+
+Exporter choice: ``dynamo=True`` (torch.export + onnxscript) by default. It is the exporter torch
+maintains (the TorchScript one, ``dynamo=False``, is deprecated since torch 2.9), it expresses the
+imagery/LiDAR size coupling exactly (``image H = image_scale * lidar H`` as derived dims, which
+the TorchScript tracer cannot state), and its graph is verified by torch.export's guards instead
+of by tracing one example. Its cost is export time (~10-20 s for the small CNN on 2 cores, once
+per model). ``exporter="torchscript"`` stays available as a fallback for a graph dynamo rejects.
+
+Shapes: H and W are dynamic (multiples of ``net.size_multiple``) unless ``net.fixed_tile`` is
+set — DINOv3's rotary position embedding computes its tables from the patch grid, which exports
+as shape-dependent ``If``/``Tile`` subgraphs that break with dynamic sizes (reported on TensorRT
+and lightly-train issue threads), so that encoder is exported at one tile and
+``lightning_trav.inference.tiled_predict`` covers any area with it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import onnx
+import torch
+from torch import nn
+
+import lightning_trav
+from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
+from export.onnx_validate import parity_check, reduced_precision_error
+from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
+from lightning_trav.geo.raster_io import atomic_path
+from lightning_trav.inference import round_up
+
+DEFAULT_OPSET = 18
+DEFAULT_TILE = 256  # LiDAR cells: the tile deploy runs a dynamic model at (~0.3 s on 2 cores)
+PARITY_ATOL = 1e-4  # max |ONNX - torch| on traversability, CPU
+
+
+class ExportError(RuntimeError):
+    """The exported graph failed a check (checker, parity); nothing was written."""
+
+
+class InferenceGraph(nn.Module):
+    """TravNet with positional inputs and a tuple output, the form the exporters take."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, image: torch.Tensor, lidar: torch.Tensor, start: torch.Tensor, goal: torch.Tensor):
+        out = self.net(image, lidar, start, goal)
+        return out["traversability"], out["path_logits"]
+
+
+@dataclass
+class ExportResult:
+    """What an export wrote and measured."""
+
+    path: Path
+    meta: ModelMeta
+    parity_max_abs_diff: float
+    parity_path_logits_max_abs_diff: float
+    parity_shape: tuple[int, int]
+    variant_path: Path | None = None
+    variant_max_abs_diff: float | None = None
+
+
+def size_multiple(net: nn.Module) -> int:
+    """H, W multiple the network needs (its fusion stride and patch constraints)."""
+    return int(getattr(net, "size_multiple", None) or 16)
+
+
+def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True) -> tuple[torch.Tensor, ...]:
+    """Random image/LiDAR batch of one tile; Gaussian start/goal heatmaps when ``heatmaps``."""
+    g = torch.Generator().manual_seed(seed)
+    image = torch.rand(1, 3, h * s, w * s, generator=g)
+    lidar = torch.rand(1, N_LIDAR_CHANNELS, h, w, generator=g)
+    lidar[:, -1] = 1.0  # valid channel
+    hm = []
+    for frac in ((0.25, 0.3), (0.7, 0.8)):
+        yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+        d2 = (yy - frac[0] * h) ** 2 + (xx - frac[1] * w) ** 2
+        hm.append((torch.exp(-d2 / 8.0) if heatmaps else torch.zeros(h, w))[None, None])
+    return image, lidar, hm[0], hm[1]
+
+
+def _dynamic_spec(m: int, s: int, max_cells: int = 16384) -> dict:
+    hq = torch.export.Dim("h_blocks", min=1, max=max_cells // m)
+    wq = torch.export.Dim("w_blocks", min=1, max=max_cells // m)
+    grid = {2: m * hq, 3: m * wq}
+    return {"image": {2: s * m * hq, 3: s * m * wq}, "lidar": grid, "start": grid, "goal": grid}
+
+
+def _dynamic_axes() -> dict:
+    grid = {2: "H", 3: "W"}
+    return {"image": {2: "Hi", 3: "Wi"}, "lidar": grid, "start": grid, "goal": grid,
+            "traversability": grid, "path_logits": grid}
+
+
+def torch_to_onnx(net: nn.Module, path: Path, *, tile: int, dynamic: bool, opset: int, exporter: str) -> None:
+    """Run the chosen exporter on ``net`` (eval mode) at a ``tile`` x ``tile`` example into ``path``."""
+    graph = InferenceGraph(net).eval()
+    s = int(net.image_scale)
+    args = example_inputs(tile, tile, s)
+    kw = dict(input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES), opset_version=opset)
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # exporter deprecation / constant-folding chatter
+        if exporter == "dynamo":
+            spec = _dynamic_spec(size_multiple(net), s) if dynamic else None
+            prog = torch.onnx.export(graph, args, dynamo=True, dynamic_shapes=spec, verbose=False, **kw)
+            prog.save(str(path), external_data=False)
+        elif exporter == "torchscript":
+            torch.onnx.export(graph, args, str(path), dynamo=False, dynamic_axes=_dynamic_axes() if dynamic else None,
+                              do_constant_folding=True, **kw)
+        else:
+            raise ValueError(f"exporter must be 'dynamo' or 'torchscript', got {exporter!r}")
+
+
+def find_g_res(hparams: dict) -> float | None:
+    """The training LiDAR cell size when the hparams record one (any nested ``g_res`` key)."""
+    stack = [hparams]
+    while stack:
+        d = stack.pop()
+        if isinstance(d, dict):
+            for k, v in d.items():
+                if str(k).lower() == "g_res" and isinstance(v, (int, float)) and v > 0:
+                    return float(v)
+                stack.append(v)
+        elif isinstance(d, (list, tuple)):
+            stack.extend(d)
+    return None
+
+
+def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset: int, exporter: str,
+               g_res: float | None) -> ModelMeta:
+    """The metadata of an export of ``net``."""
+    cfg = _jsonable(hparams)
+    return ModelMeta(
+        lidar_channels=list(LIDAR_CHANNELS),
+        image_mean=[float(v) for v in net.image_mean.flatten()],
+        image_std=[float(v) for v in net.image_std.flatten()],
+        image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),
+        tile=int(tile), fixed_tile=not dynamic, multiple=size_multiple(net), opset=int(opset), exporter=exporter,
+        training_config_hash=config_hash(cfg), training_config=cfg, version=lightning_trav.__version__,
+    )
+
+
+def _jsonable(d):
+    if isinstance(d, dict):
+        return {str(k): _jsonable(v) for k, v in d.items()}
+    if isinstance(d, (list, tuple)):
+        return [_jsonable(v) for v in d]
+    if isinstance(d, (str, int, float, bool)) or d is None:
+        return d
+    return str(d)
+
+
+def set_metadata(model: onnx.ModelProto, meta: ModelMeta) -> None:
+    """Replace the model's metadata_props with ``meta`` and record the producer."""
+    del model.metadata_props[:]
+    onnx.helper.set_model_props(model, meta.to_props())
+    model.producer_name = "lightning_trav"
+    model.producer_version = lightning_trav.__version__
+    model.doc_string = "lightning_trav traversability network: image (1,3,H*s,W*s) RGB in [0,1], lidar (1,C,H,W) -> traversability, path_logits"
+
+
+def export_network(
+    net: nn.Module,
+    out: str | Path,
+    hparams: dict | None = None,
+    *,
+    opset: int = DEFAULT_OPSET,
+    tile: int | None = None,
+    exporter: str = "dynamo",
+    g_res: float | None = None,
+    precision: str | None = None,
+    parity_atol: float = PARITY_ATOL,
+    log=print,
+) -> ExportResult:
+    """Export ``net`` to ``out`` atomically: checker, metadata, CPU parity vs torch (<= parity_atol)."""
+    net = net.eval()
+    out = Path(out)
+    m = size_multiple(net)
+    fixed = getattr(net, "fixed_tile", None)
+    dynamic = not fixed
+    if fixed:
+        if tile is not None and int(tile) != int(fixed):
+            raise ExportError(f"the encoder needs fixed {fixed}x{fixed} tiles (RoPE); --tile {tile} is not possible")
+        tile = int(fixed)
+    else:
+        tile = round_up(int(tile or DEFAULT_TILE), m)
+    ex_tile = tile if fixed else min(tile, round_up(64, m))  # dynamic: small example, any size at runtime
+    meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res)
+    with atomic_path(out) as tmp:
+        torch_to_onnx(net, tmp, tile=ex_tile, dynamic=dynamic, opset=opset, exporter=exporter)
+        model = onnx.load(str(tmp))
+        set_metadata(model, meta)
+        try:
+            onnx.checker.check_model(model, full_check=True)
+        except onnx.checker.ValidationError as exc:
+            raise ExportError(f"{out}: onnx.checker rejected the graph: {str(exc).splitlines()[0]}") from None
+        onnx.save(model, str(tmp))
+        # Parity at a shape the exporter never saw (non-square, larger) when shapes are dynamic.
+        ph, pw = (tile, tile) if fixed else (ex_tile + 2 * m * max(1, 8 // m), ex_tile + 5 * m * max(1, 8 // m))
+        d_t, d_p = parity_check(net, tmp, ph, pw)
+        log(f"parity vs torch (CPU) at {ph}x{pw}: traversability max|diff| {d_t:.2e} (limit {parity_atol:.0e}), "
+            f"path_logits {d_p:.2e}")
+        if not d_t <= parity_atol:
+            raise ExportError(f"{out}: ONNX differs from torch by {d_t:.3g} > {parity_atol:g} on traversability")
+        meta.parity_max_abs_diff = float(d_t)
+        set_metadata(model, meta)
+        onnx.save(model, str(tmp))
+    result = ExportResult(out, meta, float(d_t), float(d_p), (ph, pw))
+    if precision in ("fp16", "int8"):
+        result.variant_path, result.variant_max_abs_diff = write_reduced_precision(out, model, meta, precision, (ph, pw), log)
+    return result
+
+
+def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, precision: str,
+                            shape: tuple[int, int], log=print) -> tuple[Path, float]:
+    """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored."""
+    from export.onnx_validate import reduced_precision_model
+
+    path = out.with_name(f"{out.stem}.{precision}{out.suffix}")
+    with atomic_path(path) as tmp:
+        reduced_precision_model(out, tmp, precision)
+        err = reduced_precision_error(out, tmp, meta.image_scale, *shape)
+        red = onnx.load(str(tmp))
+        vmeta = ModelMeta(**{**meta.__dict__})
+        vmeta.precision = precision
+        vmeta.reduced_precision_max_abs_diff = float(err)
+        set_metadata(red, vmeta)
+        onnx.checker.check_model(red, full_check=True)
+        onnx.save(red, str(tmp))
+    log(f"{precision} variant {path.name}: traversability max|diff| vs fp32 {err:.2e} at {shape[0]}x{shape[1]}")
+    return path, float(err)
+
+
+def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = False, **kw) -> ExportResult:
+    """Rebuild the network of a TravTask checkpoint and export it (see ``export_network``)."""
+    from lightning_trav.models.network import network_from_checkpoint
+
+    net, hparams = network_from_checkpoint(ckpt, trusted=trusted)
+    return export_network(net, out, hparams, **kw)
+
+
+__all__ = ["export_network", "export_checkpoint", "ExportResult", "ExportError", "DEFAULT_OPSET"]

@@ -1,0 +1,86 @@
+"""Checks of an exported model: ONNX vs torch parity on the CPU, and reduced-precision variants vs fp32."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import onnx
+import torch
+from torch import nn
+
+from deploy.session import ModelSession
+
+
+def _random_batch(h: int, w: int, s: int, seed: int):
+    from export.onnx_export import example_inputs
+
+    return example_inputs(h, w, s, seed=seed)
+
+
+def parity_check(net: nn.Module, onnx_path: str | Path, h: int, w: int, seed: int = 1) -> tuple[float, float]:
+    """Max |onnxruntime - torch| on (traversability, path_logits) for one random h x w batch, on CPU."""
+    image, lidar, start, goal = _random_batch(h, w, int(net.image_scale), seed)
+    with torch.no_grad():
+        ref = net.eval().cpu()(image, lidar, start, goal)
+    sess = ModelSession(onnx_path, graph_opt="all")  # the options deploy runs with
+    out = sess.run(image.numpy(), lidar.numpy(), start.numpy(), goal.numpy())
+    d_t = float(np.abs(out["traversability"] - ref["traversability"].numpy()).max())
+    d_p = float(np.abs(out["path_logits"] - ref["path_logits"].numpy()).max())
+    return d_t, d_p
+
+
+def toposort(graph: onnx.GraphProto) -> None:
+    """Reorder ``graph.node`` topologically in place (Kahn; names no node produces count as given)."""
+    produced = {o for n in graph.node for o in n.output}
+    ready = {i.name for i in graph.input} | {t.name for t in graph.initializer}
+    pending, order = list(graph.node), []
+    while pending:
+        rest = []
+        for n in pending:
+            if all((not i) or i in ready or i not in produced for i in n.input):
+                order.append(n)
+                ready.update(n.output)
+            else:
+                rest.append(n)
+        if len(rest) == len(pending):
+            raise ValueError("graph has a cycle; cannot sort it")
+        pending = rest
+    nodes = [onnx.NodeProto.FromString(n.SerializeToString()) for n in order]
+    del graph.node[:]
+    graph.node.extend(nodes)
+
+
+def reduced_precision_model(src: str | Path, dst: str | Path, precision: str) -> None:
+    """Write an fp16 (weights and activations, fp32 I/O kept) or int8 (dynamic quantisation) copy."""
+    if precision == "fp16":
+        from onnxruntime.transformers.float16 import convert_float_to_float16
+
+        model = onnx.load(str(src))
+        # keep_io_types: the robot still feeds float32; Resize/ scales stay fp32 (ORT needs them so)
+        half = convert_float_to_float16(model, keep_io_types=True)
+        toposort(half.graph)  # the converter appends its input Casts at the end of the node list
+        onnx.save(half, str(dst))
+    elif precision == "int8":
+        from onnxruntime.quantization import QuantType, quantize_dynamic
+
+        # Dynamic quantisation: int8 weights, activations quantised at run time (no calibration set).
+        quantize_dynamic(str(src), str(dst), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul", "Conv", "Gemm"])
+    else:
+        raise ValueError(f"precision must be fp16 or int8, got {precision!r}")
+
+
+def reduced_precision_error(fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2) -> float:
+    """Max |variant - fp32| on traversability for one random h x w batch under onnxruntime."""
+    image, lidar, start, goal = (t.numpy() for t in _random_batch(h, w, s, seed))
+    ref = ModelSession(fp32_path).run(image, lidar, start, goal)["traversability"]
+    # The variant's metadata is written after this measurement: check it as a raw session.
+    import onnxruntime as ort
+
+    from deploy.session import session_options
+
+    sess = ort.InferenceSession(str(variant_path), sess_options=session_options(), providers=["CPUExecutionProvider"])
+    names = [i.name for i in sess.get_inputs()]
+    feeds = dict(zip(("image", "lidar", "start", "goal"), (image, lidar, start, goal)))
+    out = sess.run(["traversability"], {k: v for k, v in feeds.items() if k in names})[0]
+    return float(np.abs(out.astype(np.float32) - ref).max())

@@ -1,0 +1,209 @@
+"""Baseline costmaps: normalised height, a hand-designed geometric blend tuned per site, uniform.
+
+The geometric costmap is the weighted sum of six terrain features, each mapped to [0, 1] with a
+fixed physical scale (so one weight means the same on every site):
+
+* ``slope``: Horn (1981) slope from the height raster, / 45 degrees;
+* ``ruggedness``: Riley et al. (1999) terrain ruggedness index, sqrt of the summed squared
+  height differences to the 8 neighbours, / 1 m;
+* ``step``: largest absolute height difference to an 8-neighbour, / 0.5 m;
+* ``vegetation``: the LiDAR-intensity cue (``inv_intensity``: low return intensity);
+* ``off_way``: 1 where no OSM road, track or path is mapped (the OSM way prior);
+* ``water``: the OSM water mask.
+
+Weights live on the simplex (they sum to 1) so the cost stays in [0, 1] and its scale against
+the planner's length term is fixed; the per-site sweep visits every simplex point of a grid
+(step 1/4 by default: 126 weightings for 6 features) and keeps the one whose optimal routes
+have the smallest mean d_F to that site's driven trajectories, as in the paper.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import ndimage
+
+from lightning_trav import InputError
+from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
+from lightning_trav.data.scene import Scene
+
+GEOMETRIC_FEATURES = ("slope", "ruggedness", "step", "vegetation", "off_way", "water")
+SLOPE_SCALE_RAD = math.radians(45.0)
+RUGGEDNESS_SCALE_M = 1.0
+STEP_SCALE_M = 0.5
+# Baseline costs stay below the lethal threshold: a human may drive anywhere the map is wrong.
+MAX_BASELINE_COST = 0.99
+# Cost of a failed trajectory in the sweep's mean d_F: it must never make a weighting look good.
+UNREACHABLE_PENALTY_M = 1e6
+
+
+def fill_nearest(a: np.ndarray, what: str = "raster") -> np.ndarray:
+    """Copy of ``a`` with NaN cells replaced by the nearest finite value."""
+    a = np.asarray(a, dtype=np.float64)
+    bad = ~np.isfinite(a)
+    if not bad.any():
+        return a.copy()
+    if bad.all():
+        raise InputError(f"{what}: no finite cell to build a costmap from")
+    _, (ri, ci) = ndimage.distance_transform_edt(bad, return_indices=True)
+    return a[ri, ci]
+
+
+def height_costmap(scene: Scene) -> np.ndarray:
+    """Elevation normalised to [0, 1] per scene (min -> 0, max -> MAX_BASELINE_COST)."""
+    h = fill_nearest(scene.rasters["height"], f"{scene.path}/height.tif")
+    lo, hi = float(h.min()), float(h.max())
+    n = (h - lo) / (hi - lo) if hi > lo else np.zeros_like(h)
+    return (n * MAX_BASELINE_COST).astype(np.float32)
+
+
+def uniform_costmap(scene: Scene) -> np.ndarray:
+    """Zero cost everywhere: routes minimise length only (the sanity row)."""
+    return np.zeros(scene.grid.shape, np.float32)
+
+
+def _neighbour_diffs(z: np.ndarray) -> np.ndarray:
+    """(8, H, W) height differences neighbour - centre, edges replicated."""
+    p = np.pad(z, 1, mode="edge")
+    h, w = z.shape
+    out = [p[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] - z
+           for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+    return np.stack(out)
+
+
+def horn_slope(z: np.ndarray, res: float) -> np.ndarray:
+    """Slope angle (radians) by Horn's 3x3 weighted finite differences, edges replicated."""
+    p = np.pad(np.asarray(z, np.float64), 1, mode="edge")
+    a, b, c = p[:-2, :-2], p[:-2, 1:-1], p[:-2, 2:]
+    d, f = p[1:-1, :-2], p[1:-1, 2:]
+    g, h, i = p[2:, :-2], p[2:, 1:-1], p[2:, 2:]
+    dzdx = ((c + 2 * f + i) - (a + 2 * d + g)) / (8 * res)
+    dzdy = ((g + 2 * h + i) - (a + 2 * b + c)) / (8 * res)
+    return np.arctan(np.hypot(dzdx, dzdy))
+
+
+def terrain_ruggedness(z: np.ndarray) -> np.ndarray:
+    """Riley's terrain ruggedness index: sqrt of the sum of squared differences to 8 neighbours."""
+    return np.sqrt((_neighbour_diffs(np.asarray(z, np.float64)) ** 2).sum(axis=0))
+
+
+def step_height(z: np.ndarray) -> np.ndarray:
+    """Largest absolute height difference to any 8-neighbour."""
+    return np.abs(_neighbour_diffs(np.asarray(z, np.float64))).max(axis=0)
+
+
+def geometric_features(scene: Scene) -> np.ndarray:
+    """(6, H, W) float32 features in [0, 1], in GEOMETRIC_FEATURES order."""
+    r = scene.rasters
+    z = fill_nearest(r["height"], f"{scene.path}/height.tif")
+    res = scene.grid.res
+    veg = r["inv_intensity"].astype(np.float64)
+    veg = fill_nearest(veg, f"{scene.path}/inv_intensity.tif") if np.isfinite(veg).any() else np.zeros_like(z)
+    ways = (r["osm_road"] > 0) | (r["osm_track"] > 0) | (r["osm_path"] > 0)
+    feats = [
+        horn_slope(z, res) / SLOPE_SCALE_RAD,
+        terrain_ruggedness(z) / RUGGEDNESS_SCALE_M,
+        step_height(z) / STEP_SCALE_M,
+        veg,
+        (~ways).astype(np.float64),
+        (r["osm_water"] > 0).astype(np.float64),
+    ]
+    return np.clip(np.stack(feats), 0.0, 1.0).astype(np.float32)
+
+
+def blend(features: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted sum of (F, H, W) features, clipped below the lethal threshold."""
+    w = np.asarray(weights, np.float32)
+    if w.shape != (features.shape[0],):
+        raise ValueError(f"blend: {w.shape[0] if w.ndim else 0} weights for {features.shape[0]} features")
+    cost = np.tensordot(w, features, axes=1)
+    return np.clip(cost, 0.0, MAX_BASELINE_COST).astype(np.float32)
+
+
+def simplex_grid(n: int, step: float) -> np.ndarray:
+    """Every weight vector of ``n`` non-negative multiples of ``step`` summing to 1, (M, n)."""
+    m = round(1.0 / step)
+    if m < 1 or not math.isclose(m * step, 1.0, rel_tol=1e-9):
+        raise InputError(f"--sweep-step {step}: must be 1/m for a positive integer m")
+    out = [c for c in itertools.product(range(m + 1), repeat=n) if sum(c) == m]
+    return np.asarray(out, np.float64) / m
+
+
+@dataclass
+class SiteTrajectories:
+    """What the sweep needs from one scene of a site: its features, grid and trajectories."""
+
+    scene_id: str
+    features: np.ndarray
+    grid: object
+    trajectories: list[dict]
+
+
+@dataclass
+class SweepResult:
+    """Outcome of one per-site sweep: the best weights and the score of every weighting."""
+
+    site: str
+    weights: np.ndarray
+    mean_d_frechet_m: float
+    grid: np.ndarray  # (M, F) weightings tried
+    scores: np.ndarray  # (M,) mean d_F of each
+    n_trajectories: int
+    tuned_on: list[str]  # scene ids
+
+    def to_dict(self) -> dict:
+        """JSON form (weights by feature name)."""
+        return {
+            "site": self.site,
+            "weights": dict(zip(GEOMETRIC_FEATURES, map(float, self.weights))),
+            "mean_d_frechet_m": float(self.mean_d_frechet_m),
+            "n_weightings": len(self.grid),
+            "n_trajectories": int(self.n_trajectories),
+            "tuned_on": list(self.tuned_on),
+        }
+
+
+def sweep_weights(
+    site: str,
+    data: list[SiteTrajectories],
+    settings: PlanSettings,
+    step: float = 0.25,
+    tune_k: int = 1,
+    progress: bool = False,
+) -> SweepResult:
+    """Exhaustive sweep of simplex weights minimising mean d_F over a site's trajectories.
+
+    Tuning plans ``tune_k`` routes per trajectory (1: the optimal route, the one a robot takes;
+    K times cheaper than the full protocol). Failed plans score UNREACHABLE_PENALTY_M. Ties keep
+    the first weighting in grid order, which is deterministic.
+    """
+    n_traj = sum(len(d.trajectories) for d in data)
+    if n_traj == 0:
+        raise InputError(f"site {site}: no trajectories to tune the geometric costmap on")
+    n_feat = data[0].features.shape[0]
+    grid = simplex_grid(n_feat, step)
+    tune = replace(settings, k=tune_k, mode="exact" if tune_k == 1 else settings.mode)
+    scores = np.empty(len(grid))
+    it = range(len(grid))
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"sweep {site}", unit="weighting", leave=False)
+    for i in it:
+        total = 0.0
+        for d in data:
+            cost = blend(d.features, grid[i])
+            for t in d.trajectories:
+                r = evaluate_trajectory(cost, d.grid, t, tune, metrics=False)
+                total += r.d_frechet_m if r.ok else UNREACHABLE_PENALTY_M
+        scores[i] = total / n_traj
+    best = int(np.argmin(scores))
+    return SweepResult(site, grid[best], float(scores[best]), grid, scores, n_traj, [d.scene_id for d in data])
+
+
+def site_of(scene: Scene) -> str:
+    """The site a scene belongs to: meta.extra['site'] when prepare recorded one, else the scene."""
+    return str(scene.meta.extra.get("site") or scene.meta.scene_id)

@@ -1,0 +1,119 @@
+"""``python -m lightning_trav benchmark``: planned routes vs human driving on held-out scenes."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lightning_trav import InputError
+from lightning_trav.benchmark.external import parse_costmap_spec
+from lightning_trav.benchmark.protocol import PlanSettings
+from lightning_trav.benchmark.runner import BUILTIN_METHODS, RunConfig, run_benchmark
+from lightning_trav.planning import MODES
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the benchmark subcommand."""
+    p = argparse.ArgumentParser(
+        prog="lightning_trav benchmark",
+        description="Plan K candidate routes per held-out human trajectory on each costmap, keep the one "
+        "closest (discrete Frechet) to the driven path, and report d_F, r_c, r_d per method.",
+    )
+    p.add_argument("--scenes", required=True, type=Path, help="prepared scenes folder (index.json)")
+    p.add_argument("--split", default="test", help="train | val | test | all (default test)")
+    p.add_argument("--split-file", type=Path, default=None, help="JSON split file (as used for training)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scene split when no split file is given")
+    p.add_argument("--model", action="append", default=[], metavar="[NAME=]PATH",
+                   help="learned model, .ckpt or .onnx (repeat for several variants, e.g. A=a.ckpt)")
+    p.add_argument("--costmap", action="append", default=[], metavar="NAME=PATTERN",
+                   help="external costmap GeoTIFF per scene; {scene} in PATTERN is the scene id")
+    p.add_argument("--methods", nargs="*", default=None, choices=BUILTIN_METHODS,
+                   help="built-in methods to score (default: learned if --model, geometric, height, "
+                   "uniform); give none to score only --costmap files")
+    p.add_argument("--k", type=int, default=4, help="candidate routes per trajectory (default 4)")
+    p.add_argument("--mode", default="distinct", choices=MODES, help="candidate planner (default distinct)")
+    p.add_argument("--length-weight", type=float, default=0.05, help="planner length term per cell")
+    p.add_argument("--lethal", type=float, default=1.0, help="cost at or above which a cell is impassable")
+    p.add_argument("--snap-radius", type=float, default=5.0,
+                   help="metres an endpoint may move to the nearest traversable cell (default 5)")
+    p.add_argument("--tune-split", default="train",
+                   help="split whose trajectories tune the geometric weights per site (default train; "
+                   "sites absent from it are tuned in-sample)")
+    p.add_argument("--sweep-step", type=float, default=0.25, help="weight grid step of the sweep (1/m)")
+    p.add_argument("--tune-k", type=int, default=1, help="routes per trajectory during the sweep (default 1)")
+    p.add_argument("--tile", type=int, default=None, help="inference tile (LiDAR cells) of the learned model")
+    p.add_argument("--corridor-radius", type=float, default=15.0, help="endpoint radius (m) of corridor groups")
+    p.add_argument("--corridor-frechet", type=float, default=12.0, help="Frechet (m) separating two corridors")
+    p.add_argument("--corridor-min-dense", type=int, default=3, help="traces a dense corridor needs")
+    p.add_argument("--out", type=Path, default=Path("benchmark_results"), help="results folder")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
+def _scene_dirs(scenes: Path, split: str, split_file: Path | None, seed: int) -> list[Path]:
+    from lightning_trav.data.splits import scene_split
+
+    return scene_split(scenes, split, split_file=split_file, seed=seed)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the benchmark from parsed arguments; prints the Markdown table."""
+    from lightning_trav.benchmark.learned import LearnedCostmap, parse_model_spec
+
+    if args.k < 1:
+        raise InputError(f"--k {args.k}: need at least one candidate route")
+    if args.snap_radius < 0:
+        raise InputError(f"--snap-radius {args.snap_radius}: must be >= 0")
+    methods = args.methods
+    if methods is None:
+        methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform"]
+    if not methods and not args.costmap:
+        raise InputError("--methods: nothing to score (no built-in method and no --costmap)")
+    if "learned" in methods and not args.model:
+        raise InputError("--methods learned: needs --model PATH (.ckpt or .onnx)")
+    learned = []
+    if "learned" in methods:
+        for spec in args.model:
+            name, path = parse_model_spec(spec)
+            learned.append(LearnedCostmap(path, name=name, tile=args.tile))
+    externals = [parse_costmap_spec(s) for s in args.costmap]
+    scene_dirs = _scene_dirs(args.scenes, args.split, args.split_file, args.seed)
+    if not scene_dirs:
+        raise InputError(f"{args.scenes}: split '{args.split}' holds no scenes (try --split all or a --split-file)")
+    tune_dirs = []
+    if "geometric" in methods and args.tune_split != args.split:
+        tune_dirs = _scene_dirs(args.scenes, args.tune_split, args.split_file, args.seed)
+    settings = PlanSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
+                            snap_radius_m=args.snap_radius)
+    config = RunConfig(settings=settings, sweep_step=args.sweep_step, tune_k=args.tune_k,
+                       figures=not args.no_figures, progress=not args.no_progress,
+                       endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,
+                       corridor_min_dense=args.corridor_min_dense)
+    run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
+                "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
+                "models": list(args.model), "costmaps": list(args.costmap)}
+    result = run_benchmark(
+        scene_dirs, args.out, builtins=tuple(m for m in methods if m != "learned"), learned=learned,
+        externals=externals, tune_dirs=tune_dirs, config=config, run_info=run_info,
+    )
+    from lightning_trav.benchmark.report import summary_markdown
+
+    print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
+    print(f"results written to {args.out}")
+    return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Entry point: returns the exit status (2 with ``error: ...`` on bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return main(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

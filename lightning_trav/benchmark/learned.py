@@ -1,0 +1,110 @@
+"""The learned costmap: a trained model (Lightning ``.ckpt`` or exported ``.onnx``) over a scene.
+
+Cost = 1 - traversability, predicted over the whole scene by the shared tiled inference
+(:func:`lightning_trav.inference.tiled_predict`) so the benchmark sees the map the robot would.
+A checkpoint runs under torch (imported here, lazily: the rest of the benchmark has no torch);
+an ONNX file runs under onnxruntime through ``deploy.session.ModelSession``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from lightning_trav import InputError
+from lightning_trav.data.channels import build_lidar_stack
+from lightning_trav.data.scene import Scene
+from lightning_trav.inference import tiled_predict
+
+DEFAULT_TILE = 512
+DEFAULT_OVERLAP = 64
+
+
+def parse_model_spec(spec: str) -> tuple[str, Path]:
+    """``PATH`` or ``NAME=PATH`` -> (method name, path); the default name is ``learned``."""
+    name, sep, path = spec.partition("=")
+    if not sep or any(ch in name for ch in "/\\") or not name:
+        return "learned", Path(spec)
+    return name, Path(path)
+
+
+class LearnedCostmap:
+    """Costmaps from one trained model; the model is loaded on first use."""
+
+    kind = "learned"
+
+    def __init__(self, path: str | Path, name: str = "learned", tile: int | None = None, overlap: int = DEFAULT_OVERLAP):
+        self.path = Path(path)
+        self.name = name
+        if self.path.suffix not in (".ckpt", ".onnx"):
+            raise InputError(f"{self.path}: model must be a Lightning checkpoint (.ckpt) or an ONNX file (.onnx)")
+        if not self.path.is_file():
+            raise InputError(f"{self.path}: model file not found")
+        self.tile = tile
+        self.overlap = int(overlap)
+        self._run: Callable | None = None
+        self._info: dict = {}
+
+    def _load(self) -> None:
+        if self._run is not None:
+            return
+        if self.path.suffix == ".onnx":
+            from deploy.session import ModelSession
+
+            sess = ModelSession(self.path)
+            m = sess.meta
+            self._run = sess.traversability
+            self._info = {"image_scale": int(m.image_scale), "tile": int(m.tile),
+                          "fixed_tile": bool(m.fixed_tile), "multiple": int(m.multiple)}
+            return
+        import torch
+
+        from lightning_trav.models.network import network_from_checkpoint
+
+        try:
+            net, _ = network_from_checkpoint(self.path)
+        except (RuntimeError, KeyError, OSError, ValueError) as exc:
+            raise InputError(f"{self.path}: cannot load the checkpoint ({str(exc).splitlines()[0][:160]})") from None
+        net = net.eval().cpu()
+
+        def run(image: np.ndarray, lidar: np.ndarray) -> np.ndarray:
+            with torch.inference_mode():
+                out = net(torch.from_numpy(image), torch.from_numpy(lidar))
+            return out["traversability"].float().numpy()
+
+        fixed = getattr(net, "fixed_tile", None)
+        self._run = run
+        self._info = {"image_scale": int(getattr(net, "image_scale", 1)), "tile": int(fixed or DEFAULT_TILE),
+                      "fixed_tile": fixed is not None, "multiple": int(getattr(net, "size_multiple", 32))}
+
+    def _imagery(self, scene: Scene, scale: int) -> np.ndarray:
+        """Scene imagery at ``scale`` pixels per LiDAR cell (uint8 untouched when it matches)."""
+        if scene.rgb.size == 0:
+            raise InputError(f"{scene.path}: the learned costmap needs the scene imagery (rgb.tif)")
+        if int(scene.meta.img_factor) == scale:
+            return scene.rgb
+        from lightning_trav.data.channels import rgb_to_float
+        from lightning_trav.data.dataset import resample_imagery  # the training-time resampling
+
+        h, w = scene.grid.shape
+        return resample_imagery(rgb_to_float(scene.rgb), (h * scale, w * scale)).numpy()
+
+    def traversability(self, scene: Scene, progress: bool = False) -> np.ndarray:
+        """Predicted traversability (H, W) float32 in [0, 1] on the scene grid."""
+        self._load()
+        info = self._info
+        image = self._imagery(scene, info["image_scale"])
+        lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
+        tile = info["tile"] if info["fixed_tile"] else int(self.tile or info["tile"] or DEFAULT_TILE)
+        overlap = min(self.overlap, tile // 4)
+        return tiled_predict(
+            self._run, image, lidar, info["image_scale"], tile=tile, overlap=overlap,
+            fixed_tile=info["fixed_tile"], multiple=info["multiple"], progress=progress,
+        )
+
+    def costmap(self, scene: Scene) -> np.ndarray:
+        """Cost = 1 - T as float64 (so T of 1e-8 stays below lethal instead of rounding to 1)."""
+        t = self.traversability(scene).astype(np.float64)
+        return np.clip(1.0 - t, 0.0, 1.0)

@@ -1,0 +1,229 @@
+"""The results folder: summary table (Markdown, CSV, JSON), per-row CSV, route GeoJSON, figures.
+
+Layout of ``RESULTS/``::
+
+    table.md, table.csv, table.json   one row per method (stats.SUMMARY_COLUMNS); table.json also
+                                      holds the run settings, the best baseline, the tuned
+                                      geometric weights per site and the corridor ablation
+    rows.csv                          one row per trajectory and method (protocol.ROW_COLUMNS)
+    corridors.csv                     dense vs sparse corridor traversability per method
+    routes/<scene>.geojson            driven paths and every candidate route, scene CRS
+    figures/<scene>.png               costmap per method with driven path and chosen routes
+    figures/d_frechet.png             d_F distribution per method
+
+Every file is written atomically; table.json is written last and marks a finished run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from lightning_trav.benchmark.protocol import ROW_COLUMNS, TrajectoryResult
+from lightning_trav.benchmark.stats import SUMMARY_COLUMNS
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.raster_io import atomic_path
+from lightning_trav.planning import cells_to_world
+
+FIGURE_MAX_CELLS = 1024  # costmaps are decimated to this many cells per side in figures
+
+
+def _clean(v):
+    """JSON/CSV-safe scalar: NaN and inf become None."""
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return path
+
+
+def csv_text(columns: tuple[str, ...], records: list[dict]) -> str:
+    """CSV of ``records`` in ``columns`` order; NaN and None become empty fields."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in records:
+        w.writerow({k: ("" if _clean(r.get(k)) is None else _clean(r.get(k))) for k in columns})
+    return buf.getvalue()
+
+
+def row_record(r: TrajectoryResult) -> dict:
+    """The per-row CSV fields of one result."""
+    return {k: getattr(r, k) for k in ROW_COLUMNS}
+
+
+def write_rows_csv(path: Path, rows: list[TrajectoryResult]) -> Path:
+    """rows.csv: one line per trajectory and method."""
+    return write_text(path, csv_text(ROW_COLUMNS, [row_record(r) for r in rows]))
+
+
+def write_corridors_csv(path: Path, records: list[dict]) -> Path:
+    """corridors.csv: T along the dense corridor and the sparse alternative, per pair and method."""
+    from lightning_trav.benchmark.corridors import CORRIDOR_COLUMNS
+
+    return write_text(path, csv_text(CORRIDOR_COLUMNS, records))
+
+
+def _fmt(v, digits: int = 3) -> str:
+    v = _clean(v)
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}" if abs(v) < 1e-3 and v != 0 else f"{v:.{digits}f}"
+    return str(v)
+
+
+def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark") -> str:
+    """The table as Markdown: mean +- std per metric, win rate, Wilcoxon p vs the best baseline."""
+    lines = [
+        f"# {title}",
+        "",
+        f"Best baseline (reference of the Wilcoxon test): {best or '-'}",
+        "",
+        "| method | kind | n ok / n | d_F (m) | r_c | r_d | win rate | p (Wilcoxon) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        pm = {m: f"{_fmt(s[f'{m}_mean'])} ± {_fmt(s[f'{m}_std'])}" for m in ("d_frechet_m", "r_cost", "r_dist")}
+        p = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
+        lines.append(
+            f"| {s['method']} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | {pm['d_frechet_m']} | "
+            f"{pm['r_cost']} | {pm['r_dist']} | {_fmt(s['win_rate'])} | {p} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict) -> None:
+    """table.md, table.csv and (last) table.json."""
+    write_text(out / "table.md", summary_markdown(summary, best))
+    write_text(out / "table.csv", csv_text(SUMMARY_COLUMNS, summary))
+    doc = {"best_baseline": best, "methods": [{k: _clean(v) for k, v in s.items()} for s in summary]}
+    doc.update(extra)
+    write_text(out / "table.json", json.dumps(doc, indent=2, default=_clean_json))
+
+
+def _clean_json(o):
+    if isinstance(o, np.ndarray):
+        return [_clean(x) for x in o.tolist()]
+    if isinstance(o, (np.floating, np.integer)):
+        return _clean(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _crs_member(grid: SceneGrid) -> dict:
+    epsg = grid.crs.to_epsg()
+    if epsg:
+        return {"type": "name", "properties": {"name": f"urn:ogc:def:crs:EPSG::{epsg}"}}
+    return {"type": "name", "properties": {"name": grid.crs.to_wkt()}}
+
+
+def routes_geojson(scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]) -> dict:
+    """FeatureCollection (scene CRS) of the driven paths and every candidate, chosen flagged."""
+    feats = []
+    for t in trajectories:
+        xy = np.asarray(t["xy"], np.float64)
+        feats.append({
+            "type": "Feature",
+            "geometry": {"type": "LineString", "coordinates": xy.tolist()},
+            "properties": {"role": "driven", "scene": scene_id, "trajectory_id": str(t.get("id", ""))},
+        })
+    for r in rows:
+        for i, cells in enumerate(r.candidates):
+            feats.append({
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": cells_to_world(grid, cells).tolist()},
+                "properties": {
+                    "role": "candidate", "scene": scene_id, "trajectory_id": r.trajectory_id,
+                    "method": r.method, "candidate_index": i, "chosen": i == r.chosen_index,
+                    "d_frechet_m": _clean(r.candidate_d_frechet_m[i]),
+                    "plan_cost": _clean(r.candidate_plan_cost[i]) if i < len(r.candidate_plan_cost) else None,
+                },
+            })
+    return {"type": "FeatureCollection", "name": f"{scene_id}_routes", "crs": _crs_member(grid), "features": feats}
+
+
+def write_routes_geojson(path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]) -> Path:
+    """routes/<scene>.geojson."""
+    return write_text(path, json.dumps(routes_geojson(scene_id, grid, trajectories, rows)))
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_scene(
+    path: Path, scene_id: str, grid: SceneGrid, costmaps: dict[str, np.ndarray],
+    trajectories: list[dict], rows: list[TrajectoryResult],
+) -> Path:
+    """One panel per method: the costmap (inferno), driven paths (cyan), chosen routes (lime)."""
+    plt = _plt()
+    n = len(costmaps)
+    ncol = min(n, 3)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.2 * nrow), squeeze=False)
+    l, b, r_, t = grid.bounds
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for ax, (method, cost) in zip(axes.flat, costmaps.items()):
+        step = max(1, math.ceil(max(cost.shape) / FIGURE_MAX_CELLS))
+        im = ax.imshow(cost[::step, ::step], cmap="inferno", vmin=0.0, vmax=1.0, extent=(l, r_, b, t),
+                       interpolation="nearest")
+        for tr in trajectories:
+            xy = np.asarray(tr["xy"])
+            ax.plot(xy[:, 0], xy[:, 1], color="cyan", lw=1.6, alpha=0.9)
+        for r in rows:
+            if r.method == method and r.ok:
+                xy = cells_to_world(grid, r.candidates[r.chosen_index])
+                ax.plot(xy[:, 0], xy[:, 1], color="lime", lw=1.2, ls="--")
+        ax.set_title(method, fontsize=10)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02, label="cost")
+    fig.suptitle(f"{scene_id}: driven (cyan) vs chosen route (lime, dashed)", fontsize=11)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def plot_d_frechet(path: Path, rows: list[TrajectoryResult], methods: list[str]) -> Path:
+    """Box plot of d_F (m) per method over planned trajectories, with the points overlaid."""
+    plt = _plt()
+    data = [[r.d_frechet_m for r in rows if r.method == m and r.ok and math.isfinite(r.d_frechet_m)] for m in methods]
+    fig, ax = plt.subplots(figsize=(1.4 * len(methods) + 2.5, 4.0))
+    pos = np.arange(1, len(methods) + 1)
+    keep = [i for i, d in enumerate(data) if d]
+    if keep:
+        ax.boxplot([data[i] for i in keep], positions=pos[keep], widths=0.5, showfliers=False)
+        rng = np.random.default_rng(0)
+        for i in keep:
+            ax.scatter(pos[i] + rng.uniform(-0.12, 0.12, len(data[i])), data[i], s=9, alpha=0.6, color="tab:blue")
+    ax.set_xticks(pos, methods, rotation=20)
+    ax.set_ylabel("d_F to the driven path (m)")
+    ax.set_title("Frechet distance of the chosen route per method")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path

@@ -1,0 +1,224 @@
+"""One benchmark run: tune the geometric baseline per site, score every method, write the results."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lightning_trav import InputError
+from lightning_trav.benchmark import corridors as corr
+from lightning_trav.benchmark import report
+from lightning_trav.benchmark.baselines import (
+    GEOMETRIC_FEATURES,
+    SiteTrajectories,
+    SweepResult,
+    blend,
+    geometric_features,
+    height_costmap,
+    site_of,
+    sweep_weights,
+    uniform_costmap,
+)
+from lightning_trav.benchmark.external import ExternalSpec, external_costmap
+from lightning_trav.benchmark.protocol import PlanSettings, TrajectoryResult, evaluate_trajectory
+from lightning_trav.benchmark.stats import summarize
+from lightning_trav.data.scene import Scene, load_scene
+
+BUILTIN_METHODS = ("learned", "geometric", "height", "uniform")
+KINDS = {"geometric": "baseline", "height": "baseline", "uniform": "sanity"}
+
+
+@dataclass
+class Method:
+    """A named costmap source: ``costmap(scene) -> (H, W)`` cost on the scene grid."""
+
+    name: str
+    kind: str  # learned | baseline | external | sanity
+    costmap: Callable[[Scene], np.ndarray]
+
+
+@dataclass
+class RunConfig:
+    """Options of one run that do not depend on the scenes."""
+
+    settings: PlanSettings = field(default_factory=PlanSettings)
+    sweep_step: float = 0.25
+    tune_k: int = 1
+    figures: bool = True
+    progress: bool = True
+    endpoint_radius_m: float = 15.0
+    corridor_frechet_m: float = 12.0
+    corridor_min_dense: int = 3
+
+
+@dataclass
+class BenchmarkResult:
+    """Everything a run produced (also written to the results folder)."""
+
+    rows: list[TrajectoryResult]
+    summary: list[dict]
+    best_baseline: str | None
+    weights: dict[str, dict]
+    corridor_rows: list[dict]
+    corridor_summary: list[dict]
+
+
+def tune_geometric(
+    eval_scenes: list[Scene], tune_dirs: list[Path], config: RunConfig
+) -> tuple[dict[str, SweepResult], dict[str, str]]:
+    """Per-site weights of the geometric costmap and where each was tuned ('train split' or 'in-sample').
+
+    A site is tuned on its scenes in the tuning split; a site with none there (each scene its
+    own site, say) is tuned on the evaluated trajectories themselves, as the paper tunes per
+    site: an optimistic baseline, flagged in table.json.
+    """
+    eval_ids = {s.scene_id for s in eval_scenes}
+    sites = sorted({site_of(s) for s in eval_scenes})
+    tune_by_site: dict[str, list[SiteTrajectories]] = defaultdict(list)
+    for d in tune_dirs:
+        sc = load_scene(d, with_rgb=False)
+        if sc.scene_id in eval_ids or site_of(sc) not in sites or not sc.trajectories:
+            continue
+        tune_by_site[site_of(sc)].append(SiteTrajectories(sc.scene_id, geometric_features(sc), sc.grid, sc.trajectories))
+    out, how = {}, {}
+    for site in sites:
+        data = tune_by_site.get(site, [])
+        how[site] = "tuning split"
+        if not sum(len(d.trajectories) for d in data):
+            data = [SiteTrajectories(s.scene_id, geometric_features(s), s.grid, s.trajectories)
+                    for s in eval_scenes if site_of(s) == site and s.trajectories]
+            how[site] = "in-sample"
+        if not data:
+            continue
+        out[site] = sweep_weights(site, data, config.settings, config.sweep_step, config.tune_k, config.progress)
+    return out, how
+
+
+def builtin_method(name: str, weights: dict[str, SweepResult]) -> Method:
+    """The Method object of a built-in baseline."""
+    if name == "height":
+        return Method("height", "baseline", height_costmap)
+    if name == "uniform":
+        return Method("uniform", "sanity", uniform_costmap)
+    if name == "geometric":
+        def geo(scene: Scene) -> np.ndarray:
+            sw = weights.get(site_of(scene))
+            if sw is None:
+                raise InputError(f"{scene.path}: no tuned geometric weights for site {site_of(scene)}")
+            return blend(geometric_features(scene), sw.weights)
+
+        return Method("geometric", "baseline", geo)
+    raise InputError(f"--methods: unknown method '{name}'")
+
+
+def external_method(spec: ExternalSpec) -> Method:
+    """Method scoring one external costmap pattern."""
+    return Method(spec.name, "external", lambda scene: external_costmap(spec, scene.scene_id, scene.grid))
+
+
+def run_benchmark(
+    scene_dirs: list[Path],
+    out: Path,
+    *,
+    builtins: tuple[str, ...] = ("geometric", "height", "uniform"),
+    learned: list = (),
+    externals: list[ExternalSpec] = (),
+    tune_dirs: list[Path] = (),
+    config: RunConfig | None = None,
+    run_info: dict | None = None,
+) -> BenchmarkResult:
+    """Score every method on every trajectory of ``scene_dirs`` and write the results folder."""
+    config = config or RunConfig()
+    if not scene_dirs:
+        raise InputError("benchmark: no scenes selected (check --scenes and --split)")
+    out = Path(out)
+    need_rgb = bool(learned)
+    scenes = [load_scene(d, with_rgb=need_rgb) for d in scene_dirs]
+    if not any(s.trajectories for s in scenes):
+        raise InputError(f"{scene_dirs[0].parent}: the selected scenes hold no trajectories to benchmark against")
+    t0 = time.perf_counter()
+    weights, tuned_how = ({}, {})
+    if "geometric" in builtins:
+        weights, tuned_how = tune_geometric(scenes, list(tune_dirs), config)
+    tune_s = time.perf_counter() - t0
+
+    methods: list[Method] = [Method(m.name, m.kind, m.costmap) for m in learned]
+    methods += [builtin_method(b, weights) for b in builtins if b != "learned"]
+    methods += [external_method(e) for e in externals]
+    names = [m.name for m in methods]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise InputError(f"benchmark: method name(s) {sorted(dup)} used twice; give each costmap its own NAME")
+    kinds = {m.name: m.kind for m in methods}
+
+    rows: list[TrajectoryResult] = []
+    c_rows: list[dict] = []
+    total = sum(len(s.trajectories) for s in scenes)
+    bar = None
+    if config.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="benchmark", unit="traj")
+    for scene in scenes:
+        costmaps = {}
+        for m in methods:
+            c = np.asarray(m.costmap(scene))
+            if c.shape != scene.grid.shape:
+                raise InputError(f"{scene.path}: costmap '{m.name}' has shape {c.shape}, scene grid is {scene.grid.shape}")
+            costmaps[m.name] = c
+        scene_rows = []
+        for t in scene.trajectories:
+            for m in methods:
+                scene_rows.append(evaluate_trajectory(costmaps[m.name], scene.grid, t, config.settings,
+                                                      scene=scene.scene_id, method=m.name))
+            if bar is not None:
+                bar.update(1)
+        pairs = corr.find_corridor_pairs(
+            scene.scene_id, scene.trajectories, endpoint_radius_m=config.endpoint_radius_m,
+            frechet_threshold_m=config.corridor_frechet_m, min_dense=config.corridor_min_dense,
+            step_m=scene.grid.res,
+        )
+        for name, c in costmaps.items():
+            c_rows += corr.corridor_rows(pairs, name, c, scene.grid)
+        report.write_routes_geojson(out / "routes" / f"{scene.scene_id}.geojson", scene.scene_id, scene.grid,
+                                    scene.trajectories, scene_rows)
+        if config.figures:
+            report.plot_scene(out / "figures" / f"{scene.scene_id}.png", scene.scene_id, scene.grid, costmaps,
+                              scene.trajectories, scene_rows)
+        rows += scene_rows
+    if bar is not None:
+        bar.close()
+
+    summary, best = summarize(rows, kinds)
+    c_summary = corr.corridor_summary(c_rows)
+    report.write_rows_csv(out / "rows.csv", rows)
+    report.write_corridors_csv(out / "corridors.csv", c_rows)
+    if config.figures:
+        report.plot_d_frechet(out / "figures" / "d_frechet.png", rows, list(kinds))
+    w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}
+    extra = {
+        "settings": asdict(config.settings),
+        "sweep": {"step": config.sweep_step, "tune_k": config.tune_k, "features": list(GEOMETRIC_FEATURES),
+                  "seconds": tune_s},
+        "geometric_weights": w_doc,
+        "scenes": [s.scene_id for s in scenes],
+        "n_trajectories": total,
+        "corridors": {"endpoint_radius_m": config.endpoint_radius_m, "frechet_threshold_m": config.corridor_frechet_m,
+                      "min_dense": config.corridor_min_dense, "summary": c_summary},
+        "run": run_info or {},
+        "status_counts": _status_counts(rows),
+    }
+    report.write_summary(out, summary, best, extra)
+    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary)
+
+
+def _status_counts(rows: list[TrajectoryResult]) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for r in rows:
+        out[r.method][r.status] += 1
+    return {m: dict(v) for m, v in out.items()}

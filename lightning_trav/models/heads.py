@@ -1,0 +1,28 @@
+"""Output heads: a two-stage conv block to one logit channel, upsampled to the label grid."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lightning_trav.models.fpn import conv_norm_act
+
+
+class Head(nn.Module):
+    """(B, C, h, w) -> (B, 1, H, W) logits: conv-norm-relu x2, 1x1, bilinear to ``size``.
+
+    Upsampling the logits (not the probabilities) keeps the sigmoid output in [0, 1] and the
+    map sharp at corridor edges.
+    """
+
+    def __init__(self, in_channels: int, hidden: int = 64) -> None:
+        super().__init__()
+        self.stage1 = conv_norm_act(in_channels, hidden)
+        self.stage2 = conv_norm_act(hidden, hidden // 2)
+        self.out = nn.Conv2d(hidden // 2, 1, 1)
+
+    def forward(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        """Features at the fusion grid -> logits at ``size``."""
+        logits = self.out(self.stage2(self.stage1(x)))
+        return F.interpolate(logits, size=size, mode="bilinear", align_corners=False)

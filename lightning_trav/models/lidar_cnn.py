@@ -1,0 +1,47 @@
+"""LiDAR/OSM stream: learnable per-channel input scaling and a 3-stage full-resolution CNN."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lightning_trav.data.channels import LIDAR_CHANNELS
+from lightning_trav.models.fpn import conv_norm_act
+
+# Initial scale per input channel so that typical values are O(1): height-offset in metres
+# (tens of metres of relief), slope in radians (0..1.5), the rest already in [0, 1].
+INITIAL_SCALES = {"height": 0.1, "slope": 1.0, "inv_intensity": 1.0}
+
+
+class ChannelScale(nn.Module):
+    """x * scale_c + bias_c with learnable per-channel scale and bias."""
+
+    def __init__(self, channels: tuple[str, ...] = LIDAR_CHANNELS) -> None:
+        super().__init__()
+        init = torch.tensor([INITIAL_SCALES.get(c, 1.0) for c in channels], dtype=torch.float32)
+        self.scale = nn.Parameter(init.view(1, -1, 1, 1))
+        self.bias = nn.Parameter(torch.zeros(1, len(channels), 1, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Per-channel affine map of the raw stack."""
+        return x * self.scale + self.bias
+
+
+class LidarCNN(nn.Module):
+    """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution (fine
+    geometry such as a 1-cell ditch survives), then average pooling to the fusion grid."""
+
+    def __init__(self, in_channels: int = len(LIDAR_CHANNELS), width: int = 64, stride: int = 4) -> None:
+        super().__init__()
+        self.scale = ChannelScale(LIDAR_CHANNELS if in_channels == len(LIDAR_CHANNELS) else tuple(map(str, range(in_channels))))
+        self.stage1 = conv_norm_act(in_channels, width // 2)
+        self.stage2 = conv_norm_act(width // 2, width)
+        self.stage3 = nn.Sequential(conv_norm_act(width, width), nn.Conv2d(width, width, 3, padding=1))
+        self.stride = stride
+
+    def forward(self, lidar: torch.Tensor) -> torch.Tensor:
+        """Scaled stack -> stage features (stage 3 residual) -> pooled to the fusion grid."""
+        x = self.stage2(self.stage1(self.scale(lidar)))
+        x = F.relu(x + self.stage3(x))
+        return F.avg_pool2d(x, self.stride) if self.stride > 1 else x

@@ -1,0 +1,207 @@
+"""TravNet: the dual-stream traversability network, its factory and checkpoint loading.
+
+Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
+
+    image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,64,h,w) -+
+    lidar (B,8,H,W) -> LidarCNN (full res, avg-pooled) -> (B,64,h,w) -> SpatialFiLM <-----------+
+        -> Refinement -> F --> trav head -> logit_T --(bilinear)--> sigmoid -> traversability
+                           +-> [F, goal_encoder(start, goal), logit_T] -> path head -> path_logits
+
+The traversability branch never sees start/goal, so T is goal-agnostic by construction. The
+path head also reads T's coarse logit: the corridor terms then shape T too (what makes the
+corridor-only ablation A learn a map at all), while T stays independent of the goal.
+With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from lightning_trav import InputError
+from lightning_trav.data.channels import N_LIDAR_CHANNELS
+from lightning_trav.models.film import Refinement, SpatialFiLM
+from lightning_trav.models.goal_encoder import GoalEncoder
+from lightning_trav.models.heads import Head
+from lightning_trav.models.image_encoders import ImageEncoder, build_image_encoder
+from lightning_trav.models.lidar_cnn import LidarCNN
+
+STATE_PREFIX = "net."  # TravTask stores the network as ``self.net``
+HPARAMS_KEY = "network"  # TravTask saves build_network's kwargs under hparams["network"]
+
+
+class TravNet(nn.Module):
+    """Dual-stream network; see the module docstring. Build it with ``build_network``."""
+
+    def __init__(self, image_encoder: ImageEncoder, fusion_stride: int = 4, image_scale: int = 1,
+                 single_head: bool = False, feat_channels: int = 64, goal_channels: int = 32,
+                 lidar_width: int = 64, n_refine: int = 2, fixed_tile: int | None = None) -> None:
+        super().__init__()
+        if lidar_width != feat_channels:
+            raise ValueError("lidar_width must equal feat_channels (FiLM modulates the LiDAR features)")
+        self.image_encoder = image_encoder
+        self.lidar = LidarCNN(N_LIDAR_CHANNELS, lidar_width, fusion_stride)
+        self.film = SpatialFiLM(feat_channels, feat_channels, hidden=feat_channels)
+        self.refine = Refinement(feat_channels, n_refine)
+        self.trav_head = Head(feat_channels, hidden=feat_channels)
+        self.single_head = single_head
+        if not single_head:
+            self.goal_encoder = GoalEncoder(goal_channels, fusion_stride)
+            self.path_head = Head(feat_channels + goal_channels + 1, hidden=feat_channels)
+        self.fusion_stride = int(fusion_stride)
+        self.image_scale = int(image_scale)
+        self.fixed_tile = fixed_tile if fixed_tile is not None else image_encoder.fixed_tile
+        # H must be a multiple of this: the fusion stride, and imagery sides of patch multiples.
+        pm = image_encoder.pixel_multiple
+        self.size_multiple = math.lcm(self.fusion_stride, pm // math.gcd(pm, self.image_scale))
+
+    @property
+    def image_encoder_frozen(self) -> bool:
+        """True when ``encode_image`` has no trainable parameters (its output may be cached)."""
+        return bool(self.image_encoder.frozen)
+
+    @property
+    def encoder_id(self) -> str:
+        """Architecture + weights identity of the imagery encoder (feature-cache key)."""
+        return self.image_encoder.encoder_id
+
+    @property
+    def image_mean(self) -> torch.Tensor:
+        """(1,3,1,1) normalisation mean applied inside the model."""
+        return self.image_encoder.mean
+
+    @property
+    def image_std(self) -> torch.Tensor:
+        """(1,3,1,1) normalisation std applied inside the model."""
+        return self.image_encoder.std
+
+    def encode_image(self, image: torch.Tensor) -> torch.Tensor:
+        """(B,3,H*s,W*s) in [0,1] -> backbone features (cache them when the encoder is frozen)."""
+        return self.image_encoder.encode(image)
+
+    def check_inputs(self, image: torch.Tensor | None, lidar: torch.Tensor) -> None:
+        """Raise ValueError with the expected shapes when image/lidar do not fit this network."""
+        if lidar.ndim != 4 or lidar.shape[1] != N_LIDAR_CHANNELS:
+            raise ValueError(f"lidar must be (B,{N_LIDAR_CHANNELS},H,W), got {tuple(lidar.shape)}")
+        h, w = lidar.shape[-2:]
+        if h % self.size_multiple or w % self.size_multiple:
+            raise ValueError(f"lidar H, W must be multiples of {self.size_multiple}, got {h}x{w}")
+        if image is not None:
+            want = (h * self.image_scale, w * self.image_scale)
+            if tuple(image.shape[-2:]) != want or image.shape[1] != 3:
+                raise ValueError(f"image must be (B,3,{want[0]},{want[1]}) for lidar {h}x{w} "
+                                 f"at image_scale={self.image_scale}, got {tuple(image.shape)}")
+
+    def forward(self, image: torch.Tensor | None, lidar: torch.Tensor, start: torch.Tensor | None = None,
+                goal: torch.Tensor | None = None, image_feats: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """-> dict(traversability (B,1,H,W) in [0,1], path_logits (B,1,H,W)) at the LiDAR grid."""
+        if not (torch.jit.is_tracing() or torch.compiler.is_compiling()):
+            self.check_inputs(image if image_feats is None else None, lidar)
+        h_full, w_full = lidar.shape[-2], lidar.shape[-1]
+        fused_size = (h_full // self.fusion_stride, w_full // self.fusion_stride)
+        feats = self.encode_image(image) if image_feats is None else image_feats
+        img = self.image_encoder.decode(feats, fused_size)
+        f = self.refine(self.film(self.lidar(lidar), img))
+        t_coarse = self.trav_head.out(self.trav_head.stage2(self.trav_head.stage1(f)))
+        t_logit = nn.functional.interpolate(t_coarse, size=(h_full, w_full), mode="bilinear", align_corners=False)
+        trav = torch.sigmoid(t_logit)
+        if self.single_head:
+            return {"traversability": trav, "path_logits": t_logit}
+        zeros = lidar[:, :1] * 0.0
+        start = zeros if start is None else start
+        goal = zeros if goal is None else goal
+        g = self.goal_encoder(start, goal)
+        path = self.path_head(torch.cat([f, g, t_coarse], dim=1), (h_full, w_full))
+        return {"traversability": trav, "path_logits": path}
+
+
+def build_network(image_encoder: str = "small_cnn", weights: str | None = None, fusion_stride: int = 4,
+                  image_scale: int = 1, single_head: bool = False, tile: int | None = None,
+                  feat_channels: int = 64, goal_channels: int = 32, n_refine: int = 2,
+                  encoder_kwargs: dict[str, Any] | None = None, load_weights: bool = True) -> TravNet:
+    """Build TravNet from plain config values (what TravTask saves under hparams['network']).
+
+    ``image_encoder``: "small_cnn" (CPU-trainable) or a DINOv3 variant ("dinov3_vitl16_sat", ...,
+    ``weights`` = local .pth/.safetensors). ``tile``: fixed tile side in LiDAR cells for export
+    (DINOv3 defaults to 1024). ``encoder_kwargs``: extra encoder options (fpn_width, n_levels,
+    timm sizes such as embed_dim/depth/num_heads for tests). ``load_weights=False`` builds the
+    architecture only (the weights then come from a training checkpoint).
+    """
+    kw = dict(encoder_kwargs or {})
+    if image_encoder == "small_cnn":
+        if weights is not None:
+            raise InputError(f"{weights}: small_cnn trains from scratch and takes no weights file")
+        kw.setdefault("out_channels", feat_channels)
+        if tile is not None:
+            kw["fixed_tile"] = tile
+    else:
+        kw.update(weights=weights, out_channels=feat_channels, require_weights=load_weights)
+        if tile is not None:
+            kw["fixed_tile"] = tile
+    encoder = build_image_encoder(image_encoder, **kw)
+    return TravNet(encoder, fusion_stride=fusion_stride, image_scale=image_scale, single_head=single_head,
+                   feat_channels=feat_channels, goal_channels=goal_channels, lidar_width=feat_channels,
+                   n_refine=n_refine)
+
+
+def _load_checkpoint(path: Path, trusted: bool) -> dict:
+    """torch.load with weights_only (no code execution) unless the caller trusts the file."""
+    if not path.is_file():
+        raise InputError(f"{path}: checkpoint not found")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=not trusted)
+    except pickle.UnpicklingError as e:
+        m = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e))
+        if m is None:
+            raise InputError(f"{path}: cannot read checkpoint (not a torch file or truncated)") from None
+        raise InputError(f"{path}: checkpoint holds pickled objects that weights_only loading refuses "
+                         f"({m.group(1)}); load it with trusted=True only if you trust its origin") from None
+    except Exception as e:  # noqa: BLE001 - truncated / not a torch file
+        first = str(e).splitlines()[0][:160] if str(e) else ""
+        raise InputError(f"{path}: cannot read checkpoint ({type(e).__name__}: {first})") from None
+
+
+def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tuple[TravNet, dict]:
+    """Rebuild the network of a Lightning checkpoint: kwargs from hparams['network'], weights
+    from the ``net.``-prefixed state_dict; returns (net in eval mode, hyper_parameters dict)."""
+    path = Path(ckpt_path)
+    ckpt = _load_checkpoint(path, trusted)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise InputError(f"{path}: not a Lightning checkpoint (no state_dict)")
+    hparams = dict(ckpt.get("hyper_parameters") or {})
+    net_kwargs = hparams.get(HPARAMS_KEY)
+    if not isinstance(net_kwargs, dict):
+        raise InputError(f"{path}: hyper_parameters has no '{HPARAMS_KEY}' dict (not a TravTask checkpoint?)")
+    state = {k[len(STATE_PREFIX):]: v for k, v in ckpt["state_dict"].items() if k.startswith(STATE_PREFIX)}
+    if not state:
+        raise InputError(f"{path}: state_dict has no '{STATE_PREFIX}*' keys")
+    net_kwargs = dict(net_kwargs)
+    has_backbone = any(k.startswith("image_encoder.backbone.") for k in state)
+    if net_kwargs.get("image_encoder", "small_cnn") != "small_cnn" and has_backbone:
+        # The frozen backbone is inside the checkpoint: no need for the original weights file.
+        enc = dict(net_kwargs.get("encoder_kwargs") or {})
+        enc["qkv_bias"] = any(k.endswith("attn.q_bias") for k in state)
+        net_kwargs.update(encoder_kwargs=enc, load_weights=False)
+    try:
+        net = build_network(**net_kwargs)
+    except TypeError as e:
+        raise InputError(f"{path}: hparams['{HPARAMS_KEY}'] does not fit build_network ({e})") from None
+    own = net.state_dict()
+    if not has_backbone:
+        # A checkpoint saved without the frozen backbone: it was just read from the weights file.
+        state.update({k: v for k, v in own.items() if k.startswith("image_encoder.backbone.")})
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    wrong = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
+    if missing or unexpected or wrong:
+        detail = "; ".join(f"{n} {len(ks)} (e.g. {ks[0]})" for n, ks in
+                           (("missing", missing), ("unexpected", unexpected), ("shape mismatch", wrong)) if ks)
+        raise InputError(f"{path}: checkpoint does not match its network config: {detail}")
+    net.load_state_dict(state, strict=True)
+    return net.eval(), hparams

@@ -1,0 +1,247 @@
+"""TravTask: the LightningModule around the traversability network and the composite loss."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from lightning.pytorch import LightningModule
+
+from lightning_trav import InputError
+from lightning_trav.data.feature_cache import FeatureCache, cache_key
+
+OPTIMIZERS = ("adamw", "adam", "sgd")
+SCHEDULERS = ("cosine", "plateau", "none")
+CACHE_DTYPES = ("float32", "float16", "bfloat16")
+
+
+class TravTask(LightningModule):
+    """Trains ``TravNet`` with ``TravLoss``; logs every loss term; whole-scene ``predict``.
+
+    Hooks follow torchgeo's ``BaseTask``: ``__init__`` saves the hyperparameters (the network's
+    kwargs under ``hparams['network']``, which export reads back), then ``configure_models``
+    and ``configure_losses`` build the parts.
+    """
+
+    def __init__(
+        self,
+        network: dict | None = None,
+        loss: dict | None = None,
+        optimizer: str = "adamw",
+        lr: float = 1e-3,
+        weight_decay: float = 1e-4,
+        scheduler: str = "cosine",
+        warmup_steps: int = 0,
+        min_lr_ratio: float = 0.01,
+        feature_cache: bool = True,
+        feature_cache_dir: str | None = None,
+        feature_cache_gb: float = 2.0,
+        feature_cache_dtype: str = "float32",
+        predict_tile: int = 512,
+        predict_overlap: int = 64,
+    ) -> None:
+        """Build the network and loss from their kwargs.
+
+        Args:
+            network: kwargs of ``lightning_trav.models.network.build_network``.
+            loss: kwargs of ``lightning_trav.losses.TravLoss`` (variant A-E, weights, corridor
+                radius, ``warmup_epochs`` of the anchor/prior ramp, ``prior``: pi, or None to
+                estimate it from the training split).
+            optimizer: adamw, adam or sgd (momentum 0.9), over the trainable parameters only.
+            scheduler: cosine (per step, after ``warmup_steps`` of linear warm-up, down to
+                ``min_lr_ratio * lr``), plateau (on val_loss) or none.
+            feature_cache: reuse frozen imagery-encoder features across steps (frozen only).
+            feature_cache_dir: also keep them on disk (reused by later runs).
+            feature_cache_gb, feature_cache_dtype: memory bound and storage precision
+                (float16 halves the memory of large ViT feature maps).
+            predict_tile, predict_overlap: tiled whole-scene inference in ``predict``.
+        """
+        super().__init__()
+        if optimizer not in OPTIMIZERS:
+            raise InputError(f"model.optimizer: '{optimizer}' is not one of {list(OPTIMIZERS)}")
+        if scheduler not in SCHEDULERS:
+            raise InputError(f"model.scheduler: '{scheduler}' is not one of {list(SCHEDULERS)}")
+        if feature_cache_dtype not in CACHE_DTYPES:
+            raise InputError(f"model.feature_cache_dtype: '{feature_cache_dtype}' is not one of {list(CACHE_DTYPES)}")
+        self.save_hyperparameters()
+        self.configure_models()
+        self.configure_losses()
+        # Saved with the checkpoint so that resume and test use the prior training used.
+        prior = getattr(self.loss, "prior", None)
+        self.register_buffer("class_prior", torch.tensor(math.nan if prior is None else float(prior)))
+        self._cache: FeatureCache | None = None
+
+    # -- parts -------------------------------------------------------------------------------
+    def configure_models(self) -> None:
+        """The network, from ``hparams['network']``."""
+        from lightning_trav.models.network import build_network
+
+        self.net = build_network(**dict(self.hparams.network or {}))
+
+    def configure_losses(self) -> None:
+        """The composite loss, from ``hparams['loss']``."""
+        from lightning_trav.losses import TravLoss
+
+        self.loss = TravLoss(**dict(self.hparams.loss or {}))
+
+    @property
+    def feature_cache(self) -> FeatureCache | None:
+        """The frozen-encoder feature cache (None when the encoder trains or caching is off)."""
+        if self._cache is None and self.hparams.feature_cache and getattr(self.net, "image_encoder_frozen", False):
+            self._cache = FeatureCache(
+                max_bytes=int(self.hparams.feature_cache_gb * 1024**3), disk_dir=self.hparams.feature_cache_dir,
+                dtype=getattr(torch, self.hparams.feature_cache_dtype),
+            )
+        return self._cache
+
+    def setup(self, stage: str) -> None:
+        """Estimate the corridor prior pi on the training split when the config does not fix it."""
+        if stage == "fit" and torch.isnan(self.class_prior):
+            dm = getattr(self.trainer, "datamodule", None)
+            if dm is None or not hasattr(dm, "class_prior"):
+                raise InputError("model.loss.prior: not set and no datamodule to estimate it from")
+            # Ablation E supervises T with every trajectory, the others one trajectory per crop.
+            mask = "traj_agg" if getattr(self.loss, "variant", "D") == "E" else "traj_mask"
+            pi = dm.class_prior(mask=mask, radius=int(self.loss.corridor_radius))
+            self.class_prior.fill_(pi)
+        self._sync_prior()
+
+    def _sync_prior(self) -> None:
+        """Hand the stored pi to the loss (after setup, or after a checkpoint restored it)."""
+        pi = float(self.class_prior)
+        if math.isfinite(pi):
+            self.loss.set_prior(pi)
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Refuse, in one line, a checkpoint whose weights do not fit this configuration."""
+        own = self.state_dict()
+        theirs = checkpoint.get("state_dict", {})
+        if "class_prior" in theirs and math.isfinite(float(theirs["class_prior"])):
+            self.loss.set_prior(float(theirs["class_prior"]))
+        missing = [k for k in own if k not in theirs]
+        unexpected = [k for k in theirs if k not in own]
+        wrong = [k for k in own if k in theirs and tuple(theirs[k].shape) != tuple(own[k].shape)]
+        if missing or unexpected or wrong:
+            path = getattr(getattr(self, "_trainer", None), "ckpt_path", None) or "checkpoint"
+            net = checkpoint.get("hyper_parameters", {}).get("network")
+            detail = (f"{len(missing)} missing, {len(unexpected)} unexpected, {len(wrong)} mis-shaped "
+                      f"tensors (e.g. {(wrong or missing or unexpected)[0]})")
+            raise InputError(
+                f"{path}: checkpoint does not match the configured network ({detail}); "
+                f"it was trained with network={net}"
+            )
+
+    # -- steps -------------------------------------------------------------------------------
+    def _image_feats(self, batch: dict) -> torch.Tensor | None:
+        """Cached frozen-encoder features of the batch's crops, or None to encode in forward."""
+        cache = self.feature_cache
+        if cache is None or "window" not in batch:
+            return None
+        enc_id, scale = str(self.net.encoder_id), int(self.net.image_scale)
+        keys = [
+            cache_key(s, w.tolist(), int(t), enc_id, scale)
+            for s, w, t in zip(batch["scene"], batch["window"], batch["transform"])
+        ]
+        return cache.get_or_compute(keys, batch["image"], self.net.encode_image)
+
+    def forward(self, image, lidar, start=None, goal=None, image_feats=None) -> dict:
+        """The network's outputs (traversability, path_logits)."""
+        return self.net(image, lidar, start=start, goal=goal, image_feats=image_feats)
+
+    def fractional_epoch(self, batch_idx: int) -> float:
+        """Epoch + share of this epoch's batches done: alpha_aux ramps every step, not per epoch."""
+        n = getattr(self._trainer, "num_training_batches", 1) if self._trainer is not None else 1
+        n = int(n) if isinstance(n, int) or (isinstance(n, float) and math.isfinite(n)) else 1
+        n = max(1, n)
+        return self.current_epoch + min(batch_idx, n) / n
+
+    def _shared_step(self, batch: dict, stage: str, epoch: float) -> torch.Tensor:
+        out = self(batch["image"], batch["lidar"], batch["start"], batch["goal"], self._image_feats(batch))
+        terms = self.loss(out, batch, epoch=epoch)
+        bs = batch["lidar"].shape[0]
+        train = stage == "train"
+        kw = {"on_step": train, "on_epoch": not train, "batch_size": bs, "sync_dist": not train}
+        for name, value in terms.items():
+            if name in ("total", "alpha"):
+                continue
+            key = f"{stage}_{name}" if name == "pu_delta" else f"{stage}_loss_{name}"
+            self.log(key, value, **kw)
+        if train:
+            self.log("alpha_aux", terms["alpha"], on_step=True, on_epoch=False, batch_size=bs)
+        self.log(f"{stage}_loss", terms["total"], prog_bar=True, **kw)
+        return terms["total"]
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        """Loss with the anchors/priors weighted by alpha_aux at this step's fractional epoch."""
+        return self._shared_step(batch, "train", self.fractional_epoch(batch_idx))
+
+    # Evaluation uses the full objective (alpha = 1, the ramp's end) so that val_loss, the
+    # checkpoint monitor, measures the same thing in every epoch.
+    def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        """val_loss and its terms."""
+        return self._shared_step(batch, "val", self._full_epoch)
+
+    def test_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        """test_loss and its terms on the held-out scenes."""
+        return self._shared_step(batch, "test", self._full_epoch)
+
+    @property
+    def _full_epoch(self) -> float:
+        return max(float(getattr(self.loss, "warmup_epochs", 0.0)), 0.0)
+
+    def predict_scene(self, image: np.ndarray, lidar: np.ndarray) -> np.ndarray:
+        """Traversability (H, W) of a whole scene: tiled, seams blended (lightning_trav.inference)."""
+        from lightning_trav.inference import tiled_predict
+
+        net = self.net
+
+        def run(img: np.ndarray, lid: np.ndarray) -> np.ndarray:
+            x = torch.from_numpy(img).to(self.device)
+            y = torch.from_numpy(lid).to(self.device)
+            return net(x, y)["traversability"].float().cpu().numpy()
+
+        fixed = getattr(net, "fixed_tile", None)
+        tile = int(fixed) if fixed else int(self.hparams.predict_tile)
+        overlap = min(int(self.hparams.predict_overlap), tile // 2)
+        multiple = int(getattr(net, "size_multiple", 16) or 16)
+        return tiled_predict(run, image, lidar, int(net.image_scale), tile=tile, overlap=overlap,
+                             fixed_tile=bool(fixed), multiple=multiple)
+
+    def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> list[dict]:
+        """Per scene: {'scene', 'path', 'traversability' (H, W) float32}; written by TravPredictionWriter."""
+        out = []
+        for i in range(batch["lidar"].shape[0]):
+            t = self.predict_scene(batch["image"][i].cpu().numpy(), batch["lidar"][i].cpu().numpy())
+            out.append({"scene": batch["scene"][i], "path": batch["path"][i], "traversability": t})
+        return out
+
+    # -- optimisation ------------------------------------------------------------------------
+    def configure_optimizers(self) -> dict:
+        """Optimiser over trainable parameters (a frozen encoder is left out) and its schedule."""
+        h = self.hparams
+        params = [p for p in self.parameters() if p.requires_grad]
+        if h.optimizer == "adamw":
+            opt = torch.optim.AdamW(params, lr=h.lr, weight_decay=h.weight_decay)
+        elif h.optimizer == "adam":
+            opt = torch.optim.Adam(params, lr=h.lr, weight_decay=h.weight_decay)
+        else:
+            opt = torch.optim.SGD(params, lr=h.lr, momentum=0.9, weight_decay=h.weight_decay)
+        if h.scheduler == "none":
+            return {"optimizer": opt}
+        if h.scheduler == "plateau":
+            sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=2)
+            return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "monitor": "val_loss"}}
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        warm = max(0, int(h.warmup_steps))
+        floor = float(h.min_lr_ratio)
+
+        def factor(step: int) -> float:
+            if step < warm:
+                return (step + 1) / (warm + 1)
+            p = min(1.0, (step - warm) / max(1, total - warm))
+            return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * p))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -1,0 +1,159 @@
+"""K genuinely distinct, competitive routes by penalised re-planning, and the distinctness test.
+
+Exact Yen on a full-resolution grid returns routes one cell apart. Here each new route is the
+optimum of the costmap plus a penalty that decays linearly to zero ``penalty_radius`` cells
+away from the routes already kept (iterative penalty method, cf. Bader et al. 2011 for road
+networks). A route is kept only if it meets the distinctness criterion of
+:func:`are_distinct` against every kept route and its TRUE cost (unpenalised costmap) is
+within ``1 + max_stretch`` of the optimum; a too-similar route doubles the penalty and retries.
+
+Every search is A* guided by the exact cost-to-go of the unpenalised costmap (one Dijkstra
+from the goal): penalties only raise edge costs, so that field is a consistent heuristic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.spatial import cKDTree
+
+from lightning_trav.planning.grid_search import (
+    H_FIELD,
+    _trace,
+    cells_of,
+    check_cell,
+    check_costmap,
+    run_search,
+)
+from lightning_trav.planning.path import Path, path_cost, traversal_weights
+
+
+def overlap_share(a: np.ndarray, b: np.ndarray, buffer: float) -> float:
+    """Share of route ``a``'s cells lying within ``buffer`` cells (Euclidean) of route ``b``'s cells."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if len(a) == 0 or len(b) == 0:
+        return 0.0
+    d, _ = cKDTree(b).query(a, k=1, distance_upper_bound=buffer + 1e-9)
+    return float(np.mean(d <= buffer + 1e-9))
+
+
+def max_pairwise_overlap(routes: list[np.ndarray], buffer: float) -> float:
+    """Largest ``overlap_share`` over ordered pairs of routes (0 for fewer than two)."""
+    worst = 0.0
+    for i, a in enumerate(routes):
+        for j, b in enumerate(routes):
+            if i != j:
+                worst = max(worst, overlap_share(a, b, buffer))
+    return worst
+
+
+def are_distinct(routes: list, buffer: float = 8.0, max_overlap: float = 0.5) -> bool:
+    """The distinctness criterion: for every pair, each route has at most ``max_overlap`` of its
+    cells within ``buffer`` cells of the other. Accepts ``Path`` objects or (N, 2) cell arrays."""
+    cells = [r.cells if isinstance(r, Path) else np.asarray(r) for r in routes]
+    return max_pairwise_overlap(cells, buffer) <= max_overlap
+
+
+@njit(cache=True)
+def _stamp_penalty(bump, rows, cols, radius):
+    """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
+    height, width = bump.shape
+    k = int(math.ceil(radius))
+    for i in range(rows.shape[0]):
+        r0 = rows[i]
+        c0 = cols[i]
+        for dr in range(-k, k + 1):
+            r = r0 + dr
+            if r < 0 or r >= height:
+                continue
+            for dc in range(-k, k + 1):
+                q = c0 + dc
+                if q < 0 or q >= width:
+                    continue
+                d = math.sqrt(dr * dr + dc * dc)
+                if d < radius:
+                    v = 1.0 - d / radius
+                    if v > bump[r, q]:
+                        bump[r, q] = v
+
+
+def _refine(w, shape, cells, si, ti, to_goal, radius, length_weight) -> np.ndarray:
+    """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``."""
+    if radius <= 0:
+        return cells
+    corridor = np.zeros(shape, dtype=np.float64)
+    _stamp_penalty(corridor, cells[:, 0], cells[:, 1], radius + 1.0)  # > 0 within radius + 1
+    wc = np.where(corridor.ravel() > 0, w, np.inf)
+    g, parent, _ = run_search(wc, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal)
+    return cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else cells
+
+
+def distinct_alternatives(
+    cost: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    k: int = 4,
+    *,
+    length_weight: float = 0.05,
+    lethal: float = 1.0,
+    buffer: float = 8.0,
+    max_overlap: float = 0.5,
+    max_stretch: float = 0.5,
+    penalty: float = 0.1,
+    penalty_radius: float | None = None,
+    tries: int = 4,
+    refine_radius: float | None = None,
+) -> list[Path]:
+    """Up to ``k`` routes, the optimum first, that pass :func:`are_distinct` (``buffer``,
+    ``max_overlap``) pairwise, each with TRUE cost <= (1 + ``max_stretch``) x optimum.
+
+    ``penalty`` (cost per cell of length, added at a kept route and decaying to 0 at
+    ``penalty_radius``, default 2 x ``buffer``) doubles up to ``tries`` times when a re-planned
+    route is still too close. Each penalised route is then re-optimised on the TRUE costs inside
+    a corridor of ``refine_radius`` cells around it (default ``buffer`` / 2), which undoes the
+    penalty's push away from the shared ends. Fewer than ``k`` routes means no further competitive distinct one
+    was found. Routes come in increasing TRUE (unpenalised) cost, which ``Path.cost`` holds.
+    """
+    c = check_costmap(cost, length_weight)
+    s = check_cell(c.shape, start, "start")
+    t = check_cell(c.shape, goal, "goal")
+    height, width = c.shape
+    radius = 2.0 * buffer if penalty_radius is None else float(penalty_radius)
+    refine = 0.5 * buffer if refine_radius is None else float(refine_radius)
+    w = traversal_weights(c, lethal)
+    si, ti = s[0] * width + s[1], t[0] * width + t[1]
+    if not (w[si] < np.inf and w[ti] < np.inf) or k < 1:
+        return []
+    to_goal, tree, _ = run_search(w, c.shape, ti, -1, length_weight=length_weight)
+    if not np.isfinite(to_goal[si]):
+        return []
+    best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)
+    kept = [Path(best, path_cost(c, best, length_weight=length_weight, lethal=lethal))]
+    limit = (1.0 + max_stretch) * kept[0].cost
+    bump = np.zeros((height, width), dtype=np.float64)
+    _stamp_penalty(bump, best[:, 0], best[:, 1], radius)
+    strength = penalty
+    left = tries
+    while len(kept) < k and left > 0:
+        wp = w + strength * bump.ravel()  # inf stays inf: impassable cells stay impassable
+        g, parent, _ = run_search(wp, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal)
+        if not np.isfinite(g[ti]):
+            break
+        raw = cells_of(_trace(parent, si, ti), width)
+        refined = _refine(w, c.shape, raw, si, ti, to_goal, refine, length_weight)
+        # The refined route is cheaper but may slide back towards a kept one: then try the raw.
+        cells = next((r for r in (refined, raw) if are_distinct([p.cells for p in kept] + [r], buffer, max_overlap)), None)
+        if cells is None:
+            strength *= 2.0
+            left -= 1
+            continue
+        true_cost = path_cost(c, cells, length_weight=length_weight, lethal=lethal)
+        if true_cost > limit:
+            break  # any further distinct route costs more than the stretch bound allows
+        kept.append(Path(cells, true_cost))
+        _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
+        left = tries
+    return sorted(kept, key=lambda p: p.cost)  # the optimum stays first

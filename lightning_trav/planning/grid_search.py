@@ -1,0 +1,305 @@
+"""The one grid search (A* / Dijkstra on the 8-connected costmap graph), compiled with numba.
+
+Edge u->v: ``(0.5 * (w_u + w_v) + length_weight) * step`` with step 1 or sqrt(2); ``w`` is the
+flat float64 weight array from :func:`traversal_weights` (``inf`` = impassable). Every planner
+in this package (A*, cost-to-go fields, Yen's spur searches, penalised re-planning) calls
+:func:`_search`, so there is exactly one implementation of the graph and its costs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lightning_trav import InputError
+from lightning_trav.planning.path import Path, path_cost, traversal_weights
+
+# Neighbour order: the bit d of a "banned" mask refers to direction d.
+_DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
+_DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
+_STEP = np.array([math.sqrt(2.0), 1.0, math.sqrt(2.0), 1.0, 1.0, math.sqrt(2.0), 1.0, math.sqrt(2.0)])
+
+H_NONE, H_OCTILE, H_FIELD = 0, 1, 2
+
+
+def direction_of(dr: int, dc: int) -> int:
+    """Index into the neighbour order of the step (dr, dc)."""
+    for d in range(8):
+        if _DR[d] == dr and _DC[d] == dc:
+            return d
+    raise ValueError(f"({dr}, {dc}) is not an 8-neighbour step")
+
+
+@njit(cache=True, inline="always")
+def _before(fa, ga, fb, gb) -> bool:
+    # Heap order: smaller f first; on equal f the deeper node (larger g) first, which keeps
+    # A* with an exact heuristic on the optimal path instead of fanning out over ties.
+    if fa != fb:
+        return fa < fb
+    return ga > gb
+
+
+@njit(cache=True)
+def _sift_up(i, f, gv, node, hkey, hg, hnode, pos):
+    """Place (f, gv, node) at slot i or above, moving parents down into the hole."""
+    while i > 0:
+        p = (i - 1) >> 1
+        if not _before(f, gv, hkey[p], hg[p]):
+            break
+        hkey[i] = hkey[p]
+        hg[i] = hg[p]
+        hnode[i] = hnode[p]
+        pos[hnode[i]] = i
+        i = p
+    hkey[i] = f
+    hg[i] = gv
+    hnode[i] = node
+    pos[node] = i
+
+
+@njit(cache=True)
+def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
+    """Place (f, gv, node) at slot i or below, moving smaller children up into the hole."""
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hkey[c + 1], hg[c + 1], hkey[c], hg[c]):
+            c += 1
+        if not _before(hkey[c], hg[c], f, gv):
+            break
+        hkey[i] = hkey[c]
+        hg[i] = hg[c]
+        hnode[i] = hnode[c]
+        pos[hnode[i]] = i
+        i = c
+    hkey[i] = f
+    hg[i] = gv
+    hnode[i] = node
+    pos[node] = i
+
+
+@njit(cache=True)
+def _search(w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, dr, dc, step):
+    """Best-first search from ``source``; stops at ``goal`` (or exhausts the graph if goal < 0).
+
+    ``source_banned``: bit mask of directions whose edges out of the source are removed (Yen).
+    ``hmode``: 0 none (Dijkstra), 1 octile distance x ``hscale``, 2 ``hfield`` (a cost-to-go on
+    a graph whose edges are never dearer than this one's; ``inf`` there means unreachable).
+    Returns (g, parent, expanded): cost from the source and predecessor (-1 none) per cell.
+    """
+    n = height * width
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)  # >= 0 heap slot, -1 unseen, -2 closed
+    hkey = np.empty(n, dtype=np.float64)  # heap of (f, g, node), g kept beside f for ties
+    hg = np.empty(n, dtype=np.float64)
+    hnode = np.empty(n, dtype=np.int32)
+    sqrt2 = math.sqrt(2.0)
+    gr = goal // width if goal >= 0 else 0
+    gc = goal % width if goal >= 0 else 0
+    expanded = 0
+    if not (w[source] < np.inf):
+        return g, parent, expanded
+    g[source] = 0.0
+    hkey[0] = 0.0
+    hg[0] = 0.0
+    hnode[0] = source
+    pos[source] = 0
+    size = 1
+    while size > 0:
+        u = hnode[0]
+        pos[u] = -2
+        size -= 1
+        if size > 0:
+            _sift_down(0, size, hkey[size], hg[size], hnode[size], hkey, hg, hnode, pos)
+        expanded += 1
+        if u == goal:
+            break
+        ur = u // width
+        uc = u - ur * width
+        wu = w[u]
+        gu = g[u]
+        banned = source_banned if u == source else 0
+        for d in range(8):
+            if (banned >> d) & 1:
+                continue
+            vr = ur + dr[d]
+            vc = uc + dc[d]
+            if vr < 0 or vr >= height or vc < 0 or vc >= width:
+                continue
+            v = vr * width + vc
+            if pos[v] == -2:
+                continue
+            wv = w[v]
+            if not (wv < np.inf):
+                continue
+            ng = gu + (0.5 * (wu + wv) + length_weight) * step[d]
+            if ng < g[v]:
+                if hmode == 2:
+                    h = hfield[v]
+                    if not (h < np.inf):
+                        continue  # cannot reach the goal even without the extra bans
+                elif hmode == 1:
+                    ar = abs(vr - gr)
+                    ac = abs(vc - gc)
+                    lo = min(ar, ac)
+                    h = ((max(ar, ac) - lo) + sqrt2 * lo) * hscale
+                else:
+                    h = 0.0
+                g[v] = ng
+                parent[v] = u
+                if pos[v] == -1:
+                    i = size
+                    size += 1
+                else:
+                    i = pos[v]
+                _sift_up(i, ng + h, ng, v, hkey, hg, hnode, pos)
+    return g, parent, expanded
+
+
+@njit(cache=True)
+def _trace(parent, source, goal):
+    """Node ids from source to goal following ``parent`` back from goal."""
+    n = 1
+    v = goal
+    while v != source:
+        v = parent[v]
+        n += 1
+    out = np.empty(n, dtype=np.int64)
+    v = goal
+    for i in range(n - 1, -1, -1):
+        out[i] = v
+        v = parent[v]
+    return out
+
+
+def run_search(
+    w: np.ndarray,
+    shape: tuple[int, int],
+    source: int,
+    goal: int = -1,
+    *,
+    length_weight: float = 0.05,
+    hmode: int = H_NONE,
+    hscale: float = 0.0,
+    hfield: np.ndarray | None = None,
+    source_banned: int = 0,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Thin typed wrapper over the compiled search (keeps one numba signature)."""
+    hf = hfield if hfield is not None else _NO_FIELD
+    return _search(
+        w, int(shape[0]), int(shape[1]), float(length_weight), int(source), int(source_banned), int(goal),
+        int(hmode), float(hscale), hf, _DR, _DC, _STEP,
+    )
+
+
+_NO_FIELD = np.zeros(1, dtype=np.float64)
+
+
+def check_costmap(cost: np.ndarray, length_weight: float) -> np.ndarray:
+    """The costmap as a 2-D array; rejects shapes and values the search cannot be exact on."""
+    c = np.asarray(cost)
+    if c.ndim != 2 or c.size == 0:
+        raise InputError(f"costmap: expected a non-empty 2-D array, got shape {c.shape}")
+    if length_weight < 0 or not math.isfinite(length_weight):
+        raise InputError(f"costmap: length_weight must be finite and >= 0, got {length_weight}")
+    lo = np.nanmin(c) if np.isfinite(c).any() else 0.0
+    if lo < 0:
+        raise InputError(f"costmap: negative cost {float(lo):.4g}; costs must be >= 0 (C = 1 - T in [0, 1])")
+    return c
+
+
+def check_cell(shape: tuple[int, int], cell, what: str) -> tuple[int, int]:
+    """(row, col) as ints, or ``InputError`` when off the grid."""
+    r, c = int(cell[0]), int(cell[1])
+    if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+        raise InputError(f"costmap: {what} cell ({r}, {c}) is outside the {shape[0]}x{shape[1]} grid")
+    return r, c
+
+
+def min_step_cost(w: np.ndarray, length_weight: float) -> float:
+    """Smallest cost per cell of length of any edge: scales the octile heuristic admissibly."""
+    finite = w[np.isfinite(w)]
+    return (float(finite.min()) if finite.size else 0.0) + length_weight
+
+
+def cells_of(nodes: np.ndarray, width: int) -> np.ndarray:
+    """(N, 2) int64 row/col of flat node ids."""
+    return np.stack([nodes // width, nodes % width], axis=1).astype(np.int64)
+
+
+def astar(
+    cost: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    *,
+    length_weight: float = 0.05,
+    lethal: float = 1.0,
+) -> Path | None:
+    """Optimal 8-connected route from ``start`` to ``goal`` (row, col); None if unreachable.
+
+    Octile heuristic scaled by the cheapest per-cell step cost, hence consistent: the route is
+    exactly optimal. Start or goal on an impassable cell gives None; off the grid, InputError.
+    """
+    c = check_costmap(cost, length_weight)
+    s = check_cell(c.shape, start, "start")
+    t = check_cell(c.shape, goal, "goal")
+    w = traversal_weights(c, lethal)
+    width = c.shape[1]
+    si, ti = s[0] * width + s[1], t[0] * width + t[1]
+    if not (w[si] < np.inf and w[ti] < np.inf):
+        return None
+    g, parent, _ = run_search(
+        w, c.shape, si, ti, length_weight=length_weight, hmode=H_OCTILE, hscale=min_step_cost(w, length_weight)
+    )
+    if not np.isfinite(g[ti]):
+        return None
+    cells = cells_of(_trace(parent, si, ti), width)
+    return Path(cells, path_cost(c, cells, length_weight=length_weight, lethal=lethal))
+
+
+def dijkstra_field(
+    cost: np.ndarray, source: tuple[int, int], *, length_weight: float = 0.05, lethal: float = 1.0
+) -> np.ndarray:
+    """Cost (cell units) from ``source`` to every cell, float64 (H, W), ``inf`` where unreachable.
+
+    Edges are symmetric, so this is also every cell's cost-to-go to ``source``.
+    """
+    c = check_costmap(cost, length_weight)
+    s = check_cell(c.shape, source, "source")
+    w = traversal_weights(c, lethal)
+    g, _, _ = run_search(w, c.shape, s[0] * c.shape[1] + s[1], -1, length_weight=length_weight)
+    return g.reshape(c.shape)
+
+
+def snap_to_traversable(
+    cost: np.ndarray, cell: tuple[int, int], radius: float, lethal: float = 1.0, *, name: str = "costmap"
+) -> tuple[int, int]:
+    """Nearest traversable cell (Euclidean, in cells) within ``radius`` of ``cell``.
+
+    Raises ``InputError`` naming ``name`` when ``cell`` is off the grid or nothing traversable
+    lies within ``radius``. Ties go to the smallest (row, col).
+    """
+    c = np.asarray(cost)
+    h, wd = c.shape
+    r0, c0 = int(cell[0]), int(cell[1])
+    if not (0 <= r0 < h and 0 <= c0 < wd):
+        raise InputError(f"{name}: cell ({r0}, {c0}) is outside the {h}x{wd} grid")
+    v = c[r0, c0]
+    if v < lethal:
+        return r0, c0
+    k = int(math.floor(radius))
+    ra, rb = max(0, r0 - k), min(h, r0 + k + 1)
+    ca, cb = max(0, c0 - k), min(wd, c0 + k + 1)
+    win = c[ra:rb, ca:cb]
+    rr, cc = np.mgrid[ra:rb, ca:cb]
+    d2 = (rr - r0) ** 2 + (cc - c0) ** 2
+    ok = (win < lethal) & (d2 <= radius * radius)
+    if not ok.any():
+        raise InputError(f"{name}: no traversable cell within {radius:g} cells of ({r0}, {c0})")
+    d2 = np.where(ok, d2, np.iinfo(np.int64).max)
+    i = int(np.argmin(d2))  # row-major argmin: ties resolve to the smallest (row, col)
+    return int(rr.flat[i]), int(cc.flat[i])

@@ -1,0 +1,103 @@
+"""Baseline costmaps: terrain features on known surfaces, and the per-site weight sweep."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rasterio.crs import CRS
+from scipy.ndimage import gaussian_filter
+
+from lightning_trav.benchmark.baselines import (
+    GEOMETRIC_FEATURES,
+    MAX_BASELINE_COST,
+    SiteTrajectories,
+    blend,
+    fill_nearest,
+    geometric_features,
+    height_costmap,
+    horn_slope,
+    simplex_grid,
+    step_height,
+    sweep_weights,
+    terrain_ruggedness,
+)
+from lightning_trav.benchmark.protocol import PlanSettings
+from lightning_trav.data.scene import load_scene
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.planning import astar, cells_to_world
+
+
+def test_horn_slope_of_a_plane():
+    res = 0.5
+    rr, cc = np.mgrid[0:20, 0:30].astype(np.float64)
+    z = 0.3 * cc * res - 0.4 * rr * res  # dz/dx = 0.3, dz/dy = 0.4 (rows run south)
+    s = horn_slope(z, res)
+    assert np.allclose(s[1:-1, 1:-1], math.atan(0.5))
+
+
+def test_ruggedness_and_step_of_a_single_bump():
+    z = np.zeros((7, 7))
+    z[3, 3] = 2.0
+    tri = terrain_ruggedness(z)
+    assert tri[3, 3] == pytest.approx(math.sqrt(8 * 4.0))  # 8 neighbours, each 2 m lower
+    assert tri[2, 2] == pytest.approx(2.0)  # one neighbour differs by 2 m
+    assert tri[0, 0] == 0.0
+    st = step_height(z)
+    assert st[3, 3] == 2.0 and st[2, 3] == 2.0 and st[0, 0] == 0.0
+
+
+def test_fill_nearest_and_features_have_no_nan(prepared_scenes):
+    a = np.array([[1.0, np.nan, 3.0]])
+    assert fill_nearest(a).tolist() in ([[1.0, 1.0, 3.0]], [[1.0, 3.0, 3.0]])
+    scene = load_scene(sorted(prepared_scenes.glob("s*"))[0], with_rgb=False)
+    f = geometric_features(scene)
+    assert f.shape == (len(GEOMETRIC_FEATURES), *scene.grid.shape)
+    assert np.isfinite(f).all() and f.min() >= 0 and f.max() <= 1
+    h = height_costmap(scene)
+    assert np.isfinite(h).all() and h.min() == 0.0 and h.max() == pytest.approx(MAX_BASELINE_COST)
+    # off_way is 0 on the mapped track, water 1 on the mapped pond
+    assert f[GEOMETRIC_FEATURES.index("off_way")][scene.rasters["osm_track"] > 0].max() == 0.0
+    assert f[GEOMETRIC_FEATURES.index("water")][scene.rasters["osm_water"] > 0].min() == 1.0
+
+
+def test_simplex_grid():
+    g = simplex_grid(6, 0.25)
+    assert g.shape == (math.comb(9, 5), 6)
+    assert np.allclose(g.sum(axis=1), 1.0) and g.min() >= 0
+    assert len({tuple(r) for r in g}) == len(g)
+
+
+def _site(seed: int, true_w: np.ndarray, n_traj: int = 6, size: int = 40) -> SiteTrajectories:
+    """Features of distinct spatial character; trajectories = optimal routes on the true cost."""
+    rng = np.random.default_rng(seed)
+    feats = []
+    for sigma in (2.0, 3.0, 4.0, 2.5, 5.0, 3.5):
+        f = gaussian_filter(rng.standard_normal((size, size)), sigma)
+        feats.append((f - f.min()) / np.ptp(f))
+    feats = np.stack(feats).astype(np.float32)
+    grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, size, size)
+    cost = blend(feats, true_w)
+    trajs = []
+    while len(trajs) < n_traj:
+        a, b = rng.integers(2, size - 2, size=(2, 2))
+        if np.hypot(*(a - b)) < size * 0.6:
+            continue
+        p = astar(cost, tuple(a), tuple(b), length_weight=0.05)
+        trajs.append({"id": f"t{len(trajs)}", "xy": cells_to_world(grid, p.cells)})
+    return SiteTrajectories(f"site{seed}", feats, grid, trajs)
+
+
+@pytest.mark.parametrize("true_w", [(0.5, 0.0, 0.25, 0.0, 0.25, 0.0), (0.0, 0.75, 0.0, 0.0, 0.0, 0.25)])
+def test_sweep_recovers_the_true_weights(true_w):
+    true_w = np.asarray(true_w)
+    data = [_site(1, true_w), _site(2, true_w, n_traj=3)]  # a site of two scenes
+    res = sweep_weights("site", data, PlanSettings(length_weight=0.05), step=0.25, tune_k=1)
+    assert res.n_trajectories == 9 and len(res.grid) == 126
+    i_true = int(np.flatnonzero(np.all(np.isclose(res.grid, true_w), axis=1))[0])
+    assert res.scores[i_true] == pytest.approx(0.0, abs=1e-9)  # the drives are its optimal routes
+    np.testing.assert_allclose(res.weights, true_w)
+    assert res.mean_d_frechet_m == pytest.approx(0.0, abs=1e-9)
+    # every other weighting plans some route differently
+    assert np.sort(res.scores)[1] > 0.1

@@ -1,0 +1,56 @@
+"""Summary statistics: mean +- std, win rate with ties, Wilcoxon vs the best baseline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import wilcoxon
+
+from lightning_trav.benchmark.protocol import TrajectoryResult
+from lightning_trav.benchmark.stats import best_baseline, paired_wilcoxon, summarize, win_rates
+
+
+def _rows(d: dict[str, list[float]], status: dict[tuple[str, int], str] | None = None) -> list[TrajectoryResult]:
+    out = []
+    for m, vals in d.items():
+        for i, v in enumerate(vals):
+            st = (status or {}).get((m, i), "ok")
+            out.append(TrajectoryResult("s", f"t{i}", m, st, d_frechet_m=v if st == "ok" else math.nan,
+                                        r_cost=1.0, r_dist=1.0 + 0.1 * i, planning_time_s=0.01))
+    return out
+
+
+def test_summary_numbers():
+    rng = np.random.default_rng(0)
+    learned = rng.uniform(1, 3, 12)
+    geo = learned + rng.uniform(0.5, 2.0, 12)
+    height = geo + 1.0
+    uniform = np.full(12, 0.5)  # the sanity row may even win; it never becomes the reference
+    rows = _rows({"learned": list(learned), "geometric": list(geo), "height": list(height), "uniform": list(uniform)},
+                 status={("height", 3): "unreachable"})
+    kinds = {"learned": "learned", "geometric": "baseline", "height": "baseline", "uniform": "sanity"}
+    summary, best = summarize(rows, kinds)
+    assert best == "geometric" == best_baseline(rows, kinds)
+    by = {s["method"]: s for s in summary}
+    assert by["learned"]["d_frechet_m_mean"] == pytest.approx(learned.mean())
+    assert by["learned"]["d_frechet_m_std"] == pytest.approx(learned.std())
+    assert by["height"]["n_ok"] == 11 and by["height"]["n_unreachable"] == 1
+    assert by["height"]["d_frechet_m_mean"] == pytest.approx(np.delete(height, 3).mean())
+    assert by["learned"]["wilcoxon_p_vs_best_baseline"] == pytest.approx(wilcoxon(learned, geo).pvalue)
+    assert by["learned"]["n_paired"] == 12 and by["height"]["n_paired"] == 11
+    assert math.isnan(by["geometric"]["wilcoxon_p_vs_best_baseline"])
+    # win rate over the 11 trajectories every method planned: uniform always smallest
+    assert by["uniform"]["win_rate"] == pytest.approx(1.0) and by["learned"]["win_rate"] == 0.0
+
+
+def test_win_rate_splits_ties():
+    rows = _rows({"a": [1.0, 2.0, 3.0, 1.0], "b": [1.0, 3.0, 2.0, 2.0]})
+    wr = win_rates(rows, ["a", "b"])
+    assert wr["a"] == pytest.approx((0.5 + 1 + 0 + 1) / 4) and wr["b"] == pytest.approx((0.5 + 0 + 1 + 0) / 4)
+
+
+def test_wilcoxon_edge_cases():
+    assert math.isnan(paired_wilcoxon(np.array([1.0]), np.array([2.0])))
+    assert paired_wilcoxon(np.ones(5), np.ones(5)) == 1.0

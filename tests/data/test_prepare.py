@@ -1,0 +1,251 @@
+"""`prepare`: raw layout -> scenes; optional modalities, reruns, atomicity, bad input, Autzen, synth."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from affine import Affine
+from pyproj import Transformer
+from rasterio.crs import CRS
+
+from lightning_trav.data.prepare import cli, find_scenes
+from lightning_trav.data.scene import list_scenes, load_scene
+from lightning_trav.data.synth.writers import iso_times, write_gpkg, write_kml
+from tests.data.test_imagery import write_tif
+from tests.data.test_lidar import write_las
+
+UTM10 = CRS.from_epsg(26910)
+SIZE = 240.0
+
+
+def _origin(k: int) -> tuple[float, float]:
+    return 494_100.0 + 1200.0 * k, 4_877_100.0  # multiples of the 2 m G_res
+
+
+def write_scene(raw: Path, sid: str, k: int, osm: bool = True, traces: str | None = "drive", seed: int = 0) -> None:
+    """A 240 m square scene: LAZ (5 pts/m2, a 10 deg ramp), 0.5 m GeoTIFF, OSM GPKG, KML trace."""
+    rng = np.random.default_rng(seed + k)
+    x0, y0 = _origin(k)
+    n = int(5 * SIZE * SIZE)
+    x = x0 + rng.uniform(0, SIZE, n)
+    y = y0 + rng.uniform(0, SIZE, n)
+    z = 100.0 + np.tan(np.radians(10.0)) * (x - x0)
+    (raw / "pointcloud").mkdir(parents=True, exist_ok=True)
+    write_las(raw / "pointcloud" / f"{sid}.laz", x, y, z, intensity=rng.integers(100, 4000, n))
+    (raw / "geotiff").mkdir(parents=True, exist_ok=True)
+    img = rng.integers(0, 255, (3, 520, 520), dtype=np.uint8)
+    write_tif(raw / "geotiff" / f"{sid}.tif", img, UTM10, Affine(0.5, 0, x0 - 10, 0, -0.5, y0 + SIZE + 10))
+    to_ll = Transformer.from_crs(UTM10, 4326, always_xy=True)
+    yroad = y0 + SIZE / 2
+    if osm:
+        (raw / "OSM").mkdir(parents=True, exist_ok=True)
+        lo, la = to_ll.transform([x0 - 20, x0 + SIZE + 20], [yroad, yroad])
+        road = shapely.LineString(np.column_stack([lo, la]))
+        write_gpkg(raw / "OSM" / f"{sid}.gpkg", {"lines": {
+            "geometry": [road], "fields": {"highway": ["track"], "tracktype": ["grade2"], "waterway": [None]},
+            "crs": "EPSG:4326", "type": "LineString"}})
+    if traces:
+        (raw / "trajectories").mkdir(parents=True, exist_ok=True)
+        speed = 8.0 if traces == "drive" else 1.2  # m/s: vehicle or walking
+        t = np.arange(0, (SIZE + 40) / speed, 1.0)
+        tx = x0 - 20 + speed * t
+        ty = yroad + 20.0 * np.sin(tx / 25.0) + rng.normal(0, 0.5, t.size)  # part of it off the mapped track
+        lo, la = to_ll.transform(tx, ty)
+        write_kml(raw / "trajectories" / f"{sid}.kml", sid, [
+            {"id": f"{sid}-t0", "lon": lo, "lat": la, "ele": np.full(t.size, 100.0),
+             "time": iso_times(np.datetime64("2023-05-01T10:00:00"), t)}])
+
+
+@pytest.fixture()
+def raw(tmp_path: Path) -> Path:
+    r = tmp_path / "raw"
+    write_scene(r, "s1", 0)
+    write_scene(r, "s2", 1, osm=False, traces=None)
+    return r
+
+
+def test_prepare_scene_contents(raw, tmp_path, capsys):
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(raw), "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr()
+    assert "note: s2: skipped, no osm, traces" in text.err
+    assert "prepared 1 scenes" in text.out and "km2" in text.out and "km of kept driving" in text.out
+    assert [p.name for p in list_scenes(out)] == ["s1"]
+    sc = load_scene(out / "s1")
+    m = sc.meta
+    # 5 pts/m2 -> sqrt(3) = 1.73 m -> 4 imagery pixels of 0.5 m = 2.0 m
+    assert m.g_res == pytest.approx(2.0) and m.img_factor == 4 and m.img_res == pytest.approx(0.5)
+    assert m.point_density == pytest.approx(5.0, rel=0.05)
+    assert sc.grid.crs.to_epsg() == 26910 and sc.grid.shape == (120, 120)
+    valid = sc.rasters["valid"].astype(bool)
+    assert valid.mean() > 0.95
+    assert np.nanmax(np.abs(np.degrees(sc.rasters["slope"][valid]) - 10.0)) < 1.0
+    assert np.isnan(sc.rasters["height"][~valid]).all()
+    assert m.height_offset == pytest.approx(np.median(sc.rasters["height"][valid]))
+    assert sc.rasters["osm_track"].sum() > 0 and sc.rasters["osm_road"].sum() == 0
+    assert m.labeled and m.n_trajectories >= 1 and len(sc.trajectories) == m.n_trajectories
+    assert sc.rasters["traj_count"].max() >= 1
+    assert 0.24 < m.km_driven < 0.35  # the wiggly trace crosses the 240 m scene
+    assert m.share_outside_osm is not None and 0.2 < m.share_outside_osm < 1.0
+    assert m.traces_kept and m.traces_kept[0]["file"] == "s1.kml"
+    # imagery: the raw pixels, cropped onto the grid (aligned, so bit-exact)
+    assert sc.rgb.shape == (3, 480, 480)
+    from lightning_trav.geo.raster_io import read_geotiff
+
+    src, _ = read_geotiff(raw / "geotiff" / "s1.tif")
+    np.testing.assert_array_equal(sc.rgb, src[:, 20:500, 20:500])
+    idx = json.loads((out / "index.json").read_text())["scenes"]
+    assert idx[0]["id"] == "s1" and idx[0]["labeled"] is True
+
+
+def test_optional_modalities_and_rerun(raw, tmp_path, capsys):
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress"]) == 0
+    s2 = load_scene(out / "s2")
+    assert not s2.meta.labeled and s2.meta.extra["missing"] == ["osm", "traces"]
+    assert all(s2.rasters[k].sum() == 0 for k in ("osm_road", "osm_track", "osm_path", "osm_water"))
+    assert s2.trajectories == [] and s2.meta.share_outside_osm is None
+    stamp = (out / "s1" / "meta.json").stat().st_mtime_ns
+    capsys.readouterr()
+    # an interrupted run's leftovers: a hidden partial folder, and a scene folder without meta.json
+    (out / ".s2.partial-99999").mkdir()
+    (out / "s2" / "meta.json").unlink()
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress"]) == 0
+    assert "2 scenes (1 already done" in capsys.readouterr().out
+    assert (out / "s1" / "meta.json").stat().st_mtime_ns == stamp
+    assert (out / "s2" / "meta.json").exists() and not (out / ".s2.partial-99999").exists()
+    assert [p.name for p in list_scenes(out)] == ["s1", "s2"]
+
+
+def test_parallel_workers(raw, tmp_path):
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar", "--workers", "2", "--no-progress"]) == 0
+    assert [p.name for p in list_scenes(out)] == ["s1", "s2"]
+
+
+def test_all_traces_filtered_is_unlabeled(tmp_path, capsys):
+    raw = tmp_path / "raw"
+    write_scene(raw, "walk", 0, traces="walk")
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(raw), "--out", str(out), "--no-progress"]) == 0
+    assert "warning: walk: all 1 traces were filtered out; scene marked unlabeled" in capsys.readouterr().err
+    m = load_scene(out / "walk").meta
+    assert not m.labeled and m.traces_dropped and m.traces_dropped[0]["reason"]
+    assert json.loads((out / "index.json").read_text())["scenes"][0]["labeled"] is False
+
+
+def _assert_failed(raw: Path, out: Path, capsys, pattern: str, *extra: str) -> None:
+    rc = cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress", *extra])
+    err = capsys.readouterr().err
+    assert rc == 2
+    lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+    assert len(lines) == 1 and pattern in lines[0], err
+    assert not (out / "bad").exists(), "partial scene left behind"
+    assert not list(out.glob(".*partial*"))
+
+
+def test_bad_inputs_fail_cleanly(tmp_path, capsys):
+    raw = tmp_path / "raw"
+    write_scene(raw, "bad", 0, osm=False, traces=None)
+    laz = raw / "pointcloud" / "bad.laz"
+    good = laz.read_bytes()
+    out = tmp_path / "scenes"
+    laz.write_bytes(good[: len(good) // 2])
+    _assert_failed(raw, out, capsys, f"error: {laz}: ")
+    laz.write_bytes(b"")
+    _assert_failed(raw, out, capsys, f"error: {laz}: empty file")
+    # no CRS in the header: an error unless --lidar-crs names it
+    rng = np.random.default_rng(0)
+    x0, y0 = _origin(0)
+    n = 50_000
+    write_las(laz, x0 + rng.uniform(0, SIZE, n), y0 + rng.uniform(0, SIZE, n), np.full(n, 5.0), crs=None)
+    _assert_failed(raw, out, capsys, "no CRS in the LAS header")
+    _assert_failed(raw, out, capsys, "cannot parse CRS", "--lidar-crs", "EPSG:123456789")
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress",
+                "--lidar-crs", "EPSG:26910"]) == 0
+    # imagery elsewhere: does not cover the LiDAR
+    import shutil
+
+    shutil.rmtree(out)
+    tif = raw / "geotiff" / "bad.tif"
+    write_tif(tif, np.zeros((3, 50, 50), np.uint8), UTM10, Affine(0.5, 0, x0 + 5000, 0, -0.5, y0))
+    _assert_failed(raw, out, capsys, f"{tif}: imagery does not cover the LiDAR extent", "--lidar-crs", "EPSG:26910")
+    # no scene at all
+    rc = cli(["--raw", str(tmp_path / "nothing"), "--out", str(out), "--no-progress"])
+    assert rc == 2 and "raw data folder not found" in capsys.readouterr().err
+
+
+def test_trace_prefix_matching(tmp_path):
+    raw = tmp_path / "raw"
+    for sid in ("a1", "a10"):
+        (raw / "pointcloud").mkdir(parents=True, exist_ok=True)
+        (raw / "pointcloud" / f"{sid}.laz").write_bytes(b"x")
+    (raw / "trajectories").mkdir()
+    for name in ("a1.kml", "a10.kml", "a10_extra.gpx", "a1_extra.gpx", "zz.gpx"):
+        (raw / "trajectories" / name).write_text("")
+    scenes, _ = find_scenes(raw, ("lidar",))
+    assert sorted(p.name for p in scenes["a1"]["traces"]) == ["a1.kml", "a1_extra.gpx"]
+    assert sorted(p.name for p in scenes["a10"]["traces"]) == ["a10.kml", "a10_extra.gpx"]
+
+
+@pytest.mark.real
+def test_autzen_real(real_data, tmp_path, capsys):
+    src = real_data / "autzen"
+    raw = tmp_path / "raw"
+    (raw / "pointcloud").mkdir(parents=True)
+    (raw / "geotiff").mkdir()
+    os.symlink(src / "autzen_trim.laz", raw / "pointcloud" / "autzen.laz")
+    for name in ("autzen.jpg", "autzen.wld", "autzen.jpg.aux.xml"):
+        os.symlink(src / name, raw / "geotiff" / name)
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress"]) == 0
+    sc = load_scene(out / "autzen")
+    m = sc.meta
+    assert sc.grid.crs.to_epsg() == 26910  # NAD83 / UTM 10N from Lambert feet
+    assert m.img_factor * m.img_res == pytest.approx(m.g_res) and m.img_res == pytest.approx(0.3048)
+    assert 1.5 < m.point_density < 5.0
+    count_ok = m.point_density * m.g_res**2 >= 15
+    assert count_ok and m.g_res <= 4.0
+    h = sc.rasters["height"][sc.rasters["valid"].astype(bool)]
+    assert 115 < np.median(h) < 145  # metres above the datum (the file holds 406-520 ft)
+    # co-registration: the points' own RGB matches the warped orthophoto best at zero offset
+    import laspy
+
+    from lightning_trav.data.lidar import read_lidar
+
+    las = laspy.read(src / "autzen_trim.laz")
+    pts = read_lidar(src / "autzen_trim.laz")
+    g = sc.grid.scaled(m.img_factor)
+    r, c = g.world_to_cell(pts.x, pts.y)
+    ok = g.contains_cell(r, c)
+    red = np.asarray(las.red, float)[ok]
+
+    def corr(dr: int, dc: int) -> float:
+        v = sc.rgb[0][np.clip(r[ok] + dr, 0, g.height - 1), np.clip(c[ok] + dc, 0, g.width - 1)].astype(float)
+        keep = v > 0
+        return float(np.corrcoef(red[keep], v[keep])[0, 1])
+
+    c0 = corr(0, 0)
+    assert c0 > 0.95 and all(c0 > corr(dr, dc) for dr, dc in ((3, 0), (-3, 0), (0, 3), (0, -3)))
+
+
+def test_synth_end_to_end(tmp_path, capsys):
+    synth = pytest.importorskip("lightning_trav.data.synth.world")
+    from lightning_trav.data.synth.config import SynthConfig
+
+    t0 = time.perf_counter()
+    cfg = SynthConfig(n_scenes=1, seed=3, size_m=150.0)
+    synth.generate_world(cfg, tmp_path / "raw", workers=1, progress=False)
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(tmp_path / "raw"), "--out", str(out), "--no-progress"]) == 0
+    sc = load_scene(list_scenes(out)[0])
+    assert sc.meta.labeled and sc.meta.n_trajectories > 0
+    assert sc.rasters["valid"].mean() > 0.9
+    assert sc.meta.img_factor * 0.3 == pytest.approx(sc.meta.g_res)
+    assert time.perf_counter() - t0 < 300

@@ -1,0 +1,55 @@
+"""A tiny hand-written ONNX traversability model (no torch) with lightning_trav metadata, for deploy tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from export.metadata import ModelMeta
+from lightning_trav.data.channels import LIDAR_CHANNELS
+
+
+def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,
+                   g_res: float | None = 1.0, seed: int = 0, opset: int = 18) -> Path:
+    """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal."""
+    rng = np.random.default_rng(seed)
+    c = len(LIDAR_CHANNELS)
+    s = image_scale
+    h = w = tile if fixed_tile else None
+    dims = (lambda k: [1, k, h, w]) if fixed_tile else (lambda k: [1, k, "H", "W"])
+    img_dims = [1, 3, h * s, w * s] if fixed_tile else [1, 3, "Hi", "Wi"]
+    inits = [
+        numpy_helper.from_array((0.3 * rng.standard_normal((1, c, 3, 3))).astype(np.float32), "w_lidar"),
+        numpy_helper.from_array((0.3 * rng.standard_normal((1, 3, s, s))).astype(np.float32), "w_image"),
+        numpy_helper.from_array(np.array([0.2], np.float32), "b"),
+    ]
+    nodes = [
+        helper.make_node("Conv", ["lidar", "w_lidar", "b"], ["zl"], pads=[1, 1, 1, 1]),
+        helper.make_node("Conv", ["image", "w_image"], ["zi"], strides=[s, s]),
+        helper.make_node("Add", ["zl", "zi"], ["z"]),
+        helper.make_node("Sigmoid", ["z"], ["traversability"]),
+        helper.make_node("Add", ["zl", "start"], ["p1"]),
+        helper.make_node("Add", ["p1", "goal"], ["path_logits"]),
+    ]
+    graph = helper.make_graph(
+        nodes, "tiny_trav",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, img_dims),
+         helper.make_tensor_value_info("lidar", TensorProto.FLOAT, dims(c)),
+         helper.make_tensor_value_info("start", TensorProto.FLOAT, dims(1)),
+         helper.make_tensor_value_info("goal", TensorProto.FLOAT, dims(1))],
+        [helper.make_tensor_value_info("traversability", TensorProto.FLOAT, dims(1)),
+         helper.make_tensor_value_info("path_logits", TensorProto.FLOAT, dims(1))],
+        inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)])
+    model.ir_version = 10
+    meta = ModelMeta(lidar_channels=list(LIDAR_CHANNELS), image_mean=[0.485, 0.456, 0.406], image_std=[0.229, 0.224, 0.225],
+                     image_scale=s, g_res=g_res, tile=tile, fixed_tile=fixed_tile, multiple=1, opset=opset,
+                     exporter="onnx.helper", training_config_hash="test", version="test")
+    onnx.helper.set_model_props(model, meta.to_props())
+    onnx.checker.check_model(model, full_check=True)
+    onnx.save(model, path)
+    return path

@@ -1,0 +1,47 @@
+"""Discrete Frechet distance: equal to the plain DP, and hand-made cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lightning_trav.planning import frechet
+
+from .oracle import frechet_dp
+
+
+def test_equals_dp_on_random_curves():
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        n, m = rng.integers(1, 15, 2)
+        p = rng.normal(size=(n, 2)) * rng.uniform(0.1, 100)
+        q = rng.normal(size=(m, 2)) * rng.uniform(0.1, 100)
+        assert frechet(p, q) == frechet_dp(p, q)
+        assert frechet(q, p) == frechet(p, q)
+
+
+def test_equals_dp_on_longer_random_walks():
+    rng = np.random.default_rng(1)
+    p = np.cumsum(rng.normal(size=(120, 2)), axis=0)
+    q = np.cumsum(rng.normal(size=(95, 2)), axis=0)
+    assert frechet(p, q) == frechet_dp(p, q)
+
+
+def test_hand_cases():
+    line = np.stack([np.arange(10.0), np.zeros(10)], axis=1)
+    assert frechet(line, line) == 0.0
+    assert frechet(line, line + [3.0, 4.0]) == 5.0
+    # Resampling a curve moves its discrete distance by at most half the spacing.
+    assert frechet(line, line[::2]) == 1.0
+    # Reversed direction: the ends must match, so the distance is the full length.
+    assert frechet(line, line[::-1]) == 9.0
+    assert frechet(np.array([[0.0], [2.0]]), np.array([[1.0]])) == 1.0
+
+
+def test_bad_input():
+    with pytest.raises(ValueError):
+        frechet(np.zeros((0, 2)), np.zeros((3, 2)))
+    with pytest.raises(ValueError):
+        frechet(np.zeros((3, 2)), np.zeros((3, 3)))
+    with pytest.raises(ValueError):
+        frechet(np.array([[np.nan, 0.0]]), np.zeros((3, 2)))
