@@ -137,6 +137,43 @@ def row(name: str, seconds: float, cost: float | None, mem: float | None = None,
     print(f"  {name:<44s} {seconds * 1e3:10.1f} ms  {cs}  {ms}  {note}")
 
 
+def bench_full_grid(c: np.ndarray, seed: int, repeat: int) -> None:
+    """A*, Dijkstra, the two compiled references and distinct K=4 on one full-size costmap."""
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
+    from skimage.graph import MCP_Geometric
+
+    n = c.shape[0]
+    s, t = (3, 3), (n - 4, n - 4)
+    print(f"\n{n}x{n} terrain seed {seed} ({np.mean(c >= 1):.1%} lethal), start {s} goal {t}")
+    ta, pa, ma = best_of(lambda: astar(c, s, t, length_weight=LW), repeat)
+    row("ours: A* (numba, octile heuristic)", ta, pa.cost, ma, f"{len(pa)} cells")
+    td, fd, md = best_of(lambda: dijkstra_field(c, s, length_weight=LW), repeat)
+    row("ours: Dijkstra field (numba)", td, float(fd[t]), md, "whole grid")
+    mcp_cost = np.where(c < 1.0, c.astype(np.float64) + LW, np.inf)
+
+    def mcp():
+        m = MCP_Geometric(mcp_cost)
+        cum, _ = m.find_costs([s], [t])
+        return float(cum[t])
+
+    tm, cm, mm = best_of(mcp, repeat)
+    row("skimage MCP_Geometric (compiled Dijkstra)", tm, cm, mm, f"A*/MCP = {ta / tm:.2f}x")
+    tb, graph, mb = best_of(lambda: grid_csr(c), 1)
+    row("scipy csgraph: graph build", tb, None, mb)
+    tsp, dsp, msp = best_of(lambda: sp_dijkstra(graph, indices=s[0] * n + s[1]), repeat)
+    csp = float(dsp[t[0] * n + t[1]])
+    row("scipy csgraph.dijkstra (C, search only)", tsp, csp, msp, f"A*/scipy = {ta / tsp:.2f}x")
+    for name, v in (("MCP", cm), ("scipy", csp)):
+        assert abs(v - pa.cost) < 1e-6 * pa.cost, f"{name} cost {v} != ours {pa.cost}"
+    tk, alts, mk = best_of(lambda: distinct_alternatives(c, s, t, 4, length_weight=LW), repeat)
+    stretch = max(p.cost for p in alts) / alts[0].cost - 1
+    overlap = max_pairwise_overlap([p.cells for p in alts], 8)
+    row("ours: distinct K=4 (penalty re-planning)", tk, alts[0].cost, mk,
+        f"{len(alts)} routes, max overlap(8) {overlap:.2f}, max stretch {stretch:.1%}")
+    print(f"  search arrays of one {n}x{n} search: {n * n * (8 + 4 + 4 + 8 + 8 + 4) / 2**20:.0f} MB"
+          f" (g, parent, heap slot, heap f/g/node); weights {n * n * 8 / 2**20:.0f} MB")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=1024)
@@ -145,9 +182,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     args = ap.parse_args(argv)
-    from skimage.graph import MCP_Geometric
-    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
-
     warm = terrain(64, 0)
     astar(warm, (0, 0), (63, 63))
     dijkstra_field(warm, (0, 0))
@@ -157,37 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
     print(f"  {'':<44s} {'time':>13s}  {'route cost':>12s}  {'RSS +MB':>8s}")
     for seed in args.seeds:
-        c = terrain(n, seed)
-        s, t = (3, 3), (n - 4, n - 4)
-        print(f"\n{n}x{n} terrain seed {seed} ({np.mean(c >= 1):.1%} lethal), start {s} goal {t}")
-        ta, pa, ma = best_of(lambda: astar(c, s, t, length_weight=LW), args.repeat)
-        row("ours: A* (numba, octile heuristic)", ta, pa.cost, ma, f"{len(pa)} cells")
-        td, fd, md = best_of(lambda: dijkstra_field(c, s, length_weight=LW), args.repeat)
-        row("ours: Dijkstra field (numba)", td, float(fd[t]), md, "whole grid")
-        mcp_cost = np.where(c < 1.0, c.astype(np.float64) + LW, np.inf)
-
-        def mcp():
-            m = MCP_Geometric(mcp_cost)
-            cum, _ = m.find_costs([s], [t])
-            return float(cum[t])
-
-        tm, cm, mm = best_of(mcp, args.repeat)
-        row("skimage MCP_Geometric (compiled Dijkstra)", tm, cm, mm, f"A*/MCP = {ta / tm:.2f}x")
-        tb, graph, mb = best_of(lambda: grid_csr(c), 1)
-        row("scipy csgraph: graph build", tb, None, mb)
-        tsp, dsp, msp = best_of(lambda: sp_dijkstra(graph, indices=s[0] * n + s[1]), args.repeat)
-        row("scipy csgraph.dijkstra (C, search only)", tsp, float(dsp[t[0] * n + t[1]]), msp,
-            f"A*/scipy = {ta / tsp:.2f}x")
-        for name, v in (("MCP", cm), ("scipy", float(dsp[t[0] * n + t[1]]))):
-            assert abs(v - pa.cost) < 1e-6 * pa.cost, f"{name} cost {v} != ours {pa.cost}"
-        del graph, dsp
-        tk, alts, mk = best_of(lambda: distinct_alternatives(c, s, t, 4, length_weight=LW), args.repeat)
-        stretch = max(p.cost for p in alts) / alts[0].cost - 1
-        row("ours: distinct K=4 (penalty re-planning)", tk, alts[0].cost, mk,
-            f"{len(alts)} routes, max overlap {max_pairwise_overlap([p.cells for p in alts], 8):.2f}, "
-            f"max stretch {stretch:.1%}")
-        print(f"  search arrays of one {n}x{n} search: {n * n * (8 + 4 + 4 + 8 + 8 + 4) / 2**20:.0f} MB"
-              f" (g, parent, heap slot, heap f/g/node); weights {n * n * 8 / 2**20:.0f} MB")
+        bench_full_grid(terrain(n, seed), seed, args.repeat)
 
     ny = args.yen_size
     c = terrain(ny, args.seeds[0])

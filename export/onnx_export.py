@@ -27,6 +27,7 @@ from torch import nn
 import lightning_trav
 from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from export.onnx_validate import parity_check, reduced_precision_error
+from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import round_up
@@ -185,7 +186,7 @@ def export_network(
     dynamic = not fixed
     if fixed:
         if tile is not None and int(tile) != int(fixed):
-            raise ExportError(f"the encoder needs fixed {fixed}x{fixed} tiles (RoPE); --tile {tile} is not possible")
+            raise InputError(f"--tile {tile}: the encoder needs fixed {fixed}x{fixed} tiles (RoPE); omit --tile or pass {fixed}")
         tile = int(fixed)
     else:
         tile = round_up(int(tile or DEFAULT_TILE), m)

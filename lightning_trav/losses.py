@@ -51,8 +51,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lightning_trav.priors import (CH, HEIGHT_QUANTILE, HEIGHT_SIGMA, SLOPE_SIGMA, corridor_mask, height_prior,
-                                   intensity_prior, slope_prior)
+from lightning_trav.priors import (
+    CH,
+    HEIGHT_QUANTILE,
+    HEIGHT_SIGMA,
+    SLOPE_SIGMA,
+    corridor_mask,
+    height_prior,
+    intensity_prior,
+    slope_prior,
+)
 
 TRACK_TARGET = 1.0
 TRAJ_TARGET = 0.75
@@ -96,8 +104,9 @@ def masked_mse(x: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> tor
     return (m * (x - target) ** 2).sum() / m.sum().clamp_min(1.0)
 
 
-def nnpu_risk(logits: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor | float
-              ) -> tuple[torch.Tensor, torch.Tensor]:
+def nnpu_risk(
+    logits: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor | float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(nnPU loss, Delta) for BCE on logits; ``positive`` {0,1}, the rest is unlabeled."""
     p = positive.to(logits.dtype)
     u = 1.0 - p
@@ -113,7 +122,9 @@ def nnpu_risk(logits: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor 
     return loss, delta
 
 
-def mass_term(prob: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor | float) -> torch.Tensor:
+def mass_term(
+    prob: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor | float
+) -> torch.Tensor:
     """Mean over samples of ((mean prob - mean P) / max(mean P, prior))^2."""
     m = prob.flatten(1).mean(1)
     c = positive.to(prob.dtype).flatten(1).mean(1)
@@ -123,16 +134,26 @@ def mass_term(prob: torch.Tensor, positive: torch.Tensor, prior: torch.Tensor | 
 
 def tv_term(prob: torch.Tensor) -> torch.Tensor:
     """Anisotropic total variation: mean |horizontal diff| + mean |vertical diff|."""
-    return (prob[..., :, 1:] - prob[..., :, :-1]).abs().mean() + (prob[..., 1:, :] - prob[..., :-1, :]).abs().mean()
+    return (prob[..., :, 1:] - prob[..., :, :-1]).abs().mean() + (
+        prob[..., 1:, :] - prob[..., :-1, :]
+    ).abs().mean()
 
 
 class TravLoss(nn.Module):
     """Composite loss (see the module docstring); returns a dict of named terms and ``total``."""
 
-    def __init__(self, variant: str = "D", weights: dict[str, float] | None = None, prior: float | None = None,
-                 corridor_radius: int = 5, warmup_epochs: float = 3.0, slope_sigma: float = SLOPE_SIGMA,
-                 height_sigma: float = HEIGHT_SIGMA, height_quantile: float = HEIGHT_QUANTILE,
-                 prior_momentum: float = 0.99) -> None:
+    def __init__(
+        self,
+        variant: str = "D",
+        weights: dict[str, float] | None = None,
+        prior: float | None = None,
+        corridor_radius: int = 5,
+        warmup_epochs: float = 3.0,
+        slope_sigma: float = SLOPE_SIGMA,
+        height_sigma: float = HEIGHT_SIGMA,
+        height_quantile: float = HEIGHT_QUANTILE,
+        prior_momentum: float = 0.99,
+    ) -> None:
         super().__init__()
         variant = variant.upper()
         if variant not in VARIANTS:
@@ -156,7 +177,7 @@ class TravLoss(nn.Module):
         self.height_quantile = height_quantile
         self.prior_momentum = prior_momentum
         # Running corridor share, used only when no training-set prior was given.
-        self.register_buffer("running_prior", torch.tensor(-1.0), persistent=True)
+        self.register_buffer("running_prior", torch.tensor(-1.0), persistent=False)
 
     def set_prior(self, prior: float) -> None:
         """Fix pi (the training-set corridor share from ``priors.estimate_class_prior``)."""
@@ -171,12 +192,15 @@ class TravLoss(nn.Module):
         batch_pi = positive.float().mean().detach().clamp(1e-4, 0.5)
         if self.training:
             rp = self.running_prior
-            new = torch.where(rp < 0, batch_pi, self.prior_momentum * rp + (1 - self.prior_momentum) * batch_pi)
+            new = torch.where(
+                rp < 0, batch_pi, self.prior_momentum * rp + (1 - self.prior_momentum) * batch_pi
+            )
             self.running_prior.copy_(new)
         return torch.where(self.running_prior < 0, batch_pi, self.running_prior)
 
-    def forward(self, out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], epoch: float = 0.0
-                ) -> dict[str, torch.Tensor]:
+    def forward(
+        self, out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], epoch: float = 0.0
+    ) -> dict[str, torch.Tensor]:
         """Named terms (unweighted), ``alpha``, ``pu_delta`` and the weighted ``total``."""
         w = self.weights
         z = out["path_logits"].float()

@@ -23,11 +23,15 @@ SUBCOMMANDS = {
 
 def _lightning_cli(args: list[str] | None) -> Any:
     """Build and run LightningCLI (imported here: torch stays out of ``import lightning_trav``)."""
+    import warnings
+
     from lightning.pytorch.cli import LightningCLI
 
     from lightning_trav.data.datamodule import TravDataModule
     from lightning_trav.module import TravTask
 
+    # main(args) from Python (tests, scripts) under another program's sys.argv is intended.
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     return LightningCLI(
         model_class=TravTask,
         datamodule_class=TravDataModule,

@@ -27,8 +27,8 @@ class TravTask(LightningModule):
 
     def __init__(
         self,
-        network: dict | None = None,
-        loss: dict | None = None,
+        network: dict[str, Any] | None = None,
+        loss: dict[str, Any] | None = None,
         optimizer: str = "adamw",
         lr: float = 1e-3,
         weight_decay: float = 1e-4,

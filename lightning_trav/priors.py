@@ -7,7 +7,7 @@ gradient flows through them (they are targets).
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 import torch
@@ -37,7 +37,9 @@ def corridor_mask(traj_mask: torch.Tensor, radius: int = 5) -> torch.Tensor:
     if radius <= 0:
         return m
     k = disk_kernel(radius).to(m.device)
-    return (F.conv2d(m, k, padding=radius) > 0.5).to(traj_mask.dtype if traj_mask.is_floating_point() else torch.float32)
+    return (F.conv2d(m, k, padding=radius) > 0.5).to(
+        traj_mask.dtype if traj_mask.is_floating_point() else torch.float32
+    )
 
 
 def estimate_class_prior(masks: Iterable[torch.Tensor | np.ndarray], radius: int = 5) -> float:
@@ -88,13 +90,16 @@ def height_gradient(lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.sqrt(gx * gx + gy * gy), v & vx & vy
 
 
-def height_prior(lidar: torch.Tensor, sigma: float = HEIGHT_SIGMA, quantile: float = HEIGHT_QUANTILE
-                 ) -> tuple[torch.Tensor, torch.Tensor]:
+def height_prior(
+    lidar: torch.Tensor, sigma: float = HEIGHT_SIGMA, quantile: float = HEIGHT_QUANTILE
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(prior, mask): g = |grad h| / (per-sample ``quantile`` over masked cells), clamped to 1;
     prior = exp(-g^2 / (2 sigma^2)). Normalising per sample makes it unit- and resolution-free
     and keeps its meaning "the roughest 5 % of this crop"."""
     g, m = height_gradient(lidar)
-    q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(-1, 1, 1, 1)
+    q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(
+        -1, 1, 1, 1
+    )
     gn = (g / q.clamp_min(1e-6)).clamp(0.0, 1.0)
     return torch.exp(-(gn * gn) / (2.0 * sigma * sigma)), m
 
@@ -109,7 +114,7 @@ def masked_quantile(x: torch.Tensor, mask: torch.Tensor, q: float) -> torch.Tens
     if n == 0:
         return torch.ones((), dtype=x.dtype, device=x.device)
     pos = q * (n - 1)
-    lo = int(math.floor(pos))
+    lo = math.floor(pos)
     hi = min(lo + 1, n - 1)
     v_lo = torch.kthvalue(vals, lo + 1).values
     v_hi = torch.kthvalue(vals, hi + 1).values if hi != lo else v_lo

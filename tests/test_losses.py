@@ -7,9 +7,22 @@ import math
 import pytest
 import torch
 
-from lightning_trav.losses import VARIANTS, LossWeights, TravLoss, alpha_aux, mass_term, nnpu_risk, tv_term
-from lightning_trav.priors import (corridor_mask, estimate_class_prior, height_prior, masked_quantile,
-                                   slope_prior)
+from lightning_trav.losses import (
+    VARIANTS,
+    LossWeights,
+    TravLoss,
+    alpha_aux,
+    mass_term,
+    nnpu_risk,
+    tv_term,
+)
+from lightning_trav.priors import (
+    corridor_mask,
+    estimate_class_prior,
+    height_prior,
+    masked_quantile,
+    slope_prior,
+)
 
 
 def sp(x: float) -> float:
@@ -34,7 +47,12 @@ def test_corridor_mask_is_a_disk(r, count):
     c = corridor_mask(m, r)
     assert int(c.sum()) == count
     if r == 5:
-        assert c[0, 0, 7, 12] == 1 and c[0, 0, 7, 13] == 0 and c[0, 0, 3, 4] == 1 and c[0, 0, 3, 3] == 0
+        assert (
+            c[0, 0, 7, 12] == 1
+            and c[0, 0, 7, 13] == 0
+            and c[0, 0, 3, 4] == 1
+            and c[0, 0, 3, 3] == 0
+        )
 
 
 def test_estimate_class_prior():
@@ -99,7 +117,9 @@ def test_slope_prior_crosses_half_near_30_degrees():
 def test_masked_quantile_matches_torch_quantile():
     x = torch.rand(50, generator=torch.Generator().manual_seed(0))
     m = x > 0.2
-    assert float(masked_quantile(x, m, 0.95)) == pytest.approx(float(torch.quantile(x[m], 0.95)), rel=1e-6)
+    assert float(masked_quantile(x, m, 0.95)) == pytest.approx(
+        float(torch.quantile(x[m], 0.95)), rel=1e-6
+    )
     assert float(masked_quantile(x, torch.zeros_like(m), 0.95)) == 1.0
 
 
@@ -127,7 +147,10 @@ def _batch(t: float = 0.5, path_logit: float = 0.0):
     lidar[0, 7] = 1.0
     traj = torch.zeros(1, 1, 2, 2)
     traj[0, 0, 0, 1] = 1.0
-    out = {"traversability": torch.full((1, 1, 2, 2), t), "path_logits": torch.full((1, 1, 2, 2), path_logit)}
+    out = {
+        "traversability": torch.full((1, 1, 2, 2), t),
+        "path_logits": torch.full((1, 1, 2, 2), path_logit),
+    }
     return out, {"lidar": lidar, "traj_mask": traj, "traj_agg": traj.clone()}
 
 
@@ -156,9 +179,19 @@ def test_total_is_the_weighted_sum_for_each_variant(variant, epoch):
     terms = TravLoss(variant=variant, prior=0.2, corridor_radius=0)(out, batch, epoch=epoch)
     w = VARIANTS[variant]
     a = alpha_aux(epoch)
-    expected = w.path * terms["path"] + w.mass * terms["mass"] + w.tv * terms["tv"] + a * (
-        w.track * terms["track"] + w.traj * terms["traj"] + w.intensity * terms["intensity"]
-        + w.slope * terms["slope"] + w.height * terms["height"])
+    expected = (
+        w.path * terms["path"]
+        + w.mass * terms["mass"]
+        + w.tv * terms["tv"]
+        + a
+        * (
+            w.track * terms["track"]
+            + w.traj * terms["traj"]
+            + w.intensity * terms["intensity"]
+            + w.slope * terms["slope"]
+            + w.height * terms["height"]
+        )
+    )
     assert float(terms["total"]) == pytest.approx(float(expected), rel=1e-6)
     assert float(terms["alpha"]) == pytest.approx(a)
 
@@ -205,7 +238,11 @@ def test_running_prior_when_none_given():
 def test_gradients_and_no_nan_on_empty_masks():
     z = torch.zeros(2, 1, 8, 8, requires_grad=True)
     t = torch.full((2, 1, 8, 8), 0.5, requires_grad=True)
-    batch = {"lidar": torch.zeros(2, 8, 8, 8), "traj_mask": torch.zeros(2, 1, 8, 8), "traj_agg": torch.zeros(2, 1, 8, 8)}
+    batch = {
+        "lidar": torch.zeros(2, 8, 8, 8),
+        "traj_mask": torch.zeros(2, 1, 8, 8),
+        "traj_agg": torch.zeros(2, 1, 8, 8),
+    }
     terms = TravLoss(prior=0.1)({"traversability": t, "path_logits": z}, batch, epoch=5)
     assert all(torch.isfinite(v) for v in terms.values())
     terms["total"].backward()

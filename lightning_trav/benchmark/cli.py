@@ -69,6 +69,8 @@ def main(args: argparse.Namespace) -> int:
     methods = args.methods
     if methods is None:
         methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform"]
+    if args.model and "learned" not in methods:
+        methods = ["learned", *methods]  # a model given is a model to score
     if not methods and not args.costmap:
         raise InputError("--methods: nothing to score (no built-in method and no --costmap)")
     if "learned" in methods and not args.model:

@@ -10,12 +10,13 @@ reprojected onto the scene grid with rasterio.warp: averaged when it is finer th
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rasterio
-from rasterio.errors import RasterioError
+from rasterio.errors import NotGeoreferencedWarning, RasterioError
 from rasterio.warp import Resampling, reproject, transform_bounds
 
 from deploy.costmap_io import NAV2_UNKNOWN, nav2_to_cost
@@ -78,7 +79,11 @@ def load_external_costmap(path: str | Path, grid: SceneGrid) -> np.ndarray:
     if not path.exists():
         raise InputError(f"{path}: external costmap not found")
     try:
-        with rasterio.open(path) as src:
+        with warnings.catch_warnings():
+            # An ungeoreferenced file gets its own one-line error below, not a GDAL warning.
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            src = rasterio.open(path)
+        with src:
             if src.count < 1:
                 raise InputError(f"{path}: no raster band")
             if _same_grid(src, grid):

@@ -97,7 +97,7 @@ def check_covers(info: ImageryInfo, crs, extent: tuple[float, float, float, floa
     """Raise InputError unless the raster covers ``extent`` (left, bottom, right, top in ``crs``)."""
     try:
         l, b, r, t = transform_bounds(crs, info.crs, *extent, densify_pts=21)
-    except Exception as exc:  # GDAL/PROJ raise several types
+    except Exception as exc:  # noqa: BLE001 - GDAL/PROJ raise many types
         raise InputError(f"{info.path}: cannot transform the LiDAR extent into the imagery CRS ({exc})") from None
     L, B, R, T = info.bounds
     tol = tol_px * max(abs(R - L) / info.width, abs(T - B) / info.height)
@@ -117,7 +117,7 @@ def coverage_mask(info: ImageryInfo, grid: SceneGrid, tol_px: float = 0.5) -> np
     y = grid.y0 - R.ravel() * grid.res
     try:
         sx, sy = transformer(grid.crs, info.crs).transform(x, y, errcheck=True)
-    except Exception as exc:  # PROJ failures
+    except Exception as exc:  # noqa: BLE001 - PROJ raises many types
         raise InputError(f"{info.path}: cannot transform the scene grid into the imagery CRS ({exc})") from None
     with rasterio.open(info.path) as src:
         inv = ~src.transform
@@ -163,7 +163,7 @@ def warp_imagery(path: str | Path, grid: SceneGrid, extent: tuple[float, float, 
             for k, b in enumerate(bands):
                 reproject(rasterio.band(src, b), dst[k], dst_transform=grid.transform, dst_crs=grid.crs,
                           resampling=resampling, src_nodata=src.nodata, dst_nodata=0)
-        except Exception as exc:  # GDAL raises RasterioIOError or CPLE_* for damaged data
+        except Exception as exc:  # noqa: BLE001 - GDAL raises RasterioIOError or CPLE_* on damaged data
             raise InputError(f"{path}: truncated or corrupt raster data ({str(exc).splitlines()[0]})") from None
     if dtype is np.uint8:
         return dst

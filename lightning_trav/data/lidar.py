@@ -18,6 +18,7 @@ import numpy as np
 from pyproj import CRS as PCRS
 from pyproj.exceptions import CRSError, ProjError
 from rasterio.crs import CRS
+from rasterio.errors import CRSError as RioCRSError
 
 from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84, transformer, utm_crs_for
@@ -55,20 +56,26 @@ class LidarPoints:
         return (float(self.x.min()), float(self.y.min()), float(self.x.max()), float(self.y.max()))
 
 
+def _why(exc: BaseException) -> str:
+    """First line of an exception's message (or its type), for one-line errors."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def parse_crs(text: str, what: str) -> PCRS:
     """A pyproj CRS from user text (EPSG code, WKT, PROJ string), or a one-line InputError."""
     try:
         return PCRS.from_user_input(text)
     except (CRSError, TypeError, ValueError) as exc:
-        raise InputError(f"{what}: cannot parse CRS {text!r} ({str(exc).splitlines()[0]})") from None
+        raise InputError(f"{what}: cannot parse CRS {text!r} ({_why(exc)})") from None
 
 
 def header_crs(header: laspy.LasHeader, path: Path) -> PCRS | None:
     """CRS stored in a LAS header (OGC WKT VLR, or GeoTIFF keys), None when absent."""
     try:
         crs = header.parse_crs()
-    except Exception as exc:  # laspy raises several types for malformed VLRs
-        raise InputError(f"{path}: unreadable CRS in the LAS header ({str(exc).splitlines()[0]})") from None
+    except Exception as exc:  # noqa: BLE001 - laspy raises many types for malformed VLRs
+        raise InputError(f"{path}: unreadable CRS in the LAS header ({_why(exc)})") from None
     return crs
 
 
@@ -98,8 +105,8 @@ def _bilinear_lattice(x, y, gx, gy, lx0, ly0, step, nx, ny):  # pragma: no cover
     for i in numba.prange(n):
         fx = (x[i] - lx0) / step
         fy = (y[i] - ly0) / step
-        ix = min(max(int(math.floor(fx)), 0), nx - 2)
-        iy = min(max(int(math.floor(fy)), 0), ny - 2)
+        ix = min(max(math.floor(fx), 0), nx - 2)
+        iy = min(max(math.floor(fy), 0), ny - 2)
         tx = fx - ix
         ty = fy - iy
         w00 = (1 - tx) * (1 - ty)
@@ -121,7 +128,10 @@ class PointReprojector:
 
     def __init__(self, src: PCRS, dst: CRS, bounds: tuple[float, float, float, float], unit_m: float, path: Path):
         self.path = path
-        self.tr = transformer(src.to_wkt(), dst)
+        try:
+            self.tr = transformer(src.to_wkt(), dst)
+        except (ProjError, CRSError, RioCRSError) as exc:
+            raise InputError(f"{path}: cannot transform the point CRS to {dst} ({_why(exc)})") from None
         left, bottom, right, top = bounds
         step = 200.0 / unit_m
         span = max(right - left, top - bottom, 1e-6)
@@ -139,7 +149,7 @@ class PointReprojector:
         try:
             ox, oy = self.tr.transform(x, y, errcheck=True)
         except ProjError as exc:
-            raise InputError(f"{self.path}: cannot transform the point CRS to UTM ({str(exc).splitlines()[0]})") from None
+            raise InputError(f"{self.path}: cannot transform the point CRS to UTM ({_why(exc)})") from None
         ox, oy = np.asarray(ox, np.float64), np.asarray(oy, np.float64)
         if not (np.all(np.isfinite(ox)) and np.all(np.isfinite(oy))):
             raise InputError(f"{self.path}: the point CRS cannot be transformed to UTM (non-finite coordinates)")
@@ -174,12 +184,13 @@ def _open(path: Path, lidar_crs: str | None) -> tuple[laspy.LasReader, PCRS]:
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file")
     try:
-        reader = laspy.open(
-            path,
-            laz_backend=laspy.LazBackend.Lazrs if path.suffix.lower() == ".laz" else None,
-        )
-    except Exception as exc:
-        raise InputError(f"{path}: not a readable LAS/LAZ file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        # decode only what the rasters use: LAS 1.4 layered LAZ then skips GPS time, RGB, ...
+        selection = (laspy.DecompressionSelection.XY_RETURNS_CHANNEL | laspy.DecompressionSelection.Z
+                     | laspy.DecompressionSelection.CLASSIFICATION | laspy.DecompressionSelection.FLAGS
+                     | laspy.DecompressionSelection.INTENSITY)
+        reader = laspy.open(path, laz_backend=laspy.LazBackend.LazrsParallel, decompression_selection=selection)
+    except Exception as exc:  # noqa: BLE001 - laspy/lazrs raise many types on damaged headers
+        raise InputError(f"{path}: not a readable LAS/LAZ file ({_why(exc)})") from None
     if lidar_crs:
         crs = parse_crs(lidar_crs, f"{path} (--lidar-crs)")
     else:
@@ -210,10 +221,14 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
         bounds = (mins[0], mins[1], maxs[0], maxs[1])
         try:
             lon, lat = to_wgs84(hsrc.to_wkt(), np.array([(mins[0] + maxs[0]) / 2]), np.array([(mins[1] + maxs[1]) / 2]))
-        except (ProjError, CRSError) as exc:
-            raise InputError(f"{path}: CRS cannot be transformed to WGS84 ({str(exc).splitlines()[0]})") from None
+        except (ProjError, CRSError, RioCRSError) as exc:
+            raise InputError(f"{path}: CRS cannot be transformed to WGS84 ({_why(exc)})") from None
         if not (np.isfinite(lon[0]) and np.isfinite(lat[0]) and abs(lat[0]) <= 90):
             raise InputError(f"{path}: CRS cannot be transformed to WGS84 (centre maps to {lon[0]}, {lat[0]})")
+        aou = hsrc.area_of_use
+        if aou is not None and not (aou.west - 5 <= lon[0] <= aou.east + 5 and aou.south - 5 <= lat[0] <= aou.north + 5):
+            raise InputError(f"{path}: points centre on lon {lon[0]:.2f}, lat {lat[0]:.2f}, far outside the area of "
+                             f"{hsrc.name!r} (wrong CRS? pass --lidar-crs)")
         dst = utm_crs_for(float(lon[0]), float(lat[0]))
         same = PCRS.from_user_input(dst.to_wkt()).equals(hsrc, ignore_axis_order=True)
         reproject = None if same else PointReprojector(hsrc, dst, bounds, unit_h, path)
@@ -245,9 +260,9 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
                 kept += k
         except InputError:
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - lazrs/laspy raise many types on damaged data
             raise InputError(f"{path}: truncated or corrupt point data after {read} of {n_total} points "
-                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+                             f"({_why(exc)})") from None
         if read < n_total:
             raise InputError(f"{path}: truncated: {read} of {n_total} points in the header could be read")
     if kept == 0:

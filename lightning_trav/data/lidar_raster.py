@@ -30,8 +30,8 @@ def _cell_ids(x, y, x0, y0, res, width, height):  # pragma: no cover - numba
     out = np.empty(n, np.int32)
     inv = 1.0 / res
     for i in numba.prange(n):
-        c = int(math.floor((x[i] - x0) * inv))
-        r = int(math.floor((y0 - y[i]) * inv))
+        c = math.floor((x[i] - x0) * inv)
+        r = math.floor((y0 - y[i]) * inv)
         if c < 0 or c >= width or r < 0 or r >= height:
             out[i] = -1
         else:
@@ -156,9 +156,9 @@ def _cell_pass(
                 zsum += pz
                 isum += inten[i]
                 # local voxel key: sub-cell column/row (0..sub-1) and global z layer
-                sx = min(sub - 1, max(0, int(math.floor((px + 0.5 * res) / vres))))
-                sy = min(sub - 1, max(0, int(math.floor((py + 0.5 * res) / vres))))
-                sz = int(math.floor(pz / vres))
+                sx = min(sub - 1, max(0, math.floor((px + 0.5 * res) / vres)))
+                sy = min(sub - 1, max(0, math.floor((py + 0.5 * res) / vres)))
+                sz = math.floor(pz / vres)
                 keys[k] = (sz * sub + sy) * sub + sx
             zmean = zsum / n
             height[c] = zbase + zmean
@@ -215,7 +215,7 @@ def _cell_pass(
             a11 = syy / nv - my * my
             a12 = syz / nv - my * mz
             a22 = szz / nv - mz * mz
-            lam_min, lam_mid, vx, vy, vz = _smallest_eigvec(a00, a01, a02, a11, a12, a22)
+            _lam_min, lam_mid, _vx, _vy, vz = _smallest_eigvec(a00, a01, a02, a11, a12, a22)
             # collinear centroids (a line of voxels) leave the plane undetermined
             if lam_mid <= 1e-6 * vres * vres:
                 continue

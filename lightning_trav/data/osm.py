@@ -41,7 +41,10 @@ from typing import Any
 
 import numpy as np
 import shapely
+from pyproj.exceptions import CRSError as PCRSError
+from pyproj.exceptions import ProjError
 from rasterio.crs import CRS
+from rasterio.errors import CRSError
 from rasterio.features import rasterize
 from shapely.geometry.base import BaseGeometry
 
@@ -177,8 +180,8 @@ def _parse_hstore(text: str | None) -> dict:
 
 def _add(out: OsmFeatures, geom: BaseGeometry, tags: dict) -> None:
     """Sort a feature into ways / water polygons by geometry type and tags."""
-    if geom is None or geom.is_empty:
-        return
+    if geom is None or geom.is_empty or not np.all(np.isfinite(geom.bounds)):
+        return  # nothing, or outside the target projection's domain
     kind = geom.geom_type
     tags = {k: v for k, v in tags.items() if k in KEEP_KEYS}
     if kind in ("Polygon", "MultiPolygon"):
@@ -198,7 +201,7 @@ def _add(out: OsmFeatures, geom: BaseGeometry, tags: dict) -> None:
 
 def _read_ogr(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmFeatures:
     import pyogrio
-    from pyogrio.errors import DataSourceError
+    from pyogrio.errors import DataLayerError, DataSourceError, FieldError, GeometryError
 
     try:
         layers = pyogrio.list_layers(path)
@@ -211,7 +214,8 @@ def _read_ogr(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmF
             continue  # attribute table
         info = pyogrio.read_info(path, layer=lname)
         n_geo_layers += 1
-        fields = [f for f in info["fields"] if f in KEEP_KEYS or f == "other_tags"]
+        # columns named after OSM keys, in any case (HIGHWAY, Highway ...)
+        fields = [f for f in info["fields"] if f.lower() in KEEP_KEYS or f.lower() == "other_tags"]
         src_crs = info["crs"]
         lyr_bounds = info.get("total_bounds")
         if src_crs is None:
@@ -224,12 +228,12 @@ def _read_ogr(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmF
         bbox = _target_bounds_in(bounds, margin, crs, src_crs)
         try:
             _, _, wkb, field_data = pyogrio.raw.read(path, layer=lname, columns=fields, bbox=bbox)
-        except Exception as exc:  # GDAL errors come in many classes
+        except (DataLayerError, DataSourceError, FieldError, GeometryError) as exc:
             raise InputError(f"{path}: layer {lname!r} unreadable ({str(exc).splitlines()[0]})") from None
         if wkb is None or len(wkb) == 0:
             continue
         geoms = shapely.from_wkb(wkb)
-        cols = {f: field_data[i] for i, f in enumerate(fields)}
+        cols = {f.lower(): field_data[i] for i, f in enumerate(fields)}
         tag_rows = []
         for r in range(len(geoms)):
             tags = {}
@@ -246,6 +250,12 @@ def _read_ogr(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmF
     if n_geo_layers == 0:
         raise InputError(f"{path}: no vector layer with geometries")
     return out
+
+
+def _true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) ranges of the True runs of a boolean array."""
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
 def _read_osmium(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmFeatures:
@@ -274,12 +284,14 @@ def _read_osmium(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> O
             if obj.is_way():
                 if not _is_way(tags):
                     continue
-                try:
-                    xy = np.array([(n.lon, n.lat) for n in obj.nodes], dtype=np.float64)
-                except osmium.InvalidLocationError:
-                    continue  # way with nodes outside the extract
-                if len(xy) >= 2 and overlaps(xy):
-                    lines_ll.append((xy, tags))
+                locs = [n.location for n in obj.nodes]
+                ok = np.array([loc.valid() for loc in locs], bool)
+                xy = np.array([(loc.lon, loc.lat) if v else (np.nan, np.nan) for loc, v in zip(locs, ok)],
+                              dtype=np.float64).reshape(-1, 2)
+                # a way cut by the extract's border keeps its runs of located nodes
+                for s, e in _true_runs(ok):
+                    if e - s >= 2 and overlaps(xy[s:e]):
+                        lines_ll.append((xy[s:e], tags))
             elif obj.is_area() and is_water_area(tags):
                 polys = []
                 for outer in obj.outer_rings():
@@ -326,12 +338,8 @@ def read_osm(path: str | Path, crs: Any, bounds: tuple | None = None, margin: fl
     margin_units = margin / linear_unit_to_metres(crs) if crs.is_projected else margin / 111_000.0
     try:
         feats = (_read_osmium if _is_osm_file(path) else _read_ogr)(path, crs, bounds, margin_units)
-    except InputError:
-        raise
-    except Exception as exc:  # pyproj: a CRS that cannot be transformed
-        if type(exc).__name__ in ("ProjError", "CRSError"):
-            raise InputError(f"{path}: cannot transform to the scene CRS ({str(exc).splitlines()[0]})") from None
-        raise
+    except (ProjError, PCRSError, CRSError) as exc:
+        raise InputError(f"{path}: cannot transform to the scene CRS ({str(exc).splitlines()[0]})") from None
     return _clip(feats, bounds, margin_units) if bounds is not None else feats
 
 
@@ -343,7 +351,7 @@ def _burn(grid: SceneGrid, lines: list[tuple[BaseGeometry, float]], polys: list[
     """uint8 mask of lines (centreline all_touched + buffered to their width) and filled polygons."""
     mask = np.zeros(grid.shape, np.uint8)
     unit_m = linear_unit_to_metres(grid.crs)
-    kw = dict(out_shape=grid.shape, transform=grid.transform, fill=0, default_value=1, dtype=np.uint8)
+    kw = {"out_shape": grid.shape, "transform": grid.transform, "fill": 0, "default_value": 1, "dtype": np.uint8}
     if lines:
         geoms = [g for g, _ in lines]
         mask |= rasterize(((g, 1) for g in geoms), all_touched=True, **kw)

@@ -178,7 +178,7 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
         g_res = float(cfg.g_res)
     else:
         g_res = choose_g_res(density, cfg.min_points, img_res)
-    factor = max(1, int(round(g_res / img_res))) if img_res else 1
+    factor = max(1, round(g_res / img_res)) if img_res else 1
     img_res_eff = g_res / factor
 
     grid = SceneGrid.from_bounds(crs, *ext, g_res)

@@ -12,13 +12,14 @@ re-enters the grid gives a chain that is gap-free within each in-grid run.
 
 from __future__ import annotations
 
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
 from lightning_trav.geo.grid import SceneGrid
 
-_STEP = 0.5  # sample spacing in cells; any value < 1 keeps the chain 8-connected
+_STEP = 0.999  # sample spacing (cells, major axis); any value < 1 keeps the chain 8-connected
 
 
 def _chain_cells(rc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,26 +18,34 @@ per KML ``LineString`` and per run of timed KML ``Point`` placemarks in one fold
   Timestamps that go backwards or all fall within one second (e.g. a device that logs a
   constant date) are rejected there too, as "broken timestamps".
 
-Filtering (``filter_traces``, thresholds in ``TraceFilterConfig``): duplicate-time points merged;
-traces split at time gaps and at GPS jumps faster than any vehicle; speed at each point measured
-over a ``speed_window_s`` window (robust to GPS jitter); stops (at least ``stationary_min_s``
-within ``stop_radius_m`` of one place, i.e. slower than 0.5 m/s for 20 s by default) cut out,
-keeping the points where the vehicle arrived and left;
-then each *activity* (a GPX file -- one recording; a KML placemark) is classified as a whole by
-its time-weighted median moving speed: below ``min_vehicle_speed`` it is walking (or cycling
-slowly), above ``max_vehicle_speed`` it is not a ground vehicle. Finally the trace is clipped to
-the scene footprint; in-scene pieces of at least ``min_length_m`` are kept.
+Filtering (``filter_traces``; thresholds in ``TraceFilterConfig``, defaults given here):
+
+1. duplicate-time points merged; the trace split at time gaps (> 120 s) and at GPS jumps (a step
+   implying > 70 m/s);
+2. stops cut out: at least 20 s within 10 m of one place (slower than 0.5 m/s; stay-point
+   detection, robust to GPS jitter), keeping the points where the vehicle arrived and left;
+3. each *activity* classified as a whole by its time-weighted median moving speed (speed over a
+   10 s window): below 2.0 m/s (7.2 km/h) it is walking, above 40 m/s not a ground vehicle. An
+   activity is the traces of one file that follow each other with gaps under 30 min -- one outing
+   that a logger split into tracks (Garmin "ACTIVE LOG #2", ...); traces that overlap in time or
+   lie hours apart (other drivers, other days) are separate. So a walk's short fast stretch (a
+   lift, a ride back) is not taken as driving; ``classify_by="trace"`` judges each trace alone;
+4. clipped to the scene footprint: in-scene pieces of >= 200 m are kept, the rest reported.
+
+Every trace that yields nothing is returned in ``dropped`` as {"file", "name", "reason"}.
 """
 
 from __future__ import annotations
 
 import calendar
+import itertools
 import math
 import re
 import zipfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from lxml import etree
@@ -59,7 +67,6 @@ class Trace:
     lon: np.ndarray  # float64 (N,)
     lat: np.ndarray  # float64 (N,)
     t: np.ndarray | None = None  # float64 (N,) s since 1970-01-01 UTC, NaN where missing
-    activity: str = ""  # traces of one activity are classified together (GPX file, KML placemark)
     time_issue: str | None = None  # set by the reader: why the timestamps cannot be trusted
     interpolated_times: bool = False  # times spread from a TimeSpan (no stops detectable)
 
@@ -206,7 +213,6 @@ def _latlon(path: Path, el: Any, what: str) -> tuple[float, float]:
 
 def _read_gpx(path: Path, root: Any) -> list[Trace]:
     traces: list[Trace] = []
-    activity = path.name
     trks, rtes = _kids(root, "trk"), _kids(root, "rte")
     if not trks and not rtes:
         n_wpt = len(_kids(root, "wpt"))
@@ -221,22 +227,22 @@ def _read_gpx(path: Path, root: Any) -> list[Trace]:
         for j, seg in enumerate(nonempty):
             pts = _kids(seg, "trkpt")
             seg_name = name if len(nonempty) == 1 else f"{name} /{j}"
-            traces.append(_gpx_trace(path, pts, seg_name, activity, f"trkpt in track {name!r}"))
+            traces.append(_gpx_trace(path, pts, seg_name, f"trkpt in track {name!r}"))
     for i, rte in enumerate(rtes):
         pts = _kids(rte, "rtept")
         if pts:
             name = _kid_text(rte, "name") or f"route {i}"
-            traces.append(_gpx_trace(path, pts, name, activity, f"rtept in route {name!r}"))
+            traces.append(_gpx_trace(path, pts, name, f"rtept in route {name!r}"))
     if not traces:
         what = f"{len(trks)} <trk> with {n_segments} empty <trkseg>" if trks else "only empty <rte>"
         raise InputError(f"{path}: no track points ({what})")
     return traces
 
 
-def _gpx_trace(path: Path, pts: list, name: str, activity: str, what: str) -> Trace:
+def _gpx_trace(path: Path, pts: list, name: str, what: str) -> Trace:
     ll = np.array([_latlon(path, p, what) for p in pts], dtype=np.float64)
     t, issue = _times([_kid_text(p, "time") for p in pts])
-    return Trace(str(path), name, ll[:, 0], ll[:, 1], t, activity, issue)
+    return Trace(str(path), name, ll[:, 0], ll[:, 1], t, issue)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -267,7 +273,7 @@ def _check_lonlat(path: Path, arr: np.ndarray, where: str) -> None:
         raise InputError(f"{path}: {where}: lon/lat out of range at point {i} ({arr[i, 0]}, {arr[i, 1]})")
 
 
-def _gx_track(path: Path, trk: Any, name: str, activity: str) -> Trace | None:
+def _gx_track(path: Path, trk: Any, name: str) -> Trace | None:
     whens = [c.text for c in trk if _local(c) == "when"]
     coords = [c.text for c in trk if _local(c) == "coord"]
     if not coords:
@@ -284,7 +290,7 @@ def _gx_track(path: Path, trk: Any, name: str, activity: str) -> Trace | None:
     arr = np.array(ll, dtype=np.float64)
     _check_lonlat(path, arr, f"placemark {name!r}")
     t, issue = _times(whens)
-    return Trace(str(path), name, arr[:, 0], arr[:, 1], t, activity, issue)
+    return Trace(str(path), name, arr[:, 0], arr[:, 1], t, issue)
 
 
 def _extended_times(pm: Any) -> list[str] | None:
@@ -309,11 +315,11 @@ def _placemark_time(pm: Any) -> tuple[str | None, str | None, str | None]:
     return when, begin, end
 
 
-def _line_trace(path: Path, pm: Any, line: Any, name: str, activity: str) -> Trace | None:
+def _line_trace(path: Path, pm: Any, line: Any, name: str) -> Trace | None:
     arr = _kml_coords(path, _kid_text(line, "coordinates"), f"placemark {name!r}")
     if len(arr) == 0:
         return None
-    trace = Trace(str(path), name, arr[:, 0], arr[:, 1], None, activity)
+    trace = Trace(str(path), name, arr[:, 0], arr[:, 1], None)
     ext = _extended_times(pm)
     if ext is not None:
         if len(ext) != len(arr):
@@ -340,15 +346,14 @@ def _read_kml(path: Path, root: Any) -> list[Trace]:
     placemarks = _descendants(root, "Placemark")
     for k, pm in enumerate(placemarks):
         name = _kid_text(pm, "name") or f"placemark {k}"
-        activity = f"{path.name}:{name}:{k}"
         found = False
         for trk in _descendants(pm, "Track"):
-            tr = _gx_track(path, trk, name, activity)
+            tr = _gx_track(path, trk, name)
             if tr is not None:
                 traces.append(tr)
                 found = True
         for line in _descendants(pm, "LineString"):
-            tr = _line_trace(path, pm, line, name, activity)
+            tr = _line_trace(path, pm, line, name)
             if tr is not None:
                 traces.append(tr)
                 found = True
@@ -371,7 +376,7 @@ def _read_kml(path: Path, root: Any) -> list[Trace]:
         t, issue = _times([p[2] for p in pts])
         lon = np.array([p[0] for p in pts])
         lat = np.array([p[1] for p in pts])
-        traces.append(Trace(str(path), pname, lon, lat, t, f"{path.name}:{pname}", issue))
+        traces.append(Trace(str(path), pname, lon, lat, t, issue))
     if not traces:
         raise InputError(
             f"{path}: no traces in the KML file (no gx:Track, LineString or series of Point placemarks"
@@ -402,6 +407,7 @@ class TraceFilterConfig:
 
     min_vehicle_speed: float = 2.0  # activity median moving speed below this: walking (7.2 km/h)
     max_vehicle_speed: float = 40.0  # activity median above this: not a ground vehicle (144 km/h)
+    activity_gap_s: float = 1800.0  # traces of one file chained by gaps shorter than this: one outing
     stationary_speed: float = 0.5  # windowed speed below this is not moving (left out of the median)
     stationary_min_s: float = 20.0  # a stop: at least this long ...
     stop_radius_m: float = 10.0  # ... within this distance of where it began (GPS jitter included)
@@ -410,7 +416,7 @@ class TraceFilterConfig:
     max_gap_s: float = 120.0  # time gaps longer than this split the trace
     min_length_m: float = 200.0  # in-scene pieces shorter than this are dropped
     min_points: int = 3  # pieces with fewer points are dropped
-    classify_by: str = "activity"  # "activity" (GPX file / KML placemark) or "trace"
+    classify_by: str = "activity"  # "activity" (see activity_gap_s) or "trace" (each on its own)
 
 
 def _drop(trace: Trace, reason: str) -> dict:
@@ -478,8 +484,9 @@ def _local_xy(trace: Trace) -> tuple[np.ndarray, np.ndarray]:
 def stop_mask(trace: Trace, radius_m: float, min_s: float) -> np.ndarray:
     """True on the points of stops: runs that stay within ``radius_m`` of their first point for ``min_s``.
 
-    Stay-point detection (Li et al. 2008): robust to GPS jitter, which makes point-to-point speeds
-    of a standing vehicle look like walking.
+    Stay-point detection (Li et al. 2008), extended over the points that stay within ``radius_m``
+    of the stop's centroid: robust to GPS jitter and drift, which make point-to-point speeds of a
+    standing vehicle look like walking.
     """
     x, y = _local_xy(trace)
     xs, ys, ts = x.tolist(), y.tolist(), trace.t.tolist()
@@ -491,6 +498,10 @@ def stop_mask(trace: Trace, radius_m: float, min_s: float) -> np.ndarray:
         while j < n and (xs[j] - xs[i]) ** 2 + (ys[j] - ys[i]) ** 2 <= r2:
             j += 1
         if ts[j - 1] - ts[i] >= min_s:
+            # extend over the stop's drifting tail: points still within radius of its centroid
+            cx, cy = sum(xs[i:j]) / (j - i), sum(ys[i:j]) / (j - i)
+            while j < n and (xs[j] - cx) ** 2 + (ys[j] - cy) ** 2 <= r2:
+                j += 1
             mask[i:j] = True
             i = j
         else:
@@ -508,7 +519,7 @@ def _split_and_cut(trace: Trace, cfg: TraceFilterConfig) -> tuple[list[Trace], n
     brk = (dt > cfg.max_gap_s) | (dist / dt > cfg.max_jump_speed)
     bounds = np.r_[0, np.flatnonzero(brk) + 1, len(tr)]
     pieces, speeds, weights = [], [], []
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in itertools.pairwise(bounds):
         if b - a < 2:
             continue
         p = _subset(tr, np.arange(a, b))
@@ -548,6 +559,28 @@ def _clip_to_grid(trace: Trace, grid: SceneGrid) -> list[Trace]:
     return [_subset(trace, np.arange(s, e)) for s, e in _runs(inside)]
 
 
+def _activities(traces: list[Trace], gap_s: float) -> list[tuple[str, int]]:
+    """Activity key per trace: traces of one file chained while each starts < gap_s after the last ends.
+
+    A logger splits one outing into tracks or segments (Garmin's "ACTIVE LOG #2", ...); traces
+    that overlap in time or lie hours apart are separate recordings (other drivers, other days).
+    """
+    keys: list[tuple[str, int]] = [("", 0)] * len(traces)
+    by_file: dict[str, list[int]] = {}
+    for i, tr in enumerate(traces):
+        by_file.setdefault(tr.file, []).append(i)
+    for file, idx in by_file.items():
+        idx.sort(key=lambda i: traces[i].t[0])
+        chain, end = 0, -np.inf
+        for i in idx:
+            t0 = float(traces[i].t[0])
+            if not end <= t0 <= end + gap_s:  # overlapping or long after: another recording
+                chain += 1
+            keys[i] = (file, chain)
+            end = float(traces[i].t[-1])
+    return keys
+
+
 def filter_traces(
     traces: Iterable[Trace], grid: SceneGrid, config: TraceFilterConfig | None = None
 ) -> tuple[list[Trace], list[dict]]:
@@ -556,26 +589,30 @@ def filter_traces(
     if cfg.classify_by not in ("activity", "trace"):
         raise ValueError(f"classify_by must be 'activity' or 'trace', got {cfg.classify_by!r}")
     dropped: list[dict] = []
-    staged: list[tuple[Trace, list[Trace]]] = []
-    act_speed: dict[str, list[np.ndarray]] = {}
-    act_weight: dict[str, list[np.ndarray]] = {}
+    staged: list[tuple[Trace, list[Trace], np.ndarray, np.ndarray]] = []
     for tr in traces:
         problem = _time_problem(tr)
         if problem:
             dropped.append(_drop(tr, problem))
             continue
-        pieces, v, w = _split_and_cut(tr, cfg)
-        key = (tr.activity or tr.file) if cfg.classify_by == "activity" else f"{id(tr)}"
+        staged.append((tr, *_split_and_cut(tr, cfg)))
+    if cfg.classify_by == "activity":
+        keys = _activities([s[0] for s in staged], cfg.activity_gap_s)
+    else:
+        keys = list(range(len(staged)))
+    act_speed: dict[Any, list[np.ndarray]] = {}
+    act_weight: dict[Any, list[np.ndarray]] = {}
+    for key, (_, _, v, w) in zip(keys, staged):
         act_speed.setdefault(key, []).append(v)
         act_weight.setdefault(key, []).append(w)
-        staged.append((tr, pieces))
     kept: list[Trace] = []
-    for tr, pieces in staged:
-        key = (tr.activity or tr.file) if cfg.classify_by == "activity" else f"{id(tr)}"
+    for key, (tr, pieces, _, _) in zip(keys, staged):
         v, w = np.concatenate(act_speed[key]), np.concatenate(act_weight[key])
+        if not pieces:
+            dropped.append(_drop(tr, f"no usable piece: every step is a gap > {cfg.max_gap_s:g} s or a GPS jump"))
+            continue
         if len(v) == 0:
-            dropped.append(_drop(tr, "stationary: never moves faster than "
-                                     f"{cfg.stationary_speed:g} m/s"))
+            dropped.append(_drop(tr, f"stationary: never moves faster than {cfg.stationary_speed:g} m/s"))
             continue
         med = _weighted_median(v, w)
         scope = "activity" if cfg.classify_by == "activity" else "trace"
@@ -589,7 +626,7 @@ def filter_traces(
         if not inscene:
             dropped.append(_drop(tr, "outside the scene"))
             continue
-        good = [q for q in inscene if len(q) >= cfg.min_points and q.length_m >= cfg.min_length_m]
+        good = [q for q in inscene if len(q) >= max(cfg.min_points, 2) and q.length_m >= cfg.min_length_m]
         if not good:
             longest = max(q.length_m for q in inscene)
             dropped.append(_drop(tr, f"too short in the scene: longest piece {longest:.0f} m < {cfg.min_length_m:g} m"))
@@ -640,14 +677,13 @@ def _make_traj(tid: str, source: str, xy: np.ndarray, unit_m: float, meta: dict)
 
 
 def traces_to_trajectories(kept: Iterable[Trace], grid: SceneGrid) -> list[Trajectory]:
-    """Each kept trace whole, as a Trajectory (for driven-distance totals and the OSM share)."""
+    """Each kept trace whole, as a Trajectory, one per trace in order (for km driven and the OSM share)."""
     unit_m = linear_unit_to_metres(grid.crs)
     out = []
     for i, tr in enumerate(kept):
         xy = trace_xy(tr, grid.crs)
-        if len(xy) >= 2:
-            out.append(_make_traj(f"{Path(tr.file).stem}:{tr.name}:full{i}", Path(tr.file).name, xy, unit_m,
-                                  {"trace": tr.name}))
+        out.append(_make_traj(f"{Path(tr.file).stem}:{tr.name}:full{i}", Path(tr.file).name, xy, unit_m,
+                              {"trace": tr.name}))
     return out
 
 
@@ -710,7 +746,7 @@ def trajectories_geojson(trajs: Iterable[Trajectory], crs: Any) -> dict:
                 "length_m": round(float(tj.length_m), 3),
                 "start": [round(float(v), 3) for v in tj.start],
                 "goal": [round(float(v), 3) for v in tj.goal],
-                "n_points": int(len(tj.xy)),
+                "n_points": len(tj.xy),
             },
         })
     gj: dict = {"type": "FeatureCollection", "features": feats}

@@ -68,7 +68,9 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """Read a ``.safetensors`` or torch ``.pth``/``.pt``/``.bin`` file into a flat tensor dict."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: DINOv3 weights file not found (set the network's `weights` to a local file)")
+        raise InputError(
+            f"{path}: DINOv3 weights file not found (set the network's `weights` to a local file)"
+        )
     try:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file
@@ -95,8 +97,8 @@ def _strip_prefix(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """Drop a wrapper prefix shared by the backbone keys (``backbone.``, ``model.``, ...)."""
     for _ in range(3):
         for p in _PREFIXES:
-            if any(k.startswith(p + "cls_token") or k.startswith(p + "embeddings.") for k in sd):
-                sd = {k[len(p):]: v for k, v in sd.items() if k.startswith(p)}
+            if any(k.startswith((p + "cls_token", p + "embeddings.")) for k in sd):
+                sd = {k[len(p) :]: v for k, v in sd.items() if k.startswith(p)}
                 break
         else:
             return sd
@@ -111,7 +113,9 @@ def detect_layout(sd: dict[str, torch.Tensor]) -> str:
         return "meta"
     if "reg_token" in sd or "cls_token" in sd:
         return "timm"
-    raise ValueError("no DINOv3 key layout recognised (expected cls_token/storage_tokens/embeddings.*)")
+    raise ValueError(
+        "no DINOv3 key layout recognised (expected cls_token/storage_tokens/embeddings.*)"
+    )
 
 
 _HF_RENAMES = (
@@ -186,13 +190,19 @@ def to_timm_state_dict(sd: dict[str, torch.Tensor], model: nn.Module) -> dict[st
     if layout == "meta":
         if not any(k.endswith("attn.q_bias") for k in model.state_dict()):
             if has_qkv_bias(sd, layout):
-                raise ValueError("checkpoint has non-zero q/v biases but the model was built without them")
+                raise ValueError(
+                    "checkpoint has non-zero q/v biases but the model was built without them"
+                )
             # All-zero biases (the distilled L/B/S models): drop them here, timm would print per block.
             sd = {k: v for k, v in sd.items() if not k.endswith("attn.qkv.bias")}
         return checkpoint_filter_fn(sd, model)
     # timm files may carry the fixed RoPE buffers or a classifier head; neither is a parameter here.
     own = model.state_dict()
-    return {k: v for k, v in sd.items() if not (k.startswith("rope.") and k not in own) and not k.startswith("head.")}
+    return {
+        k: v
+        for k, v in sd.items()
+        if not (k.startswith("rope.") and k not in own) and not k.startswith("head.")
+    }
 
 
 def create_dinov3(variant: str, qkv_bias: bool = False, **timm_kwargs) -> nn.Module:
@@ -200,8 +210,10 @@ def create_dinov3(variant: str, qkv_bias: bool = False, **timm_kwargs) -> nn.Mod
     import timm
 
     if variant not in DINOV3_VARIANTS:
-        raise InputError(f"image_encoder: unknown DINOv3 variant {variant!r} (known: {sorted(DINOV3_VARIANTS)})")
-    kw = dict(pretrained=False, num_classes=0, qkv_bias=qkv_bias)
+        raise InputError(
+            f"image_encoder: unknown DINOv3 variant {variant!r} (known: {sorted(DINOV3_VARIANTS)})"
+        )
+    kw = {"pretrained": False, "num_classes": 0, "qkv_bias": qkv_bias}
     kw.update(timm_kwargs)
     return timm.create_model(DINOV3_VARIANTS[variant].timm_name, **kw)
 
@@ -223,7 +235,11 @@ def load_dinov3(variant: str, weights: str | Path, **timm_kwargs) -> tuple[nn.Mo
     if missing or unexpected or wrong:
         detail = "; ".join(
             f"{name} {len(keys)} (e.g. {keys[0]})"
-            for name, keys in (("missing", missing), ("unexpected", unexpected), ("shape mismatch", wrong))
+            for name, keys in (
+                ("missing", missing),
+                ("unexpected", unexpected),
+                ("shape mismatch", wrong),
+            )
             if keys
         )
         raise InputError(f"{path}: does not match {variant} ({layout} layout): {detail}")

@@ -17,7 +17,13 @@ class SpatialFiLM(nn.Module):
     can only modulate geometry, and early training is not dominated by random imagery weights.
     """
 
-    def __init__(self, image_channels: int = 64, feat_channels: int = 64, hidden: int = 64, gamma_max: float = 1.0) -> None:
+    def __init__(
+        self,
+        image_channels: int = 64,
+        feat_channels: int = 64,
+        hidden: int = 64,
+        gamma_max: float = 1.0,
+    ) -> None:
         super().__init__()
         self.body = conv_norm_act(image_channels, hidden)
         self.out = nn.Conv2d(hidden, 2 * feat_channels, 1)
@@ -55,4 +61,6 @@ class Refinement(nn.Sequential):
     the receptive field at the coarse fusion grid cheaply."""
 
     def __init__(self, channels: int = 64, n_blocks: int = 2) -> None:
-        super().__init__(*[ResidualBlock(channels, dilation=1 if i % 2 == 0 else 2) for i in range(n_blocks)])
+        super().__init__(
+            *[ResidualBlock(channels, dilation=1 if i % 2 == 0 else 2) for i in range(n_blocks)]
+        )

@@ -7,7 +7,9 @@ import torch.nn.functional as F
 from torch import nn
 
 
-def conv_norm_act(cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 8) -> nn.Sequential:
+def conv_norm_act(
+    cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 8
+) -> nn.Sequential:
     """Conv -> GroupNorm -> ReLU; GroupNorm because batches of 1024^2 tiles are tiny and it
     behaves the same in train and eval (export parity)."""
     g = groups if cout % groups == 0 else 1
@@ -57,9 +59,13 @@ class SimplePyramid(nn.Module):
             layers: list[nn.Module] = []
             if s >= 2:
                 for _ in range(int(s).bit_length() - 1):
-                    layers += [nn.ConvTranspose2d(width, width, 2, stride=2), nn.GroupNorm(8, width), nn.GELU()]
+                    layers += [
+                        nn.ConvTranspose2d(width, width, 2, stride=2),
+                        nn.GroupNorm(8, width),
+                        nn.GELU(),
+                    ]
             elif s < 1:
-                for _ in range(int(round(1 / s)).bit_length() - 1):
+                for _ in range(round(1 / s).bit_length() - 1):
                     layers.append(nn.MaxPool2d(2, ceil_mode=True))
             blocks.append(nn.Sequential(*layers))
         self.resample = nn.ModuleList(blocks)

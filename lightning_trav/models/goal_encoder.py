@@ -47,15 +47,21 @@ class GoalEncoder(nn.Module):
             nn.ReLU(inplace=True),
         )
 
-    def geometry(self, start: torch.Tensor, goal: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    def geometry(
+        self, start: torch.Tensor, goal: torch.Tensor, size: tuple[int, int]
+    ) -> torch.Tensor:
         """(B,3,h,w) distance-to-start, distance-to-goal and detour excess on the fusion grid."""
         rs, cs, ps = soft_centroid(start)
         rg, cg, pg = soft_centroid(goal)
         h, w = size
         s = float(self.stride)
         # Fusion cell centres in full-resolution cell coordinates.
-        rows = (torch.arange(h, dtype=start.dtype, device=start.device).view(1, 1, h, 1) + 0.5) * s - 0.5
-        cols = (torch.arange(w, dtype=start.dtype, device=start.device).view(1, 1, 1, w) + 0.5) * s - 0.5
+        rows = (
+            torch.arange(h, dtype=start.dtype, device=start.device).view(1, 1, h, 1) + 0.5
+        ) * s - 0.5
+        cols = (
+            torch.arange(w, dtype=start.dtype, device=start.device).view(1, 1, 1, w) + 0.5
+        ) * s - 0.5
         d_s = torch.sqrt((rows - rs) ** 2 + (cols - cs) ** 2 + 1e-6) / DISTANCE_UNIT_CELLS
         d_g = torch.sqrt((rows - rg) ** 2 + (cols - cg) ** 2 + 1e-6) / DISTANCE_UNIT_CELLS
         d_sg = torch.sqrt((rs - rg) ** 2 + (cs - cg) ** 2 + 1e-6) / DISTANCE_UNIT_CELLS

@@ -22,7 +22,15 @@ class Head(nn.Module):
         self.stage2 = conv_norm_act(hidden, hidden // 2)
         self.out = nn.Conv2d(hidden // 2, 1, 1)
 
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        """Logits at the fusion grid (the path head reads T's coarse logit from here)."""
+        return self.out(self.stage2(self.stage1(x)))
+
     def forward(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         """Features at the fusion grid -> logits at ``size``."""
-        logits = self.out(self.stage2(self.stage1(x)))
-        return F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
+        return upsample(self.logits(x), size)
+
+
+def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear resize to ``size`` (taken from the input's shape, so it exports with dynamic sizes)."""
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False)

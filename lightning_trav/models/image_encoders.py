@@ -12,8 +12,8 @@ or None), ``pixel_multiple`` (imagery side lengths must be multiples of it), ``m
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import torch
 import torch.nn.functional as F
@@ -48,15 +48,22 @@ class ImageEncoder(nn.Module):
     def encode(self, image: torch.Tensor) -> torch.Tensor:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def decode(self, feats: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:  # pragma: no cover
+    def decode(
+        self, feats: torch.Tensor, size: tuple[int, int]
+    ) -> torch.Tensor:  # pragma: no cover
         raise NotImplementedError
 
 
 class SmallCNNEncoder(ImageEncoder):
     """Strided CNN (strides 2-16) + FPN to stride 4, ~0.2 M parameters: trains on a CPU."""
 
-    def __init__(self, out_channels: int = 64, widths: tuple[int, int, int, int] = (16, 32, 64, 96), fpn_width: int = 48,
-                 fixed_tile: int | None = None) -> None:
+    def __init__(
+        self,
+        out_channels: int = 64,
+        widths: tuple[int, int, int, int] = (16, 32, 64, 96),
+        fpn_width: int = 48,
+        fixed_tile: int | None = None,
+    ) -> None:
         super().__init__(RGB_MEAN, RGB_STD)
         w0, w1, w2, w3 = widths
         self.stem = nn.Sequential(conv_norm_act(3, w0, stride=2), conv_norm_act(w0, w0))
@@ -85,20 +92,38 @@ class DINOv3Encoder(ImageEncoder):
     """Frozen DINOv3 ViT: ``n_levels`` evenly spaced blocks (final-normed, DINOv2/3 convention),
     concatenated on channels by ``encode``; ``decode`` = simple pyramid + FPN + 1x1 to 64."""
 
-    def __init__(self, variant: str = "dinov3_vitl16_sat", weights: str | Path | None = None, out_channels: int = 64,
-                 n_levels: int = 4, fpn_width: int = 256, fixed_tile: int | None = 1024, frozen: bool = True,
-                 require_weights: bool = True, **timm_kwargs) -> None:
+    def __init__(
+        self,
+        variant: str = "dinov3_vitl16_sat",
+        weights: str | Path | None = None,
+        out_channels: int = 64,
+        n_levels: int = 4,
+        fpn_width: int = 256,
+        fixed_tile: int | None = 1024,
+        frozen: bool = True,
+        require_weights: bool = True,
+        **timm_kwargs,
+    ) -> None:
         v = DINOV3_VARIANTS.get(variant)
         if v is None:
-            raise InputError(f"image_encoder: unknown DINOv3 variant {variant!r} (known: {sorted(DINOV3_VARIANTS)})")
+            raise InputError(
+                f"image_encoder: unknown DINOv3 variant {variant!r} (known: {sorted(DINOV3_VARIANTS)})"
+            )
         super().__init__(v.mean, v.std)
         if weights is not None and require_weights:
             self.backbone, digest = load_dinov3(variant, weights, **timm_kwargs)
         elif require_weights:
-            raise InputError(f"weights: {variant} needs a local weights file (Meta .pth or timm/transformers .safetensors)")
+            raise InputError(
+                f"weights: {variant} needs a local weights file (Meta .pth or timm/transformers .safetensors)"
+            )
         else:
             # Weights come from elsewhere (a training checkpoint's state_dict): architecture only.
-            self.backbone, digest = create_dinov3(variant, qkv_bias=bool(timm_kwargs.pop("qkv_bias", False)), **timm_kwargs), "ckpt"
+            self.backbone, digest = (
+                create_dinov3(
+                    variant, qkv_bias=bool(timm_kwargs.pop("qkv_bias", False)), **timm_kwargs
+                ),
+                "ckpt",
+            )
         depth = len(self.backbone.blocks)
         self.levels = [round((i + 1) * depth / n_levels) - 1 for i in range(n_levels)]
         self.dim = self.backbone.embed_dim
@@ -106,7 +131,9 @@ class DINOv3Encoder(ImageEncoder):
         self.pixel_multiple = self.patch
         self.fixed_tile = fixed_tile
         self.frozen = frozen
-        self.encoder_id = f"{variant}-d{self.dim}x{depth}-L{'.'.join(map(str, self.levels))}-{digest}"
+        self.encoder_id = (
+            f"{variant}-d{self.dim}x{depth}-L{'.'.join(map(str, self.levels))}-{digest}"
+        )
         if frozen:
             self.backbone.requires_grad_(False)
             self.backbone.eval()
@@ -114,7 +141,7 @@ class DINOv3Encoder(ImageEncoder):
         self.fpn = FPN([fpn_width] * n_levels, fpn_width)
         self.proj = nn.Conv2d(fpn_width, out_channels, 1)
 
-    def train(self, mode: bool = True) -> "DINOv3Encoder":
+    def train(self, mode: bool = True) -> DINOv3Encoder:
         """Keep a frozen backbone in eval mode (no dropout / drop-path / RoPE jitter) always."""
         super().train(mode)
         if self.frozen:
@@ -125,7 +152,11 @@ class DINOv3Encoder(ImageEncoder):
         """(B,3,Hi,Wi), Hi, Wi multiples of 16 -> (B, n_levels*dim, Hi/16, Wi/16)."""
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.frozen):
             levels = self.backbone.forward_intermediates(
-                self.normalise(image), indices=self.levels, norm=True, output_fmt="NCHW", intermediates_only=True
+                self.normalise(image),
+                indices=self.levels,
+                norm=True,
+                output_fmt="NCHW",
+                intermediates_only=True,
             )
         return torch.cat(levels, dim=1)
 
@@ -152,5 +183,7 @@ IMAGE_ENCODERS: dict[str, Callable[..., ImageEncoder]] = {
 def build_image_encoder(name: str, **kwargs) -> ImageEncoder:
     """Instantiate the encoder registered under ``name`` (see IMAGE_ENCODERS)."""
     if name not in IMAGE_ENCODERS:
-        raise InputError(f"image_encoder: unknown encoder {name!r} (known: {sorted(IMAGE_ENCODERS)})")
+        raise InputError(
+            f"image_encoder: unknown encoder {name!r} (known: {sorted(IMAGE_ENCODERS)})"
+        )
     return IMAGE_ENCODERS[name](**kwargs)

@@ -32,12 +32,20 @@ class LidarCNN(nn.Module):
     """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution (fine
     geometry such as a 1-cell ditch survives), then average pooling to the fusion grid."""
 
-    def __init__(self, in_channels: int = len(LIDAR_CHANNELS), width: int = 64, stride: int = 4) -> None:
+    def __init__(
+        self, in_channels: int = len(LIDAR_CHANNELS), width: int = 64, stride: int = 4
+    ) -> None:
         super().__init__()
-        self.scale = ChannelScale(LIDAR_CHANNELS if in_channels == len(LIDAR_CHANNELS) else tuple(map(str, range(in_channels))))
+        self.scale = ChannelScale(
+            LIDAR_CHANNELS
+            if in_channels == len(LIDAR_CHANNELS)
+            else tuple(map(str, range(in_channels)))
+        )
         self.stage1 = conv_norm_act(in_channels, width // 2)
         self.stage2 = conv_norm_act(width // 2, width)
-        self.stage3 = nn.Sequential(conv_norm_act(width, width), nn.Conv2d(width, width, 3, padding=1))
+        self.stage3 = nn.Sequential(
+            conv_norm_act(width, width), nn.Conv2d(width, width, 3, padding=1)
+        )
         self.stride = stride
 
     def forward(self, lidar: torch.Tensor) -> torch.Tensor:

@@ -28,7 +28,7 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import N_LIDAR_CHANNELS
 from lightning_trav.models.film import Refinement, SpatialFiLM
 from lightning_trav.models.goal_encoder import GoalEncoder
-from lightning_trav.models.heads import Head
+from lightning_trav.models.heads import Head, upsample
 from lightning_trav.models.image_encoders import ImageEncoder, build_image_encoder
 from lightning_trav.models.lidar_cnn import LidarCNN
 
@@ -39,12 +39,23 @@ HPARAMS_KEY = "network"  # TravTask saves build_network's kwargs under hparams["
 class TravNet(nn.Module):
     """Dual-stream network; see the module docstring. Build it with ``build_network``."""
 
-    def __init__(self, image_encoder: ImageEncoder, fusion_stride: int = 4, image_scale: int = 1,
-                 single_head: bool = False, feat_channels: int = 64, goal_channels: int = 32,
-                 lidar_width: int = 64, n_refine: int = 2, fixed_tile: int | None = None) -> None:
+    def __init__(
+        self,
+        image_encoder: ImageEncoder,
+        fusion_stride: int = 4,
+        image_scale: int = 1,
+        single_head: bool = False,
+        feat_channels: int = 64,
+        goal_channels: int = 32,
+        lidar_width: int = 64,
+        n_refine: int = 2,
+        fixed_tile: int | None = None,
+    ) -> None:
         super().__init__()
         if lidar_width != feat_channels:
-            raise ValueError("lidar_width must equal feat_channels (FiLM modulates the LiDAR features)")
+            raise ValueError(
+                "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"
+            )
         self.image_encoder = image_encoder
         self.lidar = LidarCNN(N_LIDAR_CHANNELS, lidar_width, fusion_stride)
         self.film = SpatialFiLM(feat_channels, feat_channels, hidden=feat_channels)
@@ -95,11 +106,19 @@ class TravNet(nn.Module):
         if image is not None:
             want = (h * self.image_scale, w * self.image_scale)
             if tuple(image.shape[-2:]) != want or image.shape[1] != 3:
-                raise ValueError(f"image must be (B,3,{want[0]},{want[1]}) for lidar {h}x{w} "
-                                 f"at image_scale={self.image_scale}, got {tuple(image.shape)}")
+                raise ValueError(
+                    f"image must be (B,3,{want[0]},{want[1]}) for lidar {h}x{w} "
+                    f"at image_scale={self.image_scale}, got {tuple(image.shape)}"
+                )
 
-    def forward(self, image: torch.Tensor | None, lidar: torch.Tensor, start: torch.Tensor | None = None,
-                goal: torch.Tensor | None = None, image_feats: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self,
+        image: torch.Tensor | None,
+        lidar: torch.Tensor,
+        start: torch.Tensor | None = None,
+        goal: torch.Tensor | None = None,
+        image_feats: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
         """-> dict(traversability (B,1,H,W) in [0,1], path_logits (B,1,H,W)) at the LiDAR grid."""
         if not (torch.jit.is_tracing() or torch.compiler.is_compiling()):
             self.check_inputs(image if image_feats is None else None, lidar)
@@ -108,8 +127,8 @@ class TravNet(nn.Module):
         feats = self.encode_image(image) if image_feats is None else image_feats
         img = self.image_encoder.decode(feats, fused_size)
         f = self.refine(self.film(self.lidar(lidar), img))
-        t_coarse = self.trav_head.out(self.trav_head.stage2(self.trav_head.stage1(f)))
-        t_logit = nn.functional.interpolate(t_coarse, size=(h_full, w_full), mode="bilinear", align_corners=False)
+        t_coarse = self.trav_head.logits(f)
+        t_logit = upsample(t_coarse, (h_full, w_full))
         trav = torch.sigmoid(t_logit)
         if self.single_head:
             return {"traversability": trav, "path_logits": t_logit}
@@ -121,10 +140,19 @@ class TravNet(nn.Module):
         return {"traversability": trav, "path_logits": path}
 
 
-def build_network(image_encoder: str = "small_cnn", weights: str | None = None, fusion_stride: int = 4,
-                  image_scale: int = 1, single_head: bool = False, tile: int | None = None,
-                  feat_channels: int = 64, goal_channels: int = 32, n_refine: int = 2,
-                  encoder_kwargs: dict[str, Any] | None = None, load_weights: bool = True) -> TravNet:
+def build_network(
+    image_encoder: str = "small_cnn",
+    weights: str | None = None,
+    fusion_stride: int = 4,
+    image_scale: int = 1,
+    single_head: bool = False,
+    tile: int | None = None,
+    feat_channels: int = 64,
+    goal_channels: int = 32,
+    n_refine: int = 2,
+    encoder_kwargs: dict[str, Any] | None = None,
+    load_weights: bool = True,
+) -> TravNet:
     """Build TravNet from plain config values (what TravTask saves under hparams['network']).
 
     ``image_encoder``: "small_cnn" (CPU-trainable) or a DINOv3 variant ("dinov3_vitl16_sat", ...,
@@ -145,9 +173,16 @@ def build_network(image_encoder: str = "small_cnn", weights: str | None = None, 
         if tile is not None:
             kw["fixed_tile"] = tile
     encoder = build_image_encoder(image_encoder, **kw)
-    return TravNet(encoder, fusion_stride=fusion_stride, image_scale=image_scale, single_head=single_head,
-                   feat_channels=feat_channels, goal_channels=goal_channels, lidar_width=feat_channels,
-                   n_refine=n_refine)
+    return TravNet(
+        encoder,
+        fusion_stride=fusion_stride,
+        image_scale=image_scale,
+        single_head=single_head,
+        feat_channels=feat_channels,
+        goal_channels=goal_channels,
+        lidar_width=feat_channels,
+        n_refine=n_refine,
+    )
 
 
 def _load_checkpoint(path: Path, trusted: bool) -> dict:
@@ -159,9 +194,13 @@ def _load_checkpoint(path: Path, trusted: bool) -> dict:
     except pickle.UnpicklingError as e:
         m = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e))
         if m is None:
-            raise InputError(f"{path}: cannot read checkpoint (not a torch file or truncated)") from None
-        raise InputError(f"{path}: checkpoint holds pickled objects that weights_only loading refuses "
-                         f"({m.group(1)}); load it with trusted=True only if you trust its origin") from None
+            raise InputError(
+                f"{path}: cannot read checkpoint (not a torch file or truncated)"
+            ) from None
+        raise InputError(
+            f"{path}: checkpoint holds pickled objects that weights_only loading refuses "
+            f"({m.group(1)}); load it with trusted=True only if you trust its origin"
+        ) from None
     except Exception as e:  # noqa: BLE001 - truncated / not a torch file
         first = str(e).splitlines()[0][:160] if str(e) else ""
         raise InputError(f"{path}: cannot read checkpoint ({type(e).__name__}: {first})") from None
@@ -177,8 +216,14 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     hparams = dict(ckpt.get("hyper_parameters") or {})
     net_kwargs = hparams.get(HPARAMS_KEY)
     if not isinstance(net_kwargs, dict):
-        raise InputError(f"{path}: hyper_parameters has no '{HPARAMS_KEY}' dict (not a TravTask checkpoint?)")
-    state = {k[len(STATE_PREFIX):]: v for k, v in ckpt["state_dict"].items() if k.startswith(STATE_PREFIX)}
+        raise InputError(
+            f"{path}: hyper_parameters has no '{HPARAMS_KEY}' dict (not a TravTask checkpoint?)"
+        )
+    state = {
+        k[len(STATE_PREFIX) :]: v
+        for k, v in ckpt["state_dict"].items()
+        if k.startswith(STATE_PREFIX)
+    }
     if not state:
         raise InputError(f"{path}: state_dict has no '{STATE_PREFIX}*' keys")
     net_kwargs = dict(net_kwargs)
@@ -191,7 +236,9 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     try:
         net = build_network(**net_kwargs)
     except TypeError as e:
-        raise InputError(f"{path}: hparams['{HPARAMS_KEY}'] does not fit build_network ({e})") from None
+        raise InputError(
+            f"{path}: hparams['{HPARAMS_KEY}'] does not fit build_network ({e})"
+        ) from None
     own = net.state_dict()
     if not has_backbone:
         # A checkpoint saved without the frozen backbone: it was just read from the weights file.
@@ -200,8 +247,15 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     unexpected = sorted(set(state) - set(own))
     wrong = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
     if missing or unexpected or wrong:
-        detail = "; ".join(f"{n} {len(ks)} (e.g. {ks[0]})" for n, ks in
-                           (("missing", missing), ("unexpected", unexpected), ("shape mismatch", wrong)) if ks)
+        detail = "; ".join(
+            f"{n} {len(ks)} (e.g. {ks[0]})"
+            for n, ks in (
+                ("missing", missing),
+                ("unexpected", unexpected),
+                ("shape mismatch", wrong),
+            )
+            if ks
+        )
         raise InputError(f"{path}: checkpoint does not match its network config: {detail}")
     net.load_state_dict(state, strict=True)
     return net.eval(), hparams

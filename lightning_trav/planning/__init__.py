@@ -12,7 +12,12 @@ from lightning_trav.planning.alternatives import (
 )
 from lightning_trav.planning.frechet import frechet
 from lightning_trav.planning.grid_search import astar, dijkstra_field, snap_to_traversable
-from lightning_trav.planning.metrics import cells_to_world, path_length, path_mean_cost, world_to_cells
+from lightning_trav.planning.metrics import (
+    cells_to_world,
+    path_length,
+    path_mean_cost,
+    world_to_cells,
+)
 from lightning_trav.planning.path import Path, path_cost
 from lightning_trav.planning.routes import MODES, plan_routes
 from lightning_trav.planning.yen import yen_k_shortest

@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from lightning_trav.planning.grid_search import (
     H_FIELD,
+    SearchSpace,
     _trace,
     cells_of,
     check_cell,
@@ -61,7 +62,7 @@ def are_distinct(routes: list, buffer: float = 8.0, max_overlap: float = 0.5) ->
 def _stamp_penalty(bump, rows, cols, radius):
     """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
     height, width = bump.shape
-    k = int(math.ceil(radius))
+    k = math.ceil(radius)
     for i in range(rows.shape[0]):
         r0 = rows[i]
         c0 = cols[i]
@@ -76,19 +77,22 @@ def _stamp_penalty(bump, rows, cols, radius):
                 d = math.sqrt(dr * dr + dc * dc)
                 if d < radius:
                     v = 1.0 - d / radius
-                    if v > bump[r, q]:
-                        bump[r, q] = v
+                    bump[r, q] = max(bump[r, q], v)
 
 
-def _refine(w, shape, cells, si, ti, to_goal, radius, length_weight) -> np.ndarray:
+def _refine(w, shape, cells, si, ti, to_goal, radius, length_weight, space) -> np.ndarray:
     """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``."""
     if radius <= 0:
         return cells
     corridor = np.zeros(shape, dtype=np.float64)
     _stamp_penalty(corridor, cells[:, 0], cells[:, 1], radius + 1.0)  # > 0 within radius + 1
     wc = np.where(corridor.ravel() > 0, w, np.inf)
-    g, parent, _ = run_search(wc, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal)
-    return cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else cells
+    g, parent, _ = run_search(
+        wc, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, space=space
+    )
+    out = cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else cells
+    space.reset()
+    return out
 
 
 def distinct_alternatives(
@@ -127,23 +131,33 @@ def distinct_alternatives(
     si, ti = s[0] * width + s[1], t[0] * width + t[1]
     if not (w[si] < np.inf and w[ti] < np.inf) or k < 1:
         return []
-    to_goal, tree, _ = run_search(w, c.shape, ti, -1, length_weight=length_weight)
+    # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
+    to_goal, tree, _ = run_search(
+        w, c.shape, ti, -1, length_weight=length_weight, bound_node=si, bound_factor=1.0 + max_stretch
+    )
     if not np.isfinite(to_goal[si]):
         return []
     best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)
     kept = [Path(best, path_cost(c, best, length_weight=length_weight, lethal=lethal))]
+    if si == ti:
+        return kept
     limit = (1.0 + max_stretch) * kept[0].cost
     bump = np.zeros((height, width), dtype=np.float64)
     _stamp_penalty(bump, best[:, 0], best[:, 1], radius)
     strength = penalty
     left = tries
+    space = SearchSpace(c.shape)
     while len(kept) < k and left > 0:
         wp = w + strength * bump.ravel()  # inf stays inf: impassable cells stay impassable
-        g, parent, _ = run_search(wp, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal)
-        if not np.isfinite(g[ti]):
+        g, parent, _ = run_search(
+            wp, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, space=space
+        )
+        found = np.isfinite(g[ti])
+        raw = cells_of(_trace(parent, si, ti), width) if found else None
+        space.reset()
+        if not found:
             break
-        raw = cells_of(_trace(parent, si, ti), width)
-        refined = _refine(w, c.shape, raw, si, ti, to_goal, refine, length_weight)
+        refined = _refine(w, c.shape, raw, si, ti, to_goal, refine, length_weight, space)
         # The refined route is cheaper but may slide back towards a kept one: then try the raw.
         cells = next((r for r in (refined, raw) if are_distinct([p.cells for p in kept] + [r], buffer, max_overlap)), None)
         if cells is None:

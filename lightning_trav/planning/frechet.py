@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _diagonal(cur, p1, p2, px, py, qx, qy, off, lo, hi):
     """One anti-diagonal of the coupling table (cells independent: the loop vectorises)."""
     for j in range(lo, hi + 1):
@@ -18,12 +18,12 @@ def _diagonal(cur, p1, p2, px, py, qx, qy, off, lo, hi):
         up = p1[j + 1]
         left = p1[j]
         diag = p2[j]
-        t = up if up < left else left
-        t = t if t < diag else diag
-        cur[j + 1] = t if t > e else e
+        t = min(left, up)
+        t = min(diag, t)
+        cur[j + 1] = max(e, t)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _frechet_sq(px, py, qx, qy):
     """Squared discrete Frechet distance of planar curves; ``p`` given REVERSED, len(p) >= len(q).
 

@@ -81,35 +81,46 @@ def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
     pos[node] = i
 
 
-@njit(cache=True)
-def _search(w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, dr, dc, step):
+@njit(cache=True, nogil=True)  # nogil: searches can run in threads side by side
+def _search(
+    w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, dr, dc, step,
+    g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor,
+):
     """Best-first search from ``source``; stops at ``goal`` (or exhausts the graph if goal < 0).
 
     ``source_banned``: bit mask of directions whose edges out of the source are removed (Yen).
     ``hmode``: 0 none (Dijkstra), 1 octile distance x ``hscale``, 2 ``hfield`` (a cost-to-go on
     a graph whose edges are never dearer than this one's; ``inf`` there means unreachable).
-    Returns (g, parent, expanded): cost from the source and predecessor (-1 none) per cell.
+    Fills ``g`` (cost from the source) and ``parent`` (-1 none), which must come in as inf / -1
+    with ``pos`` all -1 (>= 0 heap slot, -1 unseen, -2 closed); the heap is (f, g, node) in
+    ``hkey``/``hg``/``hnode``. Every cell given a finite g is listed in ``touched`` so that
+    :func:`_reset` can restore the arrays in time proportional to the search, not the grid.
+    Bounded field: once ``bound_node`` is settled at cost g*, the search stops before settling
+    any cell dearer than ``bound_factor`` x g*; cells left unsettled get g = inf, so every
+    finite g is exact (a route through an inf cell costs more than the bound).
+    Returns (expanded, n_touched).
     """
-    n = height * width
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int32)
-    pos = np.full(n, -1, dtype=np.int32)  # >= 0 heap slot, -1 unseen, -2 closed
-    hkey = np.empty(n, dtype=np.float64)  # heap of (f, g, node), g kept beside f for ties
-    hg = np.empty(n, dtype=np.float64)
-    hnode = np.empty(n, dtype=np.int32)
     sqrt2 = math.sqrt(2.0)
     gr = goal // width if goal >= 0 else 0
     gc = goal % width if goal >= 0 else 0
     expanded = 0
     if not (w[source] < np.inf):
-        return g, parent, expanded
+        return expanded, 0
     g[source] = 0.0
+    touched[0] = source
+    nt = 1
     hkey[0] = 0.0
     hg[0] = 0.0
     hnode[0] = source
     pos[source] = 0
     size = 1
+    gmax = np.inf
     while size > 0:
+        if hkey[0] > gmax:
+            for i in range(nt):  # unsettled cells: their g is only an upper bound
+                if pos[touched[i]] != -2:
+                    g[touched[i]] = np.inf
+            break
         u = hnode[0]
         pos[u] = -2
         size -= 1
@@ -118,6 +129,8 @@ def _search(w, height, width, length_weight, source, source_banned, goal, hmode,
         expanded += 1
         if u == goal:
             break
+        if u == bound_node:
+            gmax = g[u] * bound_factor
         ur = u // width
         uc = u - ur * width
         wu = w[u]
@@ -149,6 +162,9 @@ def _search(w, height, width, length_weight, source, source_banned, goal, hmode,
                     h = ((max(ar, ac) - lo) + sqrt2 * lo) * hscale
                 else:
                     h = 0.0
+                if g[v] == np.inf:
+                    touched[nt] = v
+                    nt += 1
                 g[v] = ng
                 parent[v] = u
                 if pos[v] == -1:
@@ -157,7 +173,16 @@ def _search(w, height, width, length_weight, source, source_banned, goal, hmode,
                 else:
                     i = pos[v]
                 _sift_up(i, ng + h, ng, v, hkey, hg, hnode, pos)
-    return g, parent, expanded
+    return expanded, nt
+
+
+@njit(cache=True)
+def _reset(g, parent, pos, touched, nt):
+    for i in range(nt):
+        v = touched[i]
+        g[v] = np.inf
+        parent[v] = -1
+        pos[v] = -1
 
 
 @njit(cache=True)
@@ -176,6 +201,31 @@ def _trace(parent, source, goal):
     return out
 
 
+class SearchSpace:
+    """The search's arrays for one grid size, reused across searches (Yen runs one per route cell).
+
+    After each :func:`run_search` with this space, read ``g``/``parent``, then :meth:`reset`,
+    which undoes only the cells the search touched.
+    """
+
+    def __init__(self, shape: tuple[int, int]):
+        n = int(shape[0]) * int(shape[1])
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.g = np.full(n, np.inf)
+        self.parent = np.full(n, -1, dtype=np.int32)
+        self.pos = np.full(n, -1, dtype=np.int32)
+        self.hkey = np.empty(n, dtype=np.float64)
+        self.hg = np.empty(n, dtype=np.float64)
+        self.hnode = np.empty(n, dtype=np.int32)
+        self.touched = np.empty(n, dtype=np.int32)
+        self.n_touched = 0
+
+    def reset(self) -> None:
+        """Restore the arrays touched by the last search to their initial state."""
+        _reset(self.g, self.parent, self.pos, self.touched, self.n_touched)
+        self.n_touched = 0
+
+
 def run_search(
     w: np.ndarray,
     shape: tuple[int, int],
@@ -187,13 +237,21 @@ def run_search(
     hscale: float = 0.0,
     hfield: np.ndarray | None = None,
     source_banned: int = 0,
+    space: SearchSpace | None = None,
+    bound_node: int = -1,
+    bound_factor: float = math.inf,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Thin typed wrapper over the compiled search (keeps one numba signature)."""
+    """One search: (g, parent, expanded) as flat arrays (those of ``space`` when given: reset it after)."""
+    sp = SearchSpace(shape) if space is None else space
+    if sp.n_touched:
+        raise RuntimeError("run_search: SearchSpace not reset after its last search")
     hf = hfield if hfield is not None else _NO_FIELD
-    return _search(
+    expanded, sp.n_touched = _search(
         w, int(shape[0]), int(shape[1]), float(length_weight), int(source), int(source_banned), int(goal),
         int(hmode), float(hscale), hf, _DR, _DC, _STEP,
+        sp.g, sp.parent, sp.pos, sp.hkey, sp.hg, sp.hnode, sp.touched, int(bound_node), float(bound_factor),
     )
+    return sp.g, sp.parent, expanded
 
 
 _NO_FIELD = np.zeros(1, dtype=np.float64)
@@ -291,7 +349,7 @@ def snap_to_traversable(
     v = c[r0, c0]
     if v < lethal:
         return r0, c0
-    k = int(math.floor(radius))
+    k = math.floor(radius)
     ra, rb = max(0, r0 - k), min(h, r0 + k + 1)
     ca, cb = max(0, c0 - k), min(wd, c0 + k + 1)
     win = c[ra:rb, ca:cb]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -32,7 +33,7 @@ def path_mean_cost(cost: np.ndarray, cells: np.ndarray) -> float:
     if p.ndim != 2 or p.shape[1] != 2 or len(p) == 0:
         raise ValueError(f"path_mean_cost: expected (N, 2) cells, got shape {p.shape}")
     pts = [p[:1]]
-    for a, b in zip(p[:-1], p[1:]):
+    for a, b in itertools.pairwise(p):
         length = float(np.hypot(*(b - a)))
         n = math.ceil(length) if length > 1.5 else 1
         t = np.arange(1, n + 1, dtype=np.float64)[:, None] / n

@@ -8,6 +8,7 @@ import numpy as np
 
 from lightning_trav.planning.grid_search import (
     H_FIELD,
+    SearchSpace,
     _trace,
     cells_of,
     check_cell,
@@ -60,6 +61,7 @@ def yen_k_shortest(
     seen = {first.tobytes()}
     store: dict[bytes, np.ndarray] = {}
     counter = 0
+    space = SearchSpace(c.shape)
     while len(routes) < k:
         prev = routes[-1]
         prefix = [_common_prefix(prev, r) for r in routes]
@@ -72,10 +74,14 @@ def yen_k_shortest(
                     nxt = int(r[i + 1])
                     banned |= 1 << direction_of(nxt // width - spur // width, nxt % width - spur % width)
             g, parent, _ = run_search(
-                w, c.shape, spur, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, source_banned=banned
+                w, c.shape, spur, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal,
+                source_banned=banned, space=space,
             )
-            if np.isfinite(g[ti]):
-                route = np.concatenate([prev[:i], _trace(parent, spur, ti)])
+            found = np.isfinite(g[ti])
+            spur_route = _trace(parent, spur, ti) if found else None
+            space.reset()
+            if found:
+                route = np.concatenate([prev[:i], spur_route])
                 key = route.tobytes()
                 if key not in seen:
                     seen.add(key)

@@ -51,7 +51,7 @@ def test_ruggedness_and_step_of_a_single_bump():
 def test_fill_nearest_and_features_have_no_nan(prepared_scenes):
     a = np.array([[1.0, np.nan, 3.0]])
     assert fill_nearest(a).tolist() in ([[1.0, 1.0, 3.0]], [[1.0, 3.0, 3.0]])
-    scene = load_scene(sorted(prepared_scenes.glob("s*"))[0], with_rgb=False)
+    scene = load_scene(min(prepared_scenes.glob("s*")), with_rgb=False)
     f = geometric_features(scene)
     assert f.shape == (len(GEOMETRIC_FEATURES), *scene.grid.shape)
     assert np.isfinite(f).all() and f.min() >= 0 and f.max() <= 1

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from affine import Affine
 import pytest
 import rasterio
 import rasterio.errors
+from affine import Affine
 from rasterio.crs import CRS
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 from scipy.ndimage import gaussian_filter
@@ -34,15 +34,15 @@ def _write_reprojected(path, cost: np.ndarray, grid: SceneGrid, dst_crs: CRS, re
     out = np.full((h2, w2), np.nan, np.float32)
     reproject(cost, out, src_transform=grid.transform, src_crs=grid.crs, dst_transform=tr2, dst_crs=dst_crs,
               src_nodata=np.nan, dst_nodata=np.nan, resampling=Resampling.bilinear)
-    profile = dict(driver="GTiff", width=w2, height=h2, count=1, dtype="float32", crs=dst_crs, transform=tr2,
-                   nodata=np.nan)
+    profile = {"driver": "GTiff", "width": w2, "height": h2, "count": 1, "dtype": "float32", "crs": dst_crs, "transform": tr2,
+                   "nodata": np.nan}
     with rasterio.open(path, "w", **profile) as dst:
         dst.write(out, 1)
 
 
 @pytest.fixture(scope="module")
 def scene(prepared_scenes):
-    return load_scene(sorted(prepared_scenes.glob("s*"))[0], with_rgb=False)
+    return load_scene(min(prepared_scenes.glob("s*")), with_rgb=False)
 
 
 def test_parse_spec():
@@ -98,8 +98,9 @@ def test_no_overlap_is_refused(tmp_path, scene):
 
 def test_mismatched_grid_without_crs_is_refused(tmp_path, scene):
     arr = _smooth_cost((32, 40))
-    with pytest.warns(rasterio.errors.NotGeoreferencedWarning), rasterio.open(tmp_path / "nocrs.tif", "w", driver="GTiff", width=40, height=32, count=1,
-                       dtype="float32") as dst:
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning), rasterio.open(
+        tmp_path / "nocrs.tif", "w", driver="GTiff", width=40, height=32, count=1, dtype="float32"
+    ) as dst:
         dst.write(arr, 1)
     with pytest.raises(InputError, match="nocrs.tif: .*no CRS"):
         load_external_costmap(tmp_path / "nocrs.tif", scene.grid)

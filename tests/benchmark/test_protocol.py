@@ -30,7 +30,7 @@ def _grid(h: int = 11, w: int = 21) -> SceneGrid:
 
 def _detour() -> np.ndarray:
     """Row 5 to col 5, up to row 0, along row 0 to col 15, down, along row 5 to col 20."""
-    cells = [(5, c) for c in range(0, 6)] + [(r, 5) for r in range(4, -1, -1)]
+    cells = [(5, c) for c in range(6)] + [(r, 5) for r in range(4, -1, -1)]
     cells += [(0, c) for c in range(6, 16)] + [(r, 15) for r in range(1, 6)]
     cells += [(5, c) for c in range(16, 21)]
     return np.asarray(cells, np.int64)

@@ -95,7 +95,7 @@ def test_slope_matches_eigh_oracle():
         keys = np.stack([np.floor(x[m] / vox), np.floor(y[m] / vox), np.floor((z[m] - zb) / vox)], 1)
         _, inv = np.unique(keys, axis=0, return_inverse=True)
         cent = np.stack([np.bincount(inv.ravel(), v) / np.bincount(inv.ravel()) for v in (x[m], y[m], z[m])], 1)
-        w, v = np.linalg.eigh(np.cov(cent.T, bias=True))
+        _, v = np.linalg.eigh(np.cov(cent.T, bias=True))
         want = np.arccos(abs(v[2, 0]))
         assert abs(r["slope"][row, col] - want) < 1e-4
         assert r["height"][row, col] == pytest.approx(z[m].mean(), abs=1e-4)
@@ -183,7 +183,7 @@ def test_point_density_and_g_res_rule():
 
 def test_density_ignores_holes():
     # half of the footprint is a lake with no returns: density is of the covered part
-    x, y, z = plane_points(40_000, 100.0, 0.0)
+    x, y, _ = plane_points(40_000, 100.0, 0.0)
     keep = x - x.min() < 50.0
     assert point_density(x[keep], y[keep]) == pytest.approx(point_density(x, y), rel=0.1)
 
@@ -261,3 +261,12 @@ def test_untransformable_crs(tmp_path):
     p = write_las(tmp_path / "local.laz", x, y, z, crs=None)
     with pytest.raises(InputError, match=r"local\.laz: .*(projected nor geographic|cannot)"):
         read_lidar(p, lidar_crs=local)
+
+
+@pytest.mark.parametrize("crs,coord", [(2992, 1e9), (32610, 5e7), ("+proj=ortho +lat_0=0 +lon_0=0 +units=m", 1e7)])
+def test_coordinates_the_crs_cannot_place(tmp_path, crs, coord):
+    # a wrong CRS for the coordinates: off the projection, or far outside the CRS's area of use
+    p = write_las(tmp_path / "far.las", np.array([coord, coord + 1, coord + 2]), np.array([coord, coord, coord + 1.0]),
+                  np.array([1.0, 2.0, 3.0]), crs=crs)
+    with pytest.raises(InputError, match=r"far\.las: .*(cannot be transformed|far outside the area)"):
+        read_lidar(p)

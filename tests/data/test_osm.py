@@ -11,7 +11,15 @@ import pytest
 import shapely
 
 from lightning_trav import InputError
-from lightning_trav.data.osm import MASKS, OsmFeatures, osm_summary, rasterize_osm, read_osm, way_class, way_width_m
+from lightning_trav.data.osm import (
+    MASKS,
+    OsmFeatures,
+    osm_summary,
+    rasterize_osm,
+    read_osm,
+    way_class,
+    way_width_m,
+)
 from lightning_trav.data.rasterize import polyline_cells
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, transformer, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
@@ -48,7 +56,7 @@ def _check_world(feats: OsmFeatures, with_hole: bool = True) -> None:
     assert "Dorfstraße" in names
     assert feats.count("highway") == 6 and feats.count("highway", "track") == 3  # 'far' clipped away
     assert feats.count("tracktype", "grade2") == 1 and feats.count("waterway", "stream") == 1
-    track = [g for g, t in feats.ways if t.get("tracktype") == "grade2"][0]
+    track = next(g for g, t in feats.ways if t.get("tracktype") == "grade2")
     np.testing.assert_allclose(np.asarray(track.coords)[0], LINES["track"][0][0], atol=0.01)  # reprojected
     areas = sorted(g.area for g, _ in feats.water_polygons)
     want = [60 * 60 - (400 if with_hole else 0), 60 * 60]
@@ -152,7 +160,7 @@ def test_gpkg_any_layer_names_and_crs(tmp_path: Path) -> None:
     _write_gpkg(p)
     feats = read_osm(p, CRS, GRID.bounds)
     _check_world(feats)
-    path = [t for _, t in feats.ways if t.get("highway") == "path"][0]
+    path = next(t for _, t in feats.ways if t.get("highway") == "path")
     assert path["tracktype"] == "grade5" and path["surface"] == "gravel"  # from other_tags
     everything = read_osm(p, CRS)  # no bounds: nothing clipped
     assert everything.count("highway", "track") == 4
@@ -183,6 +191,24 @@ def test_osm_xml_gz_and_pbf(tmp_path: Path) -> None:
     assert len({len(f.ways) for f in results}) == 1
 
 
+def test_way_cut_by_extract_border_and_upper_case_columns(tmp_path: Path) -> None:
+    import pyogrio.raw
+
+    ll = _ll([(X0 + 10 + 40 * i, Y0 + 100.5) for i in range(5)])
+    nodes = "".join(f'<node id="{i + 1}" version="1" lat="{la:.7f}" lon="{lo:.7f}"/>' for i, (lo, la) in enumerate(ll))
+    refs = "".join(f'<nd ref="{r}"/>' for r in (1, 2, 999, 3, 4, 5))  # node 999 is not in the extract
+    p = tmp_path / "cut.osm"
+    p.write_text(f'<osm version="0.6">{nodes}<way id="1" version="1">{refs}<tag k="highway" v="track"/></way></osm>')
+    feats = read_osm(p, CRS, GRID.bounds)
+    assert sorted(round(g.length) for g, _ in feats.ways) == [40, 80]
+    q = tmp_path / "upper.gpkg"
+    pyogrio.raw.write(q, shapely.to_wkb([shapely.LineString(ll)]), [np.array(["track"], dtype=object),
+                      np.array(["grade1"], dtype=object)], ["HIGHWAY", "TrackType"], layer="Wege",
+                      driver="GPKG", geometry_type="LineString", crs="EPSG:4326")
+    (way,) = read_osm(q, CRS, GRID.bounds).ways
+    assert way[1] == {"highway": "track", "tracktype": "grade1"}
+
+
 def test_bad_osm_files(tmp_path: Path) -> None:
     cases = {
         "missing.gpkg": (None, "file not found"),
@@ -201,6 +227,7 @@ def test_bad_osm_files(tmp_path: Path) -> None:
         assert msg.startswith(f"{p}: ") and problem in msg and "\n" not in msg, msg
 
 
+@pytest.mark.filterwarnings("ignore:.crs. was not provided")
 def test_layer_without_crs(tmp_path: Path) -> None:
     import pyogrio.raw
 
@@ -215,6 +242,18 @@ def test_layer_without_crs(tmp_path: Path) -> None:
                       [np.array(["track"], dtype=object)], ["highway"], layer="l", driver="GPKG",
                       geometry_type="LineString")
     assert read_osm(q, CRS, GRID.bounds).count("highway", "track") == 1
+
+
+def test_crs_that_cannot_be_transformed(tmp_path: Path) -> None:
+    import pyogrio.raw
+
+    local = 'LOCAL_CS["site grid",LOCAL_DATUM["site",32767],UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]'
+    p = tmp_path / "local.gpkg"
+    pyogrio.raw.write(p, shapely.to_wkb([shapely.LineString([(0, 0), (100, 0)])]), [np.array(["track"], dtype=object)],
+                      ["highway"], layer="l", driver="GPKG", geometry_type="LineString", crs=local)
+    with pytest.raises(InputError, match="cannot transform to the scene CRS") as exc:
+        read_osm(p, CRS, GRID.bounds)
+    assert str(exc.value).startswith(f"{p}: ")
 
 
 # ---------------------------------------------------------------------------------------------

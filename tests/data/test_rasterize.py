@@ -8,7 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from lightning_trav.data.rasterize import endpoint_cells, polyline_cells, trajectory_count, trajectory_mask
+from lightning_trav.data.rasterize import (
+    endpoint_cells,
+    polyline_cells,
+    trajectory_count,
+    trajectory_mask,
+)
 from lightning_trav.geo.grid import SceneGrid
 
 GRID = SceneGrid("EPSG:32633", 500_000.0, 5_000_100.0, 1.0, 100, 80)  # 100 x 80 cells of 1 m
@@ -78,7 +83,7 @@ def test_mask_count_and_endpoints() -> None:
 def test_nan_points_are_ignored_and_bad_shapes_rejected() -> None:
     xy = _world(GRID, np.array([[5.5, 5.5], [np.nan, np.nan], [5.5, 15.5]]))
     rows, cols = polyline_cells(GRID, xy)
-    assert cols.tolist() == list(range(5, 16))
+    assert cols.tolist() == list(range(5, 16)) and set(rows.tolist()) == {5}
     with pytest.raises(ValueError):
         polyline_cells(GRID, np.zeros(4))
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import zipfile
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ T0 = 1_600_000_000.0
 
 
 def _iso(t: float) -> str:
-    return datetime.fromtimestamp(t, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    return datetime.fromtimestamp(t, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
 def _drive(
@@ -64,7 +64,7 @@ def _drive(
     x = np.interp(dists, s, wp[:, 0]) + rng.normal(0, noise, len(dists))
     y = np.interp(dists, s, wp[:, 1]) + rng.normal(0, noise, len(dists))
     lon, lat = to_wgs84(CRS, x, y)
-    return Trace(file, name, np.asarray(lon), np.asarray(lat), T0 + np.array(times), activity=f"{file}:{name}")
+    return Trace(file, name, np.asarray(lon), np.asarray(lat), T0 + np.array(times))
 
 
 def _gpx(traces: list[Trace], version: str = "1.1", route: bool = False) -> str:
@@ -132,7 +132,7 @@ def test_gpx_tracks_segments_and_times(tmp_path: Path, version: str) -> None:
     np.testing.assert_allclose(got[0].lon, a.lon, atol=1e-8)
     np.testing.assert_allclose(got[1].lat, b.lat, atol=1e-8)
     np.testing.assert_allclose(got[0].t, a.t, atol=1e-3)
-    assert got[0].file == str(p) and got[0].activity == got[1].activity == "two.gpx"
+    assert got[0].file == got[1].file == str(p)
 
 
 def test_gpx_multiple_segments_and_route(tmp_path: Path) -> None:
@@ -154,7 +154,6 @@ def test_kml_gx_track_and_kmz(tmp_path: Path) -> None:
     assert [t.name for t in got] == ["first", "second"]
     np.testing.assert_allclose(got[1].lon, b.lon, atol=1e-8)
     np.testing.assert_allclose(got[1].t, b.t, atol=1e-3)
-    assert got[0].activity != got[1].activity  # one placemark = one activity
     kmz = tmp_path / "s.kmz"
     with zipfile.ZipFile(kmz, "w") as zf:
         zf.writestr("doc.kml", text)
@@ -202,9 +201,9 @@ def test_kml_linestring_variants_and_point_series(tmp_path: Path) -> None:
         ("badlat.gpx", '<gpx><trk><trkseg><trkpt lat="north" lon="2"/></trkseg></trk></gpx>', "valid lat/lon"),
         ("range.gpx", '<gpx><trk><trkseg><trkpt lat="95" lon="2"/></trkseg></trk></gpx>', "out of range"),
         ("nopm.kml", '<kml xmlns="http://www.opengis.net/kml/2.2"><Document/></kml>', "no traces"),
-        ("mismatch.kml", '<kml xmlns:gx="http://www.google.com/kml/ext/2.2"><Placemark><gx:Track>'
-         "<when>2020-01-01T00:00:00Z</when><gx:coord>1 2 0</gx:coord><gx:coord>1 3 0</gx:coord>"
-         "</gx:Track></Placemark></kml>", "1 <when> for 2 <gx:coord>"),
+        ("mismatch.kml", ('<kml xmlns:gx="http://www.google.com/kml/ext/2.2"><Placemark><gx:Track>'
+                          "<when>2020-01-01T00:00:00Z</when><gx:coord>1 2 0</gx:coord><gx:coord>1 3 0</gx:coord>"
+                          "</gx:Track></Placemark></kml>"), "1 <when> for 2 <gx:coord>"),
         ("coord.kml", "<kml><Placemark><LineString><coordinates>1,2 x,y</coordinates></LineString></Placemark></kml>",
          "bad coordinate tuple"),
     ],
@@ -272,7 +271,7 @@ def test_stationary_stop_is_cut_out() -> None:
     assert not dropped and len(kept) == 1
     k = kept[0]
     removed = len(tr) - len(k)
-    assert 110 <= removed <= 121  # the 120 s stop minus the arrival/departure points (some noise slack)
+    assert 118 <= removed <= 121  # the 120 s stop minus the points where it arrived and left
     dts = np.diff(k.t)
     assert dts.max() >= 100  # the cut: the trace jumps over the stop's duration
     assert np.sum(dts > 1.5) == 1  # and nowhere else
@@ -289,8 +288,8 @@ def test_scene_clipping_gaps_and_jumps() -> None:
     reasons = {d["name"]: d["reason"] for d in dropped}
     assert reasons["far"] == "outside the scene" and reasons["edge"].startswith("too short in the scene")
     (k,) = kept
-    x, y = from_wgs84(CRS, k.lon, k.lat)
-    left, bottom, right, top = GRID.bounds
+    x, _ = from_wgs84(CRS, k.lon, k.lat)
+    left, _, right, _ = GRID.bounds
     assert x.min() >= left and x.max() < right and k.length_m == pytest.approx(1000.0, abs=10.0)
     # a 10-minute gap or a GPS jump splits the trace into pieces
     tr = _drive([(X0 + 100, Y0 + 100), (X0 + 1900, Y0 + 100)], 8.0, noise=0.0)
@@ -303,15 +302,32 @@ def test_scene_clipping_gaps_and_jumps() -> None:
     assert all(np.abs(k.lon - tr.lon[180]).min() > 1e-3 for k in kept)  # the jumped fix is gone
 
 
+def test_degenerate_traces_get_reasons() -> None:
+    lon, lat = to_wgs84(CRS, np.array([X0 + 500, X0 + 1000, X0 + 1500]), np.full(3, Y0 + 500))
+    gaps = Trace("f.gpx", "gaps", np.asarray(lon), np.asarray(lat), T0 + np.array([0.0, 1000.0, 2000.0]))
+    lon, lat = to_wgs84(CRS, np.array([X0 + 500, X0 + 501, X0 + 502]), np.full(3, Y0 + 500))
+    still = Trace("g.gpx", "still", np.asarray(lon), np.asarray(lat), T0 + np.array([0.0, 100.0, 200.0]))
+    one = Trace("h.gpx", "one", np.asarray(lon[:1]), np.asarray(lat[:1]), T0 + np.zeros(1))
+    kept, dropped = filter_traces([gaps, still, one], GRID)
+    reasons = {d["name"]: d["reason"] for d in dropped}
+    assert not kept and reasons["gaps"].startswith("no usable piece")
+    assert reasons["still"].startswith("stationary") and reasons["one"] == "fewer than 2 timed points"
+
+
 def test_activity_classification() -> None:
-    # one recording: a long walk with a short fast stretch -> the whole activity is walking
+    # one recording split in two: a long walk, then 10 min later a short fast stretch -> walking
     walk = _drive([(X0 + 100, Y0 + 100), (X0 + 1200, Y0 + 100)], 1.2, name="walk", file="hike.gpx")
     ride = _drive([(X0 + 100, Y0 + 800), (X0 + 1200, Y0 + 800)], 6.0, name="ride", file="hike.gpx")
-    walk.activity = ride.activity = "hike.gpx"
+    ride.t = ride.t + (walk.t[-1] - ride.t[0]) + 600.0
     kept, dropped = filter_traces([walk, ride], GRID)
     assert not kept and {d["name"] for d in dropped} == {"walk", "ride"}
     kept, _ = filter_traces([walk, ride], GRID, TraceFilterConfig(classify_by="trace"))
     assert [k.name for k in kept] == ["ride"]
+    # the same two hours apart, overlapping in time, or in different files: separate activities
+    for shift, file in ((7200.0, "hike.gpx"), (-(walk.t[-1] - walk.t[0]) / 2 - 600.0, "hike.gpx"), (0.0, "car.gpx")):
+        other = Trace(file, "ride", ride.lon, ride.lat, ride.t + shift)
+        kept, dropped = filter_traces([walk, other], GRID)
+        assert [k.name for k in kept] == ["ride"] and [d["name"] for d in dropped] == ["walk"], shift
 
 
 # ---------------------------------------------------------------------------------------------
@@ -329,7 +345,7 @@ def test_augmented_lengths_and_geometry() -> None:
     assert len(trajs) > 5 and lengths.min() >= 200.0 - 1e-6 and lengths.max() <= 1500.0 + 1e-6
     assert not any(":tiny:" in t.id for t in trajs)  # < 200 m: no trajectory
     assert len({t.id for t in trajs}) == len(trajs)
-    whole_mid = [t for t in trajs if ":mid:" in t.id][0]
+    whole_mid = next(t for t in trajs if ":mid:" in t.id)
     assert whole_mid.length_m == pytest.approx(kept[1].length_m, rel=0.01)  # <= 1.5 km: kept whole first
     line = shapely.LineString(trace_xy(kept[0], GRID.crs))
     for t in trajs:

@@ -9,7 +9,7 @@ import torch
 from lightning_trav.models.dinov3 import create_dinov3
 
 # A DINOv3-family ViT small enough for CPU tests (same blocks, RoPE, registers and layer scale).
-TINY = dict(embed_dim=32, depth=4, num_heads=2)
+TINY = {"embed_dim": 32, "depth": 4, "num_heads": 2}
 
 
 def tiny_dinov3(qkv_bias: bool = True, seed: int = 0) -> torch.nn.Module:
@@ -36,9 +36,15 @@ def to_meta_layout(sd: dict[str, torch.Tensor], seed: int = 1) -> dict[str, torc
             vb = sd[k.replace("q_bias", "v_bias")]
             kb = torch.randn(v.shape, generator=g)  # Meta masks it out with bias_mask
             out[k.replace("q_bias", "qkv.bias")] = torch.cat([v, kb, vb])
-            out[k.replace("q_bias", "qkv.bias_mask")] = torch.cat([torch.ones_like(v), torch.zeros_like(v), torch.ones_like(v)])
+            out[k.replace("q_bias", "qkv.bias_mask")] = torch.cat(
+                [torch.ones_like(v), torch.zeros_like(v), torch.ones_like(v)]
+            )
             continue
-        k = k.replace("reg_token", "storage_tokens").replace("gamma_1", "ls1.gamma").replace("gamma_2", "ls2.gamma")
+        k = (
+            k.replace("reg_token", "storage_tokens")
+            .replace("gamma_1", "ls1.gamma")
+            .replace("gamma_2", "ls2.gamma")
+        )
         out[k] = v.clone()
     out["mask_token"] = torch.zeros(1, dim)
     out["rope_embed.periods"] = torch.arange(1, dim // 8 + 1, dtype=torch.float32)
@@ -60,13 +66,21 @@ def to_transformers_layout(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tenso
     for i in range(depth):
         b, t = f"blocks.{i}.", f"layer.{i}."
         q, kk, v = sd[b + "attn.qkv.weight"].chunk(3, dim=0)
-        out.update({
-            t + "attention.q_proj.weight": q, t + "attention.k_proj.weight": kk, t + "attention.v_proj.weight": v,
-            t + "attention.o_proj.weight": sd[b + "attn.proj.weight"], t + "attention.o_proj.bias": sd[b + "attn.proj.bias"],
-            t + "layer_scale1.lambda1": sd[b + "gamma_1"], t + "layer_scale2.lambda1": sd[b + "gamma_2"],
-            t + "mlp.up_proj.weight": sd[b + "mlp.fc1.weight"], t + "mlp.up_proj.bias": sd[b + "mlp.fc1.bias"],
-            t + "mlp.down_proj.weight": sd[b + "mlp.fc2.weight"], t + "mlp.down_proj.bias": sd[b + "mlp.fc2.bias"],
-        })
+        out.update(
+            {
+                t + "attention.q_proj.weight": q,
+                t + "attention.k_proj.weight": kk,
+                t + "attention.v_proj.weight": v,
+                t + "attention.o_proj.weight": sd[b + "attn.proj.weight"],
+                t + "attention.o_proj.bias": sd[b + "attn.proj.bias"],
+                t + "layer_scale1.lambda1": sd[b + "gamma_1"],
+                t + "layer_scale2.lambda1": sd[b + "gamma_2"],
+                t + "mlp.up_proj.weight": sd[b + "mlp.fc1.weight"],
+                t + "mlp.up_proj.bias": sd[b + "mlp.fc1.bias"],
+                t + "mlp.down_proj.weight": sd[b + "mlp.fc2.weight"],
+                t + "mlp.down_proj.bias": sd[b + "mlp.fc2.bias"],
+            }
+        )
         for n in ("norm1", "norm2"):
             out[t + n + ".weight"] = sd[b + n + ".weight"]
             out[t + n + ".bias"] = sd[b + n + ".bias"]

@@ -8,13 +8,20 @@ from safetensors.torch import save_file
 
 from lightning_trav import InputError
 from lightning_trav.models.dinov3 import detect_layout, load_dinov3, read_state_dict
-from tests.models.dino_checkpoints import (TINY, save_timm_safetensors, tiny_dinov3, to_meta_layout,
-                                           to_transformers_layout)
+from tests.models.dino_checkpoints import (
+    TINY,
+    save_timm_safetensors,
+    tiny_dinov3,
+    to_meta_layout,
+    to_transformers_layout,
+)
 
 
 def _features(model: torch.nn.Module, x: torch.Tensor) -> list[torch.Tensor]:
     with torch.no_grad():
-        return model.forward_intermediates(x, indices=[0, 1, 2, 3], norm=True, intermediates_only=True)
+        return model.forward_intermediates(
+            x, indices=[0, 1, 2, 3], norm=True, intermediates_only=True
+        )
 
 
 def _assert_same_features(a: torch.nn.Module, b: torch.nn.Module) -> None:
@@ -43,7 +50,9 @@ def test_meta_pth_loads_identically(tmp_path, qkv_bias):
 def test_meta_pth_nested_in_training_checkpoint(tmp_path):
     src = tiny_dinov3()
     path = tmp_path / "train.pth"
-    torch.save({"teacher": {"backbone." + k: v for k, v in to_meta_layout(src.state_dict()).items()}}, path)
+    torch.save(
+        {"teacher": {"backbone." + k: v for k, v in to_meta_layout(src.state_dict()).items()}}, path
+    )
     model, _ = load_dinov3("dinov3_vits16", path, **TINY)
     _assert_same_features(src, model)
 
@@ -73,7 +82,9 @@ def test_digest_identifies_the_weights(tmp_path):
 
 def test_missing_path_names_the_file(tmp_path):
     missing = tmp_path / "nowhere" / "dinov3_vitl16_sat.pth"
-    with pytest.raises(InputError, match="nowhere/dinov3_vitl16_sat.pth: DINOv3 weights file not found"):
+    with pytest.raises(
+        InputError, match="nowhere/dinov3_vitl16_sat.pth: DINOv3 weights file not found"
+    ):
         load_dinov3("dinov3_vitl16_sat", missing)
 
 

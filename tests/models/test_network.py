@@ -75,7 +75,9 @@ def test_none_and_empty_heatmaps_are_the_same(net):
 
 
 def _grads(net) -> dict[str, bool]:
-    return {n: p.grad is not None and bool(p.grad.abs().sum() > 0) for n, p in net.named_parameters()}
+    return {
+        n: p.grad is not None and bool(p.grad.abs().sum() > 0) for n, p in net.named_parameters()
+    }
 
 
 def test_gradients_flow_only_where_expected():
@@ -142,12 +144,16 @@ def test_unknown_encoder_is_input_error():
 
 @pytest.fixture(scope="module")
 def dino_weights(tmp_path_factory):
-    return save_timm_safetensors(tiny_dinov3(), tmp_path_factory.mktemp("dino") / "tiny.safetensors")
+    return save_timm_safetensors(
+        tiny_dinov3(), tmp_path_factory.mktemp("dino") / "tiny.safetensors"
+    )
 
 
 def _dino_net(weights, **kw):
     torch.manual_seed(0)
-    return build_network("dinov3_vits16", weights=str(weights), encoder_kwargs=TINY_ENC, tile=64, **kw)
+    return build_network(
+        "dinov3_vits16", weights=str(weights), encoder_kwargs=TINY_ENC, tile=64, **kw
+    )
 
 
 def test_dinov3_network_forward_and_frozen_backbone(dino_weights):
@@ -183,8 +189,14 @@ def test_dinov3_network_needs_its_weights(tmp_path):
 
 
 def _save_ckpt(path, net, network_kwargs, **extra_hparams):
-    torch.save({"state_dict": {"net." + k: v for k, v in net.state_dict().items()},
-                "hyper_parameters": {"network": network_kwargs, **extra_hparams}, "epoch": 1}, path)
+    torch.save(
+        {
+            "state_dict": {"net." + k: v for k, v in net.state_dict().items()},
+            "hyper_parameters": {"network": network_kwargs, **extra_hparams},
+            "epoch": 1,
+        },
+        path,
+    )
     return path
 
 
@@ -200,23 +212,33 @@ def test_network_from_checkpoint_round_trip(tmp_path, net):
 
 def test_network_from_checkpoint_dinov3_without_weights_file(tmp_path, dino_weights):
     net = _dino_net(dino_weights).eval()
-    kw = {"image_encoder": "dinov3_vits16", "weights": str(tmp_path / "gone.safetensors"),
-          "encoder_kwargs": TINY_ENC, "tile": 64}
+    kw = {
+        "image_encoder": "dinov3_vits16",
+        "weights": str(tmp_path / "gone.safetensors"),
+        "encoder_kwargs": TINY_ENC,
+        "tile": 64,
+    }
     net2, _ = network_from_checkpoint(_save_ckpt(tmp_path / "d.ckpt", net, kw))
     image, lidar = _inputs(1, 32, 32)
     with torch.no_grad():
-        assert torch.equal(net(image, lidar)["traversability"], net2(image, lidar)["traversability"])
+        assert torch.equal(
+            net(image, lidar)["traversability"], net2(image, lidar)["traversability"]
+        )
 
 
 def test_network_from_checkpoint_incompatible_config(tmp_path, net):
     path = _save_ckpt(tmp_path / "a.ckpt", net, {"image_encoder": "small_cnn", "feat_channels": 32})
-    with pytest.raises(InputError, match="a.ckpt: checkpoint does not match its network config.*shape mismatch"):
+    with pytest.raises(
+        InputError, match="a.ckpt: checkpoint does not match its network config.*shape mismatch"
+    ):
         network_from_checkpoint(path)
     path = _save_ckpt(tmp_path / "b.ckpt", net, {"image_encoder": "small_cnn", "single_head": True})
     with pytest.raises(InputError, match="b.ckpt: .*unexpected"):
         network_from_checkpoint(path)
     path = _save_ckpt(tmp_path / "c.ckpt", net, {"image_encoder": "small_cnn", "no_such_option": 1})
-    with pytest.raises(InputError, match="c.ckpt: hparams\\['network'\\] does not fit build_network"):
+    with pytest.raises(
+        InputError, match="c.ckpt: hparams\\['network'\\] does not fit build_network"
+    ):
         network_from_checkpoint(path)
 
 
@@ -227,10 +249,36 @@ def test_network_from_checkpoint_bad_files(tmp_path, net):
     junk.write_bytes(b"garbage" * 20)
     with pytest.raises(InputError, match="junk.ckpt: cannot read checkpoint"):
         network_from_checkpoint(junk)
-    path = _save_ckpt(tmp_path / "pickled.ckpt", net, {"image_encoder": "small_cnn"}, obj=torch.nn.Identity())
+    path = _save_ckpt(
+        tmp_path / "pickled.ckpt", net, {"image_encoder": "small_cnn"}, obj=torch.nn.Identity()
+    )
     with pytest.raises(InputError, match="pickled.ckpt: checkpoint holds pickled objects"):
         network_from_checkpoint(path)
     assert network_from_checkpoint(path, trusted=True)[0] is not None
     torch.save({"state_dict": {}, "hyper_parameters": {}}, tmp_path / "nonet.ckpt")
     with pytest.raises(InputError, match="nonet.ckpt: hyper_parameters has no 'network'"):
         network_from_checkpoint(tmp_path / "nonet.ckpt")
+
+
+def test_network_from_a_real_lightning_checkpoint(tmp_path):
+    lightning = pytest.importorskip("lightning")
+    from lightning_trav.module import TravTask
+
+    task = TravTask(network={"image_encoder": "small_cnn", "image_scale": 2}, loss={"prior": 0.05})
+    trainer = lightning.Trainer(
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
+    trainer.strategy.connect(task)
+    trainer.save_checkpoint(tmp_path / "last.ckpt")
+    net, hp = network_from_checkpoint(tmp_path / "last.ckpt")
+    assert hp["network"]["image_scale"] == 2 and net.image_scale == 2
+    image, lidar = _inputs(1, 32, 32, scale=2)
+    task.eval()
+    with torch.no_grad():
+        assert torch.equal(
+            task.net(image, lidar)["traversability"], net(image, lidar)["traversability"]
+        )

@@ -47,7 +47,7 @@ def test_distinct_mode_meets_its_criterion(seed):
     c = terrain(seed=seed)
     start, goal = (5, 5), (150, 152)
     c[start] = c[goal] = 0.2
-    kw = dict(length_weight=LW, buffer=6.0, max_overlap=0.5, max_stretch=0.5)
+    kw = {"length_weight": LW, "buffer": 6.0, "max_overlap": 0.5, "max_stretch": 0.5}
     routes = distinct_alternatives(c, start, goal, k=4, **kw)
     best = astar(c, start, goal, length_weight=LW)
     assert len(routes) >= 2
@@ -99,3 +99,11 @@ def test_plan_routes_modes():
     walled = c.copy()
     walled[:, 30] = 1.0
     assert plan_routes(walled, (2, 2), (60, 60)) == []
+
+
+def test_distinct_trivial_cases():
+    c = np.zeros((20, 20), dtype=np.float32)
+    assert [p.cells.tolist() for p in distinct_alternatives(c, (3, 3), (3, 3))] == [[[3, 3]]]
+    assert len(distinct_alternatives(c, (0, 0), (19, 19), k=1)) == 1
+    c[5, 5] = 1.0
+    assert distinct_alternatives(c, (5, 5), (0, 0)) == []

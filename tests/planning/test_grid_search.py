@@ -153,3 +153,19 @@ def test_snap_to_traversable():
 def test_path_cost_rejects_jumps():
     with pytest.raises(ValueError):
         path_cost(np.zeros((4, 4)), np.array([[0, 0], [2, 2]]))
+
+
+def test_bounded_field_is_exact_where_finite():
+    from lightning_trav.planning.grid_search import run_search
+    from lightning_trav.planning.path import traversal_weights
+
+    rng = np.random.default_rng(5)
+    c = rng.random((40, 50)).astype(np.float32)
+    w = traversal_weights(c)
+    full, _, _ = run_search(w, c.shape, 0, -1, length_weight=LW)
+    target = 20 * 50 + 10
+    bounded, _, expanded = run_search(w, c.shape, 0, -1, length_weight=LW, bound_node=target, bound_factor=1.3)
+    limit = full[target] * 1.3
+    assert expanded < c.size
+    assert np.array_equal(bounded[full <= limit], full[full <= limit])
+    assert np.all(np.isinf(bounded[full > limit]))

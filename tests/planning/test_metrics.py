@@ -11,7 +11,13 @@ import pytest
 from rasterio.crs import CRS
 
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import astar, cells_to_world, path_length, path_mean_cost, world_to_cells
+from lightning_trav.planning import (
+    astar,
+    cells_to_world,
+    path_length,
+    path_mean_cost,
+    world_to_cells,
+)
 
 
 def straight_and_detour():
@@ -76,5 +82,5 @@ def test_cells_world_roundtrip():
 
 def test_planning_imports_without_torch():
     code = "import sys; sys.modules['torch'] = None; import lightning_trav.planning as p; print(p.astar)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr

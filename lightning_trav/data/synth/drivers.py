@@ -190,8 +190,7 @@ class RoutePlanner:
                 continue
             tid = f"{scene}_t{k:03d}"
             k += 1
-            xy = _truncate(self.polyline(cells), float(rng.uniform(300.0, 900.0)))
-            plans.append(TracePlan(tid, "walking", None, None, drv, xy, [{"from": a, "to": b, "route": "free"}]))
+            plans.append(self._finish(tid, "walking", None, None, drv, c, [(a, b, cells, "free")], max_len=900.0))
         if rng.random() < 0.6:  # a parked vehicle: one spot on a way, GPS jitter only
             drv = make_driver(rng)
             a = int(rng.integers(len(self.nodes)))
@@ -205,26 +204,29 @@ class RoutePlanner:
         m[self.cells[node]] = True
         return m
 
-    def _finish(self, tid: str, kind: str, route: str, od: str, drv: Driver, c: np.ndarray,
-                legs: list[tuple[int, int, np.ndarray, str]]) -> TracePlan:
+    def _finish(self, tid: str, kind: str, route: str | None, od: str | None, drv: Driver, c: np.ndarray,
+                legs: list[tuple[int, int, np.ndarray, str]], max_len: float = MAX_TRACE_M) -> TracePlan:
         """Chain free legs until the trace is long enough (maybe more), add outside leads, cap length."""
         rng = self.rng
-        want = float(rng.uniform(MIN_TRACE_M, 1500.0))
+        want = float(rng.uniform(MIN_TRACE_M, min(1500.0, max_len)))
+        lw = drv.length_weight if kind == "vehicle" else 0.2
         xy = self.polyline(legs[0][2])
         last = legs[0][1]
         tries = 0
-        while (polyline_length(xy) < want or rng.random() < 0.25) and tries < 3:
+        while (polyline_length(xy) < want or (kind == "vehicle" and rng.random() < 0.25)) and tries < 4:
             tries += 1
             nxt = int(rng.integers(len(self.nodes)))
             if nxt == last:
                 continue
-            cells = self.leg(c, last, nxt, drv.length_weight)
+            cells = self.leg(c, last, nxt, lw)
             if cells is None:
                 continue
             legs.append((last, nxt, cells, "free"))
             xy = np.vstack([xy, self.polyline(cells)[1:]])
             last = nxt
-        xy, outside = self.add_leads(xy, legs[0][0], last)
-        xy = _truncate(xy, MAX_TRACE_M)
+        outside = 0.0
+        if kind == "vehicle":
+            xy, outside = self.add_leads(xy, legs[0][0], last)
+        xy = _truncate(xy, max_len)
         legs_d = [{"from": s, "to": t, "route": r} for s, t, _, r in legs]
         return TracePlan(tid, kind, route, od, drv, xy, legs_d, round(outside, 1))

@@ -108,16 +108,32 @@ def block_max(a: np.ndarray, f: int) -> np.ndarray:
     return a[: h * f, : w * f].reshape(h, f, w, f).max(axis=(1, 3))
 
 
+class BilinearSampler:
+    """Bilinear sampling of pixel-centred rasters of one grid at fixed local points (x east, y south).
+
+    The weights are computed once, so sampling many fields at the same points is cheap.
+    """
+
+    def __init__(self, shape: tuple[int, int], res: float, x: np.ndarray, y: np.ndarray):
+        c = np.clip(np.asarray(x) / res - 0.5, 0, shape[1] - 1.000001)
+        r = np.clip(np.asarray(y) / res - 0.5, 0, shape[0] - 1.000001)
+        c0, r0 = np.floor(c).astype(np.int64), np.floor(r).astype(np.int64)
+        fc, fr = c - c0, r - r0
+        w = shape[1]
+        self.idx = [r0 * w + c0, r0 * w + np.minimum(c0 + 1, w - 1),
+                    np.minimum(r0 + 1, shape[0] - 1) * w + c0,
+                    np.minimum(r0 + 1, shape[0] - 1) * w + np.minimum(c0 + 1, w - 1)]
+        self.w = [(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr]
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        """Values of raster ``a`` at the points."""
+        flat = a.ravel()
+        return sum(flat[i] * w for i, w in zip(self.idx, self.w))
+
+
 def sample_bilinear(a: np.ndarray, res: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear sample of a pixel-centred raster at local metres (x east, y south), edge-clamped."""
-    c = np.clip(x / res - 0.5, 0, a.shape[1] - 1.000001)
-    r = np.clip(y / res - 0.5, 0, a.shape[0] - 1.000001)
-    c0, r0 = np.floor(c).astype(np.int64), np.floor(r).astype(np.int64)
-    fc, fr = c - c0, r - r0
-    c1, r1 = np.minimum(c0 + 1, a.shape[1] - 1), np.minimum(r0 + 1, a.shape[0] - 1)
-    top = a[r0, c0] * (1 - fc) + a[r0, c1] * fc
-    bot = a[r1, c0] * (1 - fc) + a[r1, c1] * fc
-    return top * (1 - fr) + bot * fr
+    return BilinearSampler(a.shape, res, x, y)(a)
 
 
 def upsample_to(a: np.ndarray, res_src: float, shape: tuple[int, int], res_dst: float) -> np.ndarray:

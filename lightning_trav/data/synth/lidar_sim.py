@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import sample_bilinear
+from lightning_trav.data.synth.geometry import BilinearSampler
 
 GROUND, LOW_VEG, MED_VEG, HIGH_VEG, WATER = 2, 3, 4, 5, 9
 SWATH_M, LINE_SPACING_M, AIRCRAFT_MPS, MAX_SCAN_DEG = 220.0, 150.0, 60.0, 20.0
@@ -85,13 +85,12 @@ def simulate(
     """Simulate the survey over a scene from its base-grid fields and the fine canopy model."""
     x, y, line, offset, ns = pulses(rng, size, density)
     n = len(x)
-    g = sample_bilinear(ground, base_res, x, y)
-    wl = sample_bilinear(np.nan_to_num(water_level, nan=-1e4), base_res, x, y)
+    at = BilinearSampler(ground.shape, base_res, x, y)
+    g = at(ground)
+    wl = at(np.nan_to_num(water_level, nan=-1e4))
     on_water = wl > g - 0.01
-    refl = sample_bilinear(reflectance, base_res, x, y)
-    sh = sample_bilinear(shrub_height, base_res, x, y)
-    gr = sample_bilinear(grass_height, base_res, x, y)
-    c = sample_bilinear(chm, chm_res, x, y)
+    refl, sh, gr = at(reflectance), at(shrub_height), at(grass_height)
+    c = BilinearSampler(chm.shape, chm_res, x, y)(chm)
     ci = np.clip((y / chm_res).astype(np.int64), 0, chm.shape[0] - 1), np.clip((x / chm_res).astype(np.int64), 0, chm.shape[1] - 1)
     con = conifer_at[ci]  # -1 open, 0 broadleaf, 1 conifer
     tree = (c > 1.5) & (rng.random(n) < 0.94)  # a few pulses slip through the crown edge untouched
@@ -134,8 +133,8 @@ def simulate(
     cls = np.where(hag < 0.2, GROUND, np.where(hag < 1.0, LOW_VEG, np.where(hag < 3.0, MED_VEG, HIGH_VEG)))
     cls = np.where((slot == 3) & on_water[pi], WATER, cls).astype(np.uint8)
     # Later returns of a pulse lie slightly further along the beam; negligible at 20 deg: same x, y.
-    px = xk[pi] + rng.normal(0, 0.05, m)
-    py = yk[pi] + rng.normal(0, 0.05, m)
+    px = np.clip(xk[pi] + rng.normal(0, 0.05, m), 0.0, size - 0.01)  # tiles are cut at their extent
+    py = np.clip(yk[pi] + rng.normal(0, 0.05, m), 0.0, size - 0.01)
     along = (py if ns else px)
     t_line = line_k[pi] * 600.0 + along / AIRCRAFT_MPS  # strips 10 min apart
     scan = np.clip(off_k[pi] / (SWATH_M / 2) * MAX_SCAN_DEG, -MAX_SCAN_DEG, MAX_SCAN_DEG)

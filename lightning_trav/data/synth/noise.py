@@ -3,30 +3,40 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, map_coordinates
+from scipy import sparse
+from scipy.ndimage import gaussian_filter
+
+
+def _cubic_weights(pos: np.ndarray, n: int) -> sparse.csr_matrix:
+    """Sparse (len(pos), n) Catmull-Rom interpolation matrix: C1-smooth, so slopes have no kinks."""
+    i = np.floor(pos).astype(np.int64)
+    t = pos - i
+    w = np.stack([
+        (-t**3 + 2 * t**2 - t) / 2,
+        (3 * t**3 - 5 * t**2 + 2) / 2,
+        (-3 * t**3 + 4 * t**2 + t) / 2,
+        (t**3 - t**2) / 2,
+    ], axis=1)
+    cols = np.clip(i[:, None] - 1 + np.arange(4)[None, :], 0, n - 1)
+    rows = np.repeat(np.arange(len(pos)), 4)
+    return sparse.csr_matrix((w.ravel(), (rows, cols.ravel())), shape=(len(pos), n))  # duplicates summed
 
 
 def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], res: float, scale_m: float) -> np.ndarray:
     """Zero-mean unit-std noise with features of about ``scale_m`` metres on a ``res`` grid."""
     step = scale_m / 4.0  # coarse spacing; the gaussian below spans ~ scale_m
-    h_m, w_m = shape[0] * res, shape[1] * res
-    nr, nc = int(np.ceil(h_m / step)) + 8, int(np.ceil(w_m / step)) + 8
-    if scale_m <= 2.5 * res:  # already pixel-scale: no cubic upsampling needed
-        out = gaussian_filter(rng.standard_normal(shape), sigma=max(scale_m / res / 4.0, 0.3))
+    if step <= res:  # pixel-scale texture: filter white noise on the output grid directly
+        out = gaussian_filter(rng.standard_normal(shape), sigma=1.5 * step / res)
     else:
+        nr = int(np.ceil(shape[0] * res / step)) + 8
+        nc = int(np.ceil(shape[1] * res / step)) + 8
         coarse = gaussian_filter(rng.standard_normal((nr, nc)), sigma=1.5, mode="wrap")
-        rows = (np.arange(shape[0]) + 0.5) * res / step + 4.0
-        cols = (np.arange(shape[1]) + 0.5) * res / step + 4.0
-        out = _upsample(coarse, rows, cols)
+        wr = _cubic_weights((np.arange(shape[0]) + 0.5) * res / step + 4.0, nr)
+        wc = _cubic_weights((np.arange(shape[1]) + 0.5) * res / step + 4.0, nc)
+        out = np.asarray((wc @ (wr @ coarse).T).T)  # separable upsampling: two sparse products
     out -= out.mean()
     sd = out.std()
     return out / sd if sd > 0 else out
-
-
-def _upsample(coarse: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    # Separable cubic interpolation: two 1-D passes are far cheaper than a 2-D map_coordinates.
-    tmp = map_coordinates(coarse, np.meshgrid(rows, np.arange(coarse.shape[1]), indexing="ij"), order=3)
-    return map_coordinates(tmp, np.meshgrid(np.arange(len(rows)), cols, indexing="ij"), order=3)
 
 
 def fbm(

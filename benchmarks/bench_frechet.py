@@ -1,0 +1,83 @@
+"""Discrete Frechet timings: ours (numba, anti-diagonal sweep) against the plain DP, one run.
+
+The plain full-table Python DP is timed on a smaller size and extrapolated by N*M (it is
+O(N M) with a constant per cell); the two are checked equal on that size.
+
+    .venv/bin/python benchmarks/bench_frechet.py [--n 3000] [--dp-n 300] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import psutil
+
+from lightning_trav.planning import frechet
+
+
+def frechet_dp(p: np.ndarray, q: np.ndarray) -> float:
+    """Plain Python DP over the full coupling table (Eiter and Mannila 1994)."""
+    import math
+
+    n, m = len(p), len(q)
+    ca = [[0.0] * m for _ in range(n)]
+    for i in range(n):
+        for j in range(m):
+            d = math.sqrt((p[i][0] - q[j][0]) ** 2 + (p[i][1] - q[j][1]) ** 2)
+            if i == 0 and j == 0:
+                ca[i][j] = d
+            elif i == 0:
+                ca[i][j] = max(ca[i][j - 1], d)
+            elif j == 0:
+                ca[i][j] = max(ca[i - 1][j], d)
+            else:
+                ca[i][j] = max(min(ca[i - 1][j], ca[i - 1][j - 1], ca[i][j - 1]), d)
+    return ca[n - 1][m - 1]
+
+
+def walk(n: int, seed: int) -> np.ndarray:
+    """A GPS-like random walk in metres (1 m steps with heading noise)."""
+    rng = np.random.default_rng(seed)
+    heading = np.cumsum(rng.normal(0, 0.15, n))
+    return np.cumsum(np.stack([np.cos(heading), np.sin(heading)], axis=1), axis=0)
+
+
+def best(fn, repeat: int) -> tuple[float, float]:
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=3000)
+    ap.add_argument("--dp-n", type=int, default=300)
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args(argv)
+    p = walk(args.n, 0)
+    q = p + np.random.default_rng(1).normal(0.0, 2.0, p.shape) + [0.0, 5.0]  # a "driven" copy
+    frechet(p[:10], q[:10])  # numba compile / cache load off the clock
+    print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
+    t_ours, d_ours = best(lambda: frechet(p, q), args.repeat)
+    print(f"  ours (numba)          {args.n}x{args.n}: {t_ours * 1e3:9.1f} ms   d_F = {d_ours:.6f} m")
+
+    k = args.dp_n
+    t_dp, d_dp = best(lambda: frechet_dp(p[:k].tolist(), q[:k].tolist()), 1)
+    d_small = frechet(p[:k], q[:k])
+    assert d_small == d_dp, (d_small, d_dp)
+    scale = (args.n / k) ** 2
+    print(f"  plain Python DP       {k}x{k}: {t_dp * 1e3:9.1f} ms   (ours {d_small:.6f} == DP {d_dp:.6f})")
+    print(f"  plain Python DP       {args.n}x{args.n}: {t_dp * scale * 1e3:9.0f} ms   extrapolated x{scale:.0f}"
+          f" -> ours is {t_dp * scale / t_ours:.0f}x faster")
+    print(f"  memory: ours 3 x {args.n + 1} float64 = {3 * (args.n + 1) * 8 / 1024:.0f} KiB;"
+          f" full table {args.n * args.n * 8 / 2**20:.0f} MiB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The main job on the embedded default: synthetic world -> prepare -> fit -> benchmark ->
+# export -> onboard route. Called by `make demo`; OUT defaults to demo_out/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-demo_out}
+PY=.venv/bin/python
+SCENES=${DEMO_SCENES:-6}
+EPOCHS=${DEMO_EPOCHS:-6}
+mkdir -p "$OUT"
+
+echo "== 1/6 synth: $SCENES synthetic scenes of 300 m x 300 m -> $OUT/raw"
+$PY -m lightning_trav synth --out "$OUT/raw" --scenes "$SCENES" --seed 0
+
+echo "== 2/6 prepare: co-registered scenes -> $OUT/scenes"
+$PY -m lightning_trav prepare --raw "$OUT/raw" --out "$OUT/scenes"
+
+echo "== 3/6 fit: default config, $EPOCHS epochs on CPU -> $OUT/train"
+$PY -m lightning_trav fit --config configs/default.yaml \
+  --data.scenes_root "$OUT/scenes" --trainer.max_epochs "$EPOCHS" \
+  --trainer.default_root_dir "$OUT/train"
+CKPT=$(ls -t "$OUT"/train/**/checkpoints/last.ckpt "$OUT"/train/checkpoints/last.ckpt 2>/dev/null | head -1 || true)
+[ -n "$CKPT" ] || CKPT=$(find "$OUT/train" -name last.ckpt | head -1)
+echo "checkpoint: $CKPT"
+
+echo "== 4/6 benchmark: held-out scenes, learned vs baselines -> $OUT/benchmark"
+$PY -m lightning_trav benchmark --scenes "$OUT/scenes" --split test --model "$CKPT" --out "$OUT/benchmark"
+
+echo "== 5/6 export: ONNX with CPU parity -> $OUT/model.onnx"
+$PY -m export --ckpt "$CKPT" --out "$OUT/model.onnx"
+
+echo "== 6/6 onboard: route on a held-out scene -> $OUT/onboard"
+TEST_SCENE=$($PY -c "
+from lightning_trav.data.splits import scene_split
+print(scene_split('$OUT/scenes', 'test')[0])")
+$PY -m deploy.onboard --model "$OUT/model.onnx" --scene "$TEST_SCENE" --out "$OUT/onboard"
+echo "demo finished: outputs under $OUT/"

@@ -1,0 +1,52 @@
+"""Fixtures of the export tests: real TravTask checkpoints (small CNN, tiny DINOv3) and their exports."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SMALL_NET = {"image_scale": 2}
+# A tiny random DINOv3 (timm Eva, RoPE) at a fixed 32-cell tile: 64 px imagery = 4x4 patches.
+TINY_DINO_NET = {
+    "image_encoder": "dinov3_vits16", "image_scale": 2, "tile": 32, "load_weights": False,
+    "encoder_kwargs": {"embed_dim": 32, "depth": 2, "num_heads": 2, "fpn_width": 32, "n_levels": 2},
+}
+
+
+def save_task_checkpoint(path: Path, network: dict, seed: int = 0) -> Path:
+    """A real Lightning checkpoint of an untrained TravTask (Trainer.save_checkpoint, no fit)."""
+    import lightning as L
+    import torch
+
+    from lightning_trav.module import TravTask
+
+    torch.manual_seed(seed)
+    task = TravTask(network=network)
+    trainer = L.Trainer(accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False)
+    trainer.strategy.connect(task)
+    trainer.save_checkpoint(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def small_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Checkpoint of a small-CNN TravTask (image_scale 2)."""
+    return save_task_checkpoint(tmp_path_factory.mktemp("ckpt") / "small.ckpt", SMALL_NET)
+
+
+@pytest.fixture(scope="session")
+def small_onnx(small_ckpt: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``python -m export --ckpt small.ckpt --out model.onnx --tile 64 --g-res 1 --fp16`` (the real CLI)."""
+    from export.__main__ import cli
+
+    out = tmp_path_factory.mktemp("onnx") / "model.onnx"
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--fp16"]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def dino_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Checkpoint of a tiny random DINOv3 TravTask with a fixed 32-cell tile."""
+    return save_task_checkpoint(tmp_path_factory.mktemp("ckpt") / "dino.ckpt", TINY_DINO_NET)

@@ -1,0 +1,118 @@
+"""ONNX export: checker, named I/O, dynamic shapes, metadata, CPU parity, reduced precision, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from deploy.session import ModelSession
+from export.__main__ import cli
+from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
+from export.onnx_export import example_inputs, export_checkpoint
+from export.onnx_validate import reduced_precision_error, reduced_precision_model
+from lightning_trav import InputError
+from lightning_trav.data.channels import LIDAR_CHANNELS
+from lightning_trav.inference import tiled_predict
+from lightning_trav.models.network import network_from_checkpoint
+
+
+def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
+    image, lidar, start, goal = example_inputs(h, w, int(net.image_scale), seed=seed)
+    with torch.no_grad():
+        ref = net(image, lidar, start, goal)
+    out = sess.run(image.numpy(), lidar.numpy(), start.numpy(), goal.numpy())
+    return (float(np.abs(out["traversability"] - ref["traversability"].numpy()).max()),
+            float(np.abs(out["path_logits"] - ref["path_logits"].numpy()).max()))
+
+
+def test_checker_names_and_dynamic_axes(small_onnx) -> None:
+    model = onnx.load(str(small_onnx))
+    onnx.checker.check_model(model, full_check=True)
+    assert [i.name for i in model.graph.input] == list(INPUT_NAMES)
+    assert [o.name for o in model.graph.output] == list(OUTPUT_NAMES)
+    assert any(op.domain in ("", "ai.onnx") and op.version == 18 for op in model.opset_import)
+    lidar = next(i for i in model.graph.input if i.name == "lidar")
+    dims = lidar.type.tensor_type.shape.dim
+    assert dims[1].dim_value == len(LIDAR_CHANNELS)
+    assert dims[2].dim_param and dims[3].dim_param  # symbolic H, W
+
+
+def test_parity_at_shapes_other_than_export(small_ckpt, small_onnx) -> None:
+    net, _ = network_from_checkpoint(small_ckpt)
+    sess = ModelSession(small_onnx)
+    assert sess.meta.parity_max_abs_diff is not None and sess.meta.parity_max_abs_diff <= 1e-4
+    for (h, w), seed in (((48, 112), 3), ((136, 72), 4)):  # export example was 64x64
+        d_t, d_p = _torch_vs_onnx(net, sess, h, w, seed)
+        assert d_t <= 1e-4, (h, w, d_t)
+        assert d_p <= 1e-3, (h, w, d_p)
+
+
+def test_metadata_round_trip(small_ckpt, small_onnx) -> None:
+    net, hparams = network_from_checkpoint(small_ckpt)
+    m = ModelSession(small_onnx).meta
+    assert m.lidar_channels == list(LIDAR_CHANNELS)
+    assert np.allclose(m.image_mean, net.image_mean.flatten().numpy())
+    assert np.allclose(m.image_std, net.image_std.flatten().numpy())
+    assert (m.image_scale, m.tile, m.fixed_tile, m.opset, m.g_res) == (2, 64, False, 18, 1.0)
+    assert m.multiple == net.size_multiple
+    assert m.exporter == "dynamo" and m.precision == "fp32"
+    assert m.training_config_hash == config_hash(m.training_config)
+    assert m.training_config["network"] == hparams["network"]
+    assert ModelMeta.from_props(m.to_props()) == m
+    with pytest.raises(ValueError, match="tile"):
+        props = m.to_props()
+        del props["tile"]
+        ModelMeta.from_props(props)
+
+
+def test_fp16_variant_and_int8(small_onnx, tmp_path) -> None:
+    half = small_onnx.with_name("model.fp16.onnx")
+    m = ModelSession(half).meta
+    assert m.precision == "fp16" and m.reduced_precision_max_abs_diff is not None
+    assert 0 < m.reduced_precision_max_abs_diff < 1e-2
+    q = tmp_path / "model.int8.onnx"
+    reduced_precision_model(small_onnx, q, "int8")
+    err = reduced_precision_error(small_onnx, q, 2, 48, 64)
+    assert 0 < err < 0.05
+
+
+def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
+    out = tmp_path / "dino.onnx"
+    res = export_checkpoint(dino_ckpt, out, log=lambda *_: None)
+    assert res.meta.fixed_tile and res.meta.tile == 32 and res.parity_max_abs_diff <= 1e-4
+    model = onnx.load(str(out))
+    onnx.checker.check_model(model, full_check=True)
+    dims = next(i for i in model.graph.input if i.name == "lidar").type.tensor_type.shape.dim
+    assert [d.dim_value for d in dims] == [1, len(LIDAR_CHANNELS), 32, 32]
+    net, _ = network_from_checkpoint(dino_ckpt)
+    sess = ModelSession(out)
+    assert _torch_vs_onnx(net, sess, 32, 32, seed=5)[0] <= 1e-4
+    with pytest.raises(InputError, match="32x32"):
+        sess.run(np.zeros((1, 3, 128, 128), np.float32), np.zeros((1, 8, 64, 64), np.float32))
+    # Tiling does the rest: any area through the fixed tile, same stitched map as with torch.
+    rng = np.random.default_rng(0)
+    image, lidar = rng.random((3, 2 * 70, 2 * 45), dtype=np.float32), rng.random((8, 70, 45), dtype=np.float32)
+
+    def torch_run(i, l):
+        with torch.no_grad():
+            return net(torch.from_numpy(i), torch.from_numpy(l))["traversability"].numpy()
+
+    kw = dict(image_scale=2, tile=32, overlap=8, fixed_tile=True, multiple=res.meta.multiple)
+    a = tiled_predict(sess.traversability, image, lidar, **kw)
+    b = tiled_predict(torch_run, image, lidar, **kw)
+    assert a.shape == (70, 45) and np.abs(a - b).max() <= 1e-4
+    assert cli(["--ckpt", str(dino_ckpt), "--out", str(tmp_path / "bad.onnx"), "--tile", "64"]) == 2
+    assert not (tmp_path / "bad.onnx").exists()
+
+
+def test_bad_checkpoints_exit_2_without_output(tmp_path, capsys) -> None:
+    out = tmp_path / "m.onnx"
+    assert cli(["--ckpt", str(tmp_path / "missing.ckpt"), "--out", str(out)]) == 2
+    assert "not found" in capsys.readouterr().err
+    bad = tmp_path / "corrupt.ckpt"
+    bad.write_bytes(b"\x80\x04not a checkpoint" * 10)
+    assert cli(["--ckpt", str(bad), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
+    assert not out.exists() and not list(tmp_path.glob(".m.onnx*"))
