@@ -44,13 +44,15 @@ def walk(n: int, seed: int) -> np.ndarray:
     return np.cumsum(np.stack([np.cos(heading), np.sin(heading)], axis=1), axis=0)
 
 
-def best(fn, repeat: int) -> tuple[float, float]:
-    times, out = [], None
+def best(fn, repeat: int) -> tuple[float, float, float]:
+    """(best wall s, best CPU s of this thread, result): CPU time is the figure on an idle machine."""
+    walls, cpus, out = [], [], None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.thread_time()
         out = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+        cpus.append(time.thread_time() - tc)
+        walls.append(time.perf_counter() - t)
+    return min(walls), min(cpus), out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,17 +65,19 @@ def main(argv: list[str] | None = None) -> int:
     q = p + np.random.default_rng(1).normal(0.0, 2.0, p.shape) + [0.0, 5.0]  # a "driven" copy
     frechet(p[:10], q[:10])  # numba compile / cache load off the clock
     print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
-    t_ours, d_ours = best(lambda: frechet(p, q), args.repeat)
-    print(f"  ours (numba)          {args.n}x{args.n}: {t_ours * 1e3:9.1f} ms   d_F = {d_ours:.6f} m")
+    t_ours, c_ours, d_ours = best(lambda: frechet(p, q), args.repeat)
+    print(f"  ours (numba)          {args.n}x{args.n}: {t_ours * 1e3:9.1f} ms wall {c_ours * 1e3:9.1f} ms cpu"
+          f"   d_F = {d_ours:.6f} m")
 
     k = args.dp_n
-    t_dp, d_dp = best(lambda: frechet_dp(p[:k].tolist(), q[:k].tolist()), 1)
+    t_dp, c_dp, d_dp = best(lambda: frechet_dp(p[:k].tolist(), q[:k].tolist()), 1)
     d_small = frechet(p[:k], q[:k])
     assert d_small == d_dp, (d_small, d_dp)
     scale = (args.n / k) ** 2
-    print(f"  plain Python DP       {k}x{k}: {t_dp * 1e3:9.1f} ms   (ours {d_small:.6f} == DP {d_dp:.6f})")
-    print(f"  plain Python DP       {args.n}x{args.n}: {t_dp * scale * 1e3:9.0f} ms   extrapolated x{scale:.0f}"
-          f" -> ours is {t_dp * scale / t_ours:.0f}x faster")
+    print(f"  plain Python DP       {k}x{k}: {t_dp * 1e3:9.1f} ms wall {c_dp * 1e3:9.1f} ms cpu"
+          f"   (ours {d_small:.6f} == DP {d_dp:.6f})")
+    print(f"  plain Python DP       {args.n}x{args.n}: {t_dp * scale * 1e3:9.0f} ms wall {c_dp * scale * 1e3:9.0f} ms cpu"
+          f"   extrapolated x{scale:.0f} -> ours is {c_dp * scale / c_ours:.0f}x faster (cpu)")
     print(f"  memory: ours 3 x {args.n + 1} float64 = {3 * (args.n + 1) * 8 / 1024:.0f} KiB;"
           f" full table {args.n * args.n * 8 / 2**20:.0f} MiB")
     return 0

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 import psutil
-from scipy.ndimage import gaussian_filter
+from scipy.ndimage import gaussian_filter, label
 
 from lightning_trav.planning import (
     astar,
@@ -46,6 +46,13 @@ def terrain(n: int, seed: int) -> np.ndarray:
     blobs = gaussian_filter(rng.random((n, n)), n / 100)
     c[blobs > np.quantile(blobs, 0.93)] = 1.0  # lethal: ~7 % of the map
     c[:8, :8] = c[-8:, -8:] = 0.2
+    # Corner to corner must be reachable: fill the free pockets cut off from the start corner.
+    labels, _ = label(c < 1.0, structure=np.ones((3, 3)))
+    c[labels != labels[3, 3]] = 1.0
+    if labels[3, 3] != labels[n - 4, n - 4]:
+        c[n // 2 - 2 : n // 2 + 2, :] = np.minimum(c[n // 2 - 2 : n // 2 + 2, :], 0.3)  # a cross of road
+        c[:, n // 2 - 2 : n // 2 + 2] = np.minimum(c[:, n // 2 - 2 : n // 2 + 2], 0.3)
+        c[: n // 2, :8] = c[n // 2 :, -8:] = 0.3
     return c.astype(np.float32)
 
 
@@ -72,15 +79,28 @@ class PeakRSS:
         self.rise_mb = (self.peak - self.start) / 2**20
 
 
+class Timing(float):
+    """Best wall seconds (the float value) with the best CPU seconds of this thread as ``.cpu``.
+
+    The CPU time is what the run costs when the shared 2-core machine is not oversubscribed;
+    ratios between rows are taken on it.
+    """
+
+    cpu: float
+
+
 def best_of(fn, repeat: int):
-    """(best seconds, last result, peak RSS rise MB over all repeats)."""
-    times = []
+    """(Timing, last result, peak RSS rise MB over all repeats)."""
+    walls, cpus = [], []
     with PeakRSS() as mem:
         for _ in range(repeat):
-            t = time.perf_counter()
+            t, tc = time.perf_counter(), time.thread_time()
             out = fn()
-            times.append(time.perf_counter() - t)
-    return min(times), out, mem.rise_mb
+            cpus.append(time.thread_time() - tc)
+            walls.append(time.perf_counter() - t)
+    timing = Timing(min(walls))
+    timing.cpu = min(cpus)
+    return timing, out, mem.rise_mb
 
 
 def grid_csr(c: np.ndarray):
@@ -132,9 +152,11 @@ def networkx_astar(c: np.ndarray, start, goal):
 
 
 def row(name: str, seconds: float, cost: float | None, mem: float | None = None, note: str = "") -> None:
+    """One table line: wall ms, CPU ms (when measured), route cost, RSS rise, note."""
     cs = f"{cost:12.4f}" if cost is not None else " " * 12
     ms = f"{mem:8.1f}" if mem is not None else " " * 8
-    print(f"  {name:<44s} {seconds * 1e3:10.1f} ms  {cs}  {ms}  {note}")
+    cpu = f"{seconds.cpu * 1e3:9.1f}" if isinstance(seconds, Timing) else " " * 9
+    print(f"  {name:<44s} {seconds * 1e3:9.1f} {cpu}  {cs}  {ms}  {note}")
 
 
 def bench_full_grid(c: np.ndarray, seed: int, repeat: int) -> None:
@@ -157,12 +179,12 @@ def bench_full_grid(c: np.ndarray, seed: int, repeat: int) -> None:
         return float(cum[t])
 
     tm, cm, mm = best_of(mcp, repeat)
-    row("skimage MCP_Geometric (compiled Dijkstra)", tm, cm, mm, f"A*/MCP = {ta / tm:.2f}x")
+    row("skimage MCP_Geometric (compiled Dijkstra)", tm, cm, mm, f"A*/MCP = {ta.cpu / tm.cpu:.2f}x cpu")
     tb, graph, mb = best_of(lambda: grid_csr(c), 1)
     row("scipy csgraph: graph build", tb, None, mb)
     tsp, dsp, msp = best_of(lambda: sp_dijkstra(graph, indices=s[0] * n + s[1]), repeat)
     csp = float(dsp[t[0] * n + t[1]])
-    row("scipy csgraph.dijkstra (C, search only)", tsp, csp, msp, f"A*/scipy = {ta / tsp:.2f}x")
+    row("scipy csgraph.dijkstra (C, search only)", tsp, csp, msp, f"A*/scipy = {ta.cpu / tsp.cpu:.2f}x cpu")
     for name, v in (("MCP", cm), ("scipy", csp)):
         assert abs(v - pa.cost) < 1e-6 * pa.cost, f"{name} cost {v} != ours {pa.cost}"
     tk, alts, mk = best_of(lambda: distinct_alternatives(c, s, t, 4, length_weight=LW), repeat)
@@ -189,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     distinct_alternatives(warm, (0, 0), (63, 63), 2)  # numba compile / cache load off the clock
     n = args.size
     print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
-    print(f"  {'':<44s} {'time':>13s}  {'route cost':>12s}  {'RSS +MB':>8s}")
+    print(f"  {'':<44s} {'wall ms':>9s} {'cpu ms':>9s}  {'route cost':>12s}  {'RSS +MB':>8s}")
     for seed in args.seeds:
         bench_full_grid(terrain(n, seed), seed, args.repeat)
 
@@ -214,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         row("networkx: graph build", build, None)
         row("networkx: A* (same octile heuristic)", search, cost)
         ta, pa, _ = best_of(lambda: astar(c, s, t, length_weight=LW), args.repeat)
-        row("ours: A*", ta, pa.cost, None, f"networkx/ours = {search / ta:.0f}x (search only)")
+        row("ours: A*", ta, pa.cost, None, f"networkx/ours = {search / ta:.0f}x (search, wall)")
         assert abs(cost - pa.cost) < 1e-9 * cost
     return 0
 

@@ -13,12 +13,12 @@ trainer:
     init_args:
       project: lightning_trav
       name: ablation_A
-      save_dir: runs
+      save_dir: null  # <default_root_dir>
       offline: true
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/ablation_A/checkpoints
+        dirpath: null  # <default_root_dir>/checkpoints
         monitor: val_loss
         mode: min
         save_top_k: 1

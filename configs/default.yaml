@@ -1,9 +1,10 @@
 # Default: trains on the embedded synthetic world on a CPU in a few minutes.
 #   python -m lightning_trav fit --config configs/default.yaml [--data.init_args.scenes_root DIR]
 #   python -m lightning_trav predict --config configs/default.yaml --ckpt_path runs/.../last.ckpt
-# Logging: wandb, offline by default (no account; runs land in runs/wandb and can be synced
-# later with `wandb sync`). Online: --trainer.logger.init_args.offline false with WANDB_API_KEY
-# set (or `wandb login`). A plain CSV log instead: --trainer.logger configs/logger_csv.yaml.
+# Checkpoints: <default_root_dir>/checkpoints/last.ckpt (resume: fit --ckpt_path it).
+# Logging: wandb, offline by default (no account needed; runs land in <default_root_dir>/wandb,
+# upload later with `wandb sync DIR`). Online: --trainer.logger.init_args.offline false with
+# WANDB_API_KEY set (or `wandb login`). CSV instead: --trainer.logger configs/logger_csv.yaml.
 seed_everything: 0
 trainer:
   accelerator: cpu
@@ -15,12 +16,12 @@ trainer:
     class_path: lightning.pytorch.loggers.WandbLogger
     init_args:
       project: lightning_trav
-      save_dir: runs
+      save_dir: null  # <default_root_dir>
       offline: true
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/default/checkpoints
+        dirpath: null  # <default_root_dir>/checkpoints
         monitor: val_loss
         mode: min
         save_top_k: 1

@@ -32,9 +32,9 @@ import numpy as np
 
 import lightning_trav
 from deploy.costmap_io import write_costmaps
-from deploy.replan import Replanner, Route, serve
+from deploy.replan import Replanner, Route, position_to_cell, serve
 from deploy.session import ModelSession
-from deploy.waypoints import write_gpx, write_routes_geojson, write_waypoints_csv
+from deploy.waypoints import utm_crs_of, write_gpx, write_routes_geojson, write_waypoints_csv
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
 from lightning_trav.data.scene import Scene, load_scene
@@ -54,34 +54,56 @@ def parse_pair(text: str, what: str) -> tuple[float, float]:
     return a, b
 
 
+def _bilinear_axis(n_src: int, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Source indices and weights of an ``f``-times bilinear upsampling (align_corners=False)."""
+    src = np.clip((np.arange(n_src * f) + 0.5) / f - 0.5, 0.0, n_src - 1)
+    i0 = np.floor(src).astype(np.int64)
+    i1 = np.minimum(i0 + 1, n_src - 1)
+    return i0, i1, (src - i0).astype(np.float32)
+
+
 def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source: str) -> np.ndarray:
-    """The scene imagery resampled from ``img_factor`` to the model's ``image_scale`` pixels per cell."""
+    """Scene imagery at the model's ``image_scale`` px per cell, resampled as training does
+    (``lightning_trav.data.dataset.resample_imagery``: area mean down, bilinear up); float32 [0, 1]
+    when resampled, the uint8 original otherwise (tiled inference scales uint8 tiles itself)."""
     if img_factor == image_scale:
         return rgb
-    if img_factor % image_scale == 0:  # finer than the model wants: block mean
+    x = rgb.astype(np.float32) / np.float32(255.0)
+    c, h, w = x.shape
+    if img_factor % image_scale == 0:  # finer than the model wants: block (area) mean
         f = img_factor // image_scale
-        c, h, w = rgb.shape
-        return rgb.reshape(c, h // f, f, w // f, f).mean(axis=(2, 4)).round().astype(np.uint8)
-    if image_scale % img_factor == 0:  # coarser: repeat pixels
+        return x.reshape(c, h // f, f, w // f, f).mean(axis=(2, 4), dtype=np.float32)
+    if image_scale % img_factor == 0:  # coarser: separable bilinear, as torch's interpolate
         f = image_scale // img_factor
-        return np.repeat(np.repeat(rgb, f, axis=1), f, axis=2)
+        r0, r1, wr = _bilinear_axis(h, f)
+        c0, c1, wc = _bilinear_axis(w, f)
+        rows = x[:, r0] * (1 - wr)[None, :, None] + x[:, r1] * wr[None, :, None]
+        return rows[:, :, c0] * (1 - wc) + rows[:, :, c1] * wc
     raise InputError(f"{source}: imagery has {img_factor} px per cell, the model needs {image_scale} (not an integer ratio)")
 
 
-def check_scene_matches(scene: Scene, session: ModelSession) -> None:
-    """InputError when the scene's grid or channels do not match the model's metadata."""
+def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch: bool = False) -> None:
+    """InputError when the scene's grid or channels do not match the model's metadata.
+
+    A cell size other than the training G_res is an error unless ``allow_res_mismatch`` (then a
+    warning): the model then sees terrain at another scale, which it was not trained for.
+    """
     m = session.meta
     if list(m.lidar_channels) != list(LIDAR_CHANNELS):
         raise InputError(f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}")
     g_res_m = scene.grid.res * linear_unit_to_metres(scene.grid.crs)
     if m.g_res is not None and abs(g_res_m - m.g_res) > 0.01 * m.g_res:
-        raise InputError(f"{scene.path}: scene cell size {g_res_m:.3f} m differs from the model's G_res {m.g_res:.3f} m")
+        msg = f"{scene.path}: scene cell size {g_res_m:.3f} m differs from the model's G_res {m.g_res:.3f} m"
+        if not allow_res_mismatch:
+            raise InputError(msg + " (pass --allow-res-mismatch to run anyway)")
+        print(f"warning: {msg}; running anyway (--allow-res-mismatch)", file=sys.stderr)
 
 
-def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap: int | None, progress: bool = True) -> np.ndarray:
+def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap: int | None, progress: bool = True,
+                  allow_res_mismatch: bool = False) -> np.ndarray:
     """Traversability (H, W) of a whole scene by tiled onnxruntime inference."""
     m = session.meta
-    check_scene_matches(scene, session)
+    check_scene_matches(scene, session, allow_res_mismatch)
     image = imagery_at_scale(scene.rgb, scene.meta.img_factor, m.image_scale, str(scene.path))
     lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
     t = m.tile if (m.fixed_tile or tile is None) else int(tile)
@@ -149,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--snap-radius", type=float, default=5.0, help="max snap of start/goal off lethal cells (m)")
     ap.add_argument("--inscribed-radius", type=float, default=0.0, help="robot inscribed radius (m) for nav2 code 253")
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
+    ap.add_argument("--allow-res-mismatch", action="store_true",
+                    help="run on a scene whose cell size differs from the model's training G_res (warning only)")
     ap.add_argument("--no-png", action="store_true", help="skip the PNG")
     ap.add_argument("--jsonl", action="store_true", help="then serve replanning messages on stdin/stdout")
     return ap
@@ -167,17 +191,23 @@ def run(args: argparse.Namespace) -> int:
     if start_arg:
         start_xy = parse_pair(args.start, "--start")[::-1] if args.start else parse_pair(args.start_utm, "--start-utm")
 
+    # Positions are checked before the (long) inference: a goal off the map fails at once.
+    utm = utm_crs_of(scene.grid)
+    goal_cell = position_to_cell(scene.grid, utm, *goal_xy, lonlat=bool(args.goal), what="goal")
+    if start_xy is None:
+        start_cell = (scene.grid.height // 2, scene.grid.width // 2)
+    else:
+        start_cell = position_to_cell(scene.grid, utm, *start_xy, lonlat=bool(args.start), what="pose")
+
     t0 = time.perf_counter()
-    trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl)
+    trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl,
+                         allow_res_mismatch=args.allow_res_mismatch)
     t_inf = time.perf_counter() - t0
     cost = np.clip(1.0 - trav, 0.0, 1.0).astype(np.float32)
 
-    planner = Replanner(cost, scene.grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
-    planner.set_goal(*goal_xy, lonlat=bool(args.goal))
-    if start_xy is None:
-        planner.set_pose_cell((scene.grid.height // 2, scene.grid.width // 2))
-    else:
-        planner.set_pose(*start_xy, lonlat=bool(args.start))
+    planner = Replanner(cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
+    planner.set_goal_cell(goal_cell)
+    planner.set_pose_cell(start_cell)
     t1 = time.perf_counter()
     routes = planner.plan()
     t_plan = time.perf_counter() - t1

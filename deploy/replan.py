@@ -53,6 +53,24 @@ class Route:
                 "cost_per_m": round(self.cost_per_m, 5), "n_waypoints": len(self.waypoints)}
 
 
+def position_to_cell(grid: SceneGrid, utm_crs: CRS, x: float, y: float, *, lonlat: bool = False,
+                     what: str = "point") -> tuple[int, int]:
+    """Cell of a UTM (x=easting, y=northing in ``utm_crs``) or WGS84 (x=lon, y=lat) position; InputError off the grid."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"{what}: non-finite coordinates ({x}, {y})")
+    gx, gy = transformer(4326 if lonlat else utm_crs, grid.crs).transform(x, y)
+    r, c = grid.world_to_cell(gx, gy)
+    r, c = int(r), int(c)
+    if not grid.contains_cell(r, c):
+        unit = "lon/lat" if lonlat else f"UTM EPSG:{utm_crs.to_epsg()}"
+        left, bottom, right, top = grid.bounds
+        raise InputError(
+            f"{what}: ({x:.6f}, {y:.6f}) {unit} is outside the costmap "
+            f"(bounds {left:.1f}, {bottom:.1f}, {right:.1f}, {top:.1f} in the map CRS)"
+        )
+    return r, c
+
+
 class Replanner:
     """K distinct routes from the current pose to the goal on a costmap with injectable obstacles."""
 
@@ -83,8 +101,6 @@ class Replanner:
         self.res_m = grid.res * self.metres_per_unit
         self.snap_cells = snap_radius_m / self.res_m
         self.utm_crs = utm_crs or utm_crs_of(grid)
-        self._from_utm = transformer(self.utm_crs, grid.crs)
-        self._from_wgs = transformer(4326, grid.crs)
         self.pose: tuple[int, int] | None = None
         self.goal: tuple[int, int] | None = None
         self.obstacles: list[dict] = []
@@ -92,19 +108,7 @@ class Replanner:
     # -- positions -------------------------------------------------------------------------
     def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
         """Grid cell of a UTM (x=easting, y=northing) or WGS84 (x=lon, y=lat) position; InputError off the map."""
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise InputError(f"{what}: non-finite coordinates ({x}, {y})")
-        gx, gy = (self._from_wgs if lonlat else self._from_utm).transform(x, y)
-        r, c = self.grid.world_to_cell(gx, gy)
-        r, c = int(r), int(c)
-        if not self.grid.contains_cell(r, c):
-            unit = "lon/lat" if lonlat else f"UTM EPSG:{self.utm_crs.to_epsg()}"
-            left, bottom, right, top = self.grid.bounds
-            raise InputError(
-                f"{what}: ({x:.6f}, {y:.6f}) {unit} is outside the costmap "
-                f"(bounds {left:.1f}, {bottom:.1f}, {right:.1f}, {top:.1f} in the map CRS)"
-            )
-        return r, c
+        return position_to_cell(self.grid, self.utm_crs, x, y, lonlat=lonlat, what=what)
 
     def _snap(self, cell: tuple[int, int], what: str) -> tuple[int, int]:
         return snap_to_traversable(self.cost, cell, self.snap_cells, self.lethal, name=f"{what} on lethal terrain")

@@ -55,23 +55,45 @@ def utm_crs_of(grid: SceneGrid) -> CRS:
 
 
 def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
-    """Points every ``spacing`` along a polyline (by arc length), first and last point kept."""
+    """Waypoints along a polyline, each exactly ``spacing`` (straight line) from the previous one.
+
+    Walks the polyline and drops a point where it leaves the circle of radius ``spacing`` around
+    the last waypoint, so a robot sees equal gaps even along an 8-connected staircase; the first
+    and last points are kept (the last gap is <= ``spacing``).
+    """
     xy = np.asarray(xy, dtype=np.float64)
     if spacing <= 0:
         raise ValueError(f"waypoint spacing must be positive, got {spacing}")
     if len(xy) < 2:
         return xy.copy()
-    seg = np.hypot(*np.diff(xy, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    total = s[-1]
-    if total == 0:
-        return xy[[0, -1]]
-    n = int(np.floor(total / spacing + 1e-9))
-    targets = np.arange(n + 1) * spacing
-    if total - targets[-1] > 1e-6 * spacing:
-        targets = np.append(targets, total)
-    keep = np.concatenate([[True], seg > 0])  # drop repeated points so s is strictly increasing
-    return np.stack([np.interp(targets, s[keep], xy[keep, 0]), np.interp(targets, s[keep], xy[keep, 1])], axis=1)
+    keep = np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])
+    xy = xy[keep]  # repeated points would give zero-length segments
+    if len(xy) < 2:
+        return np.concatenate([xy, xy])
+    out = [xy[0]]
+    cur, seg, u0 = xy[0], 0, 0.0
+    r2 = spacing * spacing
+    while True:
+        hit = None
+        for j in range(seg, len(xy) - 1):
+            a, e = xy[j], xy[j + 1] - xy[j]
+            d = a - cur
+            qa, qb, qc = e @ e, 2.0 * (d @ e), d @ d - r2
+            disc = qb * qb - 4.0 * qa * qc
+            if disc >= 0:
+                u = (-qb + np.sqrt(disc)) / (2.0 * qa)  # the exit of the circle
+                lo = u0 if j == seg else 0.0
+                if lo - 1e-12 <= u <= 1.0:
+                    hit = (j, max(u, lo))
+                    break
+        if hit is None:
+            break
+        seg, u0 = hit
+        cur = xy[seg] + u0 * (xy[seg + 1] - xy[seg])
+        out.append(cur)
+    if np.hypot(*(xy[-1] - out[-1])) > 1e-9 * spacing:
+        out.append(xy[-1])
+    return np.array(out)
 
 
 def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None) -> Waypoints:

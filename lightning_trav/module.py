@@ -78,13 +78,21 @@ class TravTask(LightningModule):
         """The network, from ``hparams['network']``."""
         from lightning_trav.models.network import build_network
 
-        self.net = build_network(**dict(self.hparams.network or {}))
+        kwargs = dict(self.hparams.network or {})
+        try:
+            self.net = build_network(**kwargs)
+        except TypeError as exc:  # an unknown or missing key, e.g. a checkpoint from other code
+            raise InputError(f"model.network: {kwargs} does not fit build_network ({exc})") from None
 
     def configure_losses(self) -> None:
         """The composite loss, from ``hparams['loss']``."""
         from lightning_trav.losses import TravLoss
 
-        self.loss = TravLoss(**dict(self.hparams.loss or {}))
+        kwargs = dict(self.hparams.loss or {})
+        try:
+            self.loss = TravLoss(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"model.loss: {kwargs} is not a valid loss configuration ({exc})") from None
 
     @property
     def feature_cache(self) -> FeatureCache | None:

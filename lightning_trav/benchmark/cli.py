@@ -42,6 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "sites absent from it are tuned in-sample)")
     p.add_argument("--sweep-step", type=float, default=0.25, help="weight grid step of the sweep (1/m)")
     p.add_argument("--tune-k", type=int, default=1, help="routes per trajectory during the sweep (default 1)")
+    p.add_argument("--tune-max-trajectories", type=int, default=30,
+                   help="trajectories per site the sweep plans on, drawn by seed (0: all; default 30)")
+    p.add_argument("--leg-m", type=float, default=0.0,
+                   help="score consecutive legs of this many driven metres instead of whole trajectories "
+                   "(for traces that chain trips or loop; default 0: whole trajectories)")
     p.add_argument("--tile", type=int, default=None, help="inference tile (LiDAR cells) of the learned model")
     p.add_argument("--corridor-radius", type=float, default=15.0, help="endpoint radius (m) of corridor groups")
     p.add_argument("--corridor-frechet", type=float, default=12.0, help="Frechet (m) separating two corridors")
@@ -92,7 +97,8 @@ def main(args: argparse.Namespace) -> int:
     config = RunConfig(settings=settings, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,
                        endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,
-                       corridor_min_dense=args.corridor_min_dense)
+                       corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m,
+                       tune_max_trajectories=args.tune_max_trajectories)
     run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
                 "models": list(args.model), "costmaps": list(args.costmap)}

@@ -2,12 +2,17 @@
 
 Found from a scene's own trajectories, no truth needed:
 
-1. traces whose two ends both lie within ``endpoint_radius_m`` of a group's first trace (in
-   either direction; reversed traces are flipped) form an endpoint group;
-2. inside a group, traces are clustered by discrete Frechet distance with single linkage at
-   ``frechet_threshold_m``: every trace of one cluster is more than the threshold from every
-   trace of another, so two clusters are genuinely different ways between the same ends;
-3. the largest cluster, if it holds at least ``min_dense`` traces, is the dense corridor; the
+1. anchors: the trajectories' end points, merged when within ``endpoint_radius_m``, where at
+   least ``min_dense`` traces end (scene entries, hubs where trips start or end);
+2. for every pair of anchors (A, B), each trace that passes within the radius of A and of B
+   contributes its shortest section from A to B (oriented A -> B). A trace that simply starts
+   at A and ends at B contributes itself, so this is "trajectories with nearby endpoints",
+   extended to traces that chain several trips through A and B. Sections through a third
+   anchor are left out (A -> B -> C gives the pairs A-B and B-C, not A-C);
+3. the sections are clustered by discrete Frechet distance with single linkage at
+   ``frechet_threshold_m``: every section of one cluster is more than the threshold from
+   every section of another, so two clusters are genuinely different ways from A to B;
+4. the largest cluster, if it holds at least ``min_dense`` traces, is the dense corridor; the
    largest other, strictly smaller cluster is the sparse alternative.
 
 Per costmap, T along a corridor is the mean over its traces of 1 - (length-weighted mean cost
@@ -28,7 +33,10 @@ from lightning_trav.benchmark.protocol import driven_mean_cost, resample_polylin
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import frechet
 
-CORRIDOR_COLUMNS = ("scene", "pair_id", "method", "n_dense", "n_sparse", "separation_m", "t_dense", "t_sparse", "delta")
+CORRIDOR_COLUMNS = (
+    "scene", "pair_id", "method", "a_x", "a_y", "b_x", "b_y", "n_dense", "n_sparse", "separation_m",
+    "t_dense", "t_sparse", "delta",
+)
 
 
 @dataclass
@@ -37,9 +45,11 @@ class CorridorPair:
 
     scene: str
     pair_id: str
-    dense: list[dict]  # trajectories, oriented like the group's first trace
+    dense: list[dict]  # sections of trajectories from anchor A to anchor B
     sparse: list[dict]
     separation_m: float  # smallest Frechet distance between a dense and a sparse trace
+    anchor_a: tuple[float, float] = (np.nan, np.nan)
+    anchor_b: tuple[float, float] = (np.nan, np.nan)
 
     @property
     def dense_ids(self) -> list[str]:
@@ -52,29 +62,79 @@ class CorridorPair:
         return [str(t.get("id", "")) for t in self.sparse]
 
 
-def _ends_match(a: np.ndarray, b: np.ndarray, radius: float) -> int:
-    """+1 if b runs like a (both ends within radius), -1 if reversed, 0 if neither."""
-    if np.hypot(*(a[0] - b[0])) <= radius and np.hypot(*(a[-1] - b[-1])) <= radius:
-        return 1
-    if np.hypot(*(a[0] - b[-1])) <= radius and np.hypot(*(a[-1] - b[0])) <= radius:
-        return -1
-    return 0
-
-
-def endpoint_groups(trajectories: list[dict], radius: float) -> list[list[dict]]:
-    """Traces grouped by shared endpoints (anchored on each group's first trace), oriented alike."""
-    groups: list[list[dict]] = []
-    for t in trajectories:
-        xy = np.asarray(t["xy"], np.float64)
-        if len(xy) < 2:
-            continue
-        for g in groups:
-            s = _ends_match(np.asarray(g[0]["xy"]), xy, radius)
-            if s:
-                g.append(t if s > 0 else {**t, "xy": xy[::-1].copy()})
+def anchors(trajectories: list[dict], radius: float, min_support: int = 1) -> np.ndarray:
+    """(M, 2) centres of the trajectories' end points, greedily merged within ``radius``;
+    only centres where at least ``min_support`` end points fall (places trips start or end)."""
+    ends = [np.asarray(t["xy"], np.float64)[[0, -1]] for t in trajectories if len(t["xy"]) >= 2]
+    if not ends:
+        return np.zeros((0, 2))
+    pts = np.concatenate(ends)
+    centres: list[list[np.ndarray]] = []
+    for p in pts:
+        for c in centres:
+            if np.hypot(*(np.mean(c, axis=0) - p)) <= radius:
+                c.append(p)
                 break
         else:
-            groups.append([{**t, "xy": xy}])
+            centres.append([p])
+    return np.asarray([np.mean(c, axis=0) for c in centres if len(c) >= min_support]).reshape(-1, 2)
+
+
+def section_between(xy: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray | None:
+    """The shortest piece of a polyline from within ``radius`` of ``a`` to within it of ``b``.
+
+    Oriented from a to b; None when the polyline does not pass near both.
+    """
+    xy = np.asarray(xy, np.float64)
+    ia = np.flatnonzero(np.hypot(*(xy - a).T) <= radius)
+    ib = np.flatnonzero(np.hypot(*(xy - b).T) <= radius)
+    if ia.size == 0 or ib.size == 0:
+        return None
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    gap = np.abs(s[ib][None, :] - s[ia][:, None])
+    i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    i, j = int(ia[i]), int(ib[j])
+    sec = xy[i : j + 1] if i <= j else xy[j : i + 1][::-1]
+    return sec.copy() if len(sec) >= 2 else None
+
+
+def _passes_other_anchor(xy: np.ndarray, ends: np.ndarray, skip: tuple[int, int], radius: float) -> bool:
+    """True when a section passes within ``radius`` of an anchor other than its own two."""
+    for k, c in enumerate(ends):
+        if k not in skip and (np.hypot(*(xy - c).T) <= radius).any():
+            return True
+    return False
+
+
+def endpoint_groups(
+    trajectories: list[dict], radius: float, max_stretch: float = 2.0, min_support: int = 2
+) -> list[list[dict]]:
+    """Per anchor pair (A, B) at least 2 radii apart: the traces' sections from A to B.
+
+    Anchors need ``min_support`` trace ends. Sections longer than ``max_stretch`` times the
+    group's shortest one are dropped (a trace that wanders off and back between A and B is not
+    a way from A to B), and so are sections through a third anchor: A -> B -> C is the pairs
+    A-B and B-C, not a third corridor A-C. Each section keeps its trace's properties; ``xy`` is
+    the section, ``anchors`` the pair.
+    """
+    ends = anchors(trajectories, radius, min_support)
+    groups = []
+    for ai in range(len(ends)):
+        for bi in range(ai + 1, len(ends)):
+            a, b = ends[ai], ends[bi]
+            if np.hypot(*(a - b)) < 2 * radius:
+                continue
+            g = []
+            for t in trajectories:
+                sec = section_between(t["xy"], a, b, radius)
+                if sec is not None and not _passes_other_anchor(sec, ends, (ai, bi), radius):
+                    g.append({**t, "xy": sec, "anchors": (a.tolist(), b.tolist())})
+            if len(g) < 2:
+                continue
+            lengths = np.asarray([np.hypot(*np.diff(x["xy"], axis=0).T).sum() for x in g])
+            g = [x for x, length in zip(g, lengths) if length <= max_stretch * lengths.min()]
+            if len(g) >= 2:
+                groups.append(g)
     return groups
 
 
@@ -97,10 +157,11 @@ def find_corridor_pairs(
     frechet_threshold_m: float = 12.0,
     min_dense: int = 3,
     step_m: float = 1.0,
+    max_stretch: float = 2.0,
 ) -> list[CorridorPair]:
     """Dense-corridor / sparse-alternative pairs among a scene's trajectories (world metres)."""
     out = []
-    for gi, group in enumerate(endpoint_groups(trajectories, endpoint_radius_m)):
+    for gi, group in enumerate(endpoint_groups(trajectories, endpoint_radius_m, max_stretch, min_dense)):
         if len(group) < min_dense + 1:
             continue
         d = frechet_matrix(group, step_m)
@@ -114,7 +175,9 @@ def find_corridor_pairs(
         sparse = order[1]
         di, si = np.flatnonzero(labels == dense), np.flatnonzero(labels == sparse)
         sep = float(d[np.ix_(di, si)].min())
-        out.append(CorridorPair(scene, f"{scene}_g{gi}", [group[i] for i in di], [group[i] for i in si], sep))
+        a, b = group[0]["anchors"]
+        out.append(CorridorPair(scene, f"{scene}_p{gi}", [group[i] for i in di], [group[i] for i in si], sep,
+                                tuple(a), tuple(b)))
     return out
 
 
@@ -132,7 +195,8 @@ def corridor_rows(pairs: list[CorridorPair], method: str, cost: np.ndarray, grid
         td = corridor_traversability(cost, grid, p.dense)
         ts = corridor_traversability(cost, grid, p.sparse)
         rows.append({
-            "scene": p.scene, "pair_id": p.pair_id, "method": method, "n_dense": len(p.dense),
+            "scene": p.scene, "pair_id": p.pair_id, "method": method, "a_x": p.anchor_a[0], "a_y": p.anchor_a[1],
+            "b_x": p.anchor_b[0], "b_y": p.anchor_b[1], "n_dense": len(p.dense),
             "n_sparse": len(p.sparse), "separation_m": p.separation_m, "t_dense": td, "t_sparse": ts,
             "delta": td - ts,
         })

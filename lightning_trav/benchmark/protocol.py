@@ -125,6 +125,35 @@ def resample_polyline(xy: np.ndarray, step: float) -> np.ndarray:
     return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
 
 
+def split_legs(trajectory: dict, leg_m: float) -> list[dict]:
+    """Consecutive legs of about ``leg_m`` driven metres (world units), each a trajectory of its own.
+
+    Long traces that chain several trips, loop back or idle would otherwise be scored as one
+    start -> goal query whose optimum has little to do with the drive. Cut points are
+    interpolated on the polyline; a last piece shorter than half a leg joins the previous one.
+    Ids become ``<id>/leg<NN>``. ``leg_m <= 0`` returns the trajectory unchanged.
+    """
+    xy = np.asarray(trajectory["xy"], dtype=np.float64)
+    if leg_m <= 0 or len(xy) < 2:
+        return [trajectory]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    n = max(1, round(s[-1] / leg_m))
+    if n == 1:
+        return [trajectory]
+    cuts = np.linspace(0.0, s[-1], n + 1)
+    out = []
+    for i in range(n):
+        a, b = cuts[i], cuts[i + 1]
+        inner = (s > a) & (s < b)
+        pts = [[np.interp(a, s, xy[:, 0]), np.interp(a, s, xy[:, 1])], *xy[inner].tolist(),
+               [np.interp(b, s, xy[:, 0]), np.interp(b, s, xy[:, 1])]]
+        pts = np.asarray(pts)
+        out.append({**trajectory, "id": f"{trajectory.get('id', '')}/leg{i:02d}", "xy": pts,
+                    "parent_id": trajectory.get("id", ""), "start": pts[0].tolist(), "goal": pts[-1].tolist(),
+                    "length_m": float(b - a)})
+    return out
+
+
 def route_frechet_m(
     grid: SceneGrid, route_cells: np.ndarray, driven_xy: np.ndarray, mpu: float | None = None
 ) -> float:

@@ -25,7 +25,12 @@ from lightning_trav.benchmark.baselines import (
     uniform_costmap,
 )
 from lightning_trav.benchmark.external import ExternalSpec, external_costmap
-from lightning_trav.benchmark.protocol import PlanSettings, TrajectoryResult, evaluate_trajectory
+from lightning_trav.benchmark.protocol import (
+    PlanSettings,
+    TrajectoryResult,
+    evaluate_trajectory,
+    split_legs,
+)
 from lightning_trav.benchmark.stats import summarize
 from lightning_trav.data.scene import Scene, load_scene
 
@@ -54,6 +59,8 @@ class RunConfig:
     endpoint_radius_m: float = 15.0
     corridor_frechet_m: float = 12.0
     corridor_min_dense: int = 3
+    leg_m: float = 0.0  # > 0: score legs of this driven length instead of whole trajectories
+    tune_max_trajectories: int = 30  # per site; the sweep plans 126 x this many routes
 
 
 @dataclass
@@ -66,6 +73,26 @@ class BenchmarkResult:
     weights: dict[str, dict]
     corridor_rows: list[dict]
     corridor_summary: list[dict]
+
+
+def queries(scene: Scene, config: RunConfig) -> list[dict]:
+    """The start -> goal queries of a scene: its trajectories, or their legs with ``leg_m``."""
+    return [leg for t in scene.trajectories for leg in split_legs(t, config.leg_m)]
+
+
+def cap_trajectories(data: list[SiteTrajectories], n_max: int, seed: int = 0) -> list[SiteTrajectories]:
+    """At most ``n_max`` trajectories over a site's scenes, drawn without replacement by seed."""
+    total = sum(len(d.trajectories) for d in data)
+    if n_max <= 0 or total <= n_max:
+        return data
+    keep = set(np.random.default_rng(seed).choice(total, size=n_max, replace=False).tolist())
+    out, i = [], 0
+    for d in data:
+        mine = [t for j, t in enumerate(d.trajectories, start=i) if j in keep]
+        i += len(d.trajectories)
+        if mine:
+            out.append(SiteTrajectories(d.scene_id, d.features, d.grid, mine))
+    return out
 
 
 def tune_geometric(
@@ -84,17 +111,19 @@ def tune_geometric(
         sc = load_scene(d, with_rgb=False)
         if sc.scene_id in eval_ids or site_of(sc) not in sites or not sc.trajectories:
             continue
-        tune_by_site[site_of(sc)].append(SiteTrajectories(sc.scene_id, geometric_features(sc), sc.grid, sc.trajectories))
+        tune_by_site[site_of(sc)].append(
+            SiteTrajectories(sc.scene_id, geometric_features(sc), sc.grid, queries(sc, config)))
     out, how = {}, {}
     for site in sites:
         data = tune_by_site.get(site, [])
         how[site] = "tuning split"
         if not sum(len(d.trajectories) for d in data):
-            data = [SiteTrajectories(s.scene_id, geometric_features(s), s.grid, s.trajectories)
+            data = [SiteTrajectories(s.scene_id, geometric_features(s), s.grid, queries(s, config))
                     for s in eval_scenes if site_of(s) == site and s.trajectories]
             how[site] = "in-sample"
         if not data:
             continue
+        data = cap_trajectories(data, config.tune_max_trajectories)
         out[site] = sweep_weights(site, data, config.settings, config.sweep_step, config.tune_k, config.progress)
     return out, how
 
@@ -158,7 +187,8 @@ def run_benchmark(
 
     rows: list[TrajectoryResult] = []
     c_rows: list[dict] = []
-    total = sum(len(s.trajectories) for s in scenes)
+    per_scene = {s.scene_id: queries(s, config) for s in scenes}
+    total = sum(len(q) for q in per_scene.values())
     bar = None
     if config.progress:
         from tqdm import tqdm
@@ -172,7 +202,7 @@ def run_benchmark(
                 raise InputError(f"{scene.path}: costmap '{m.name}' has shape {c.shape}, scene grid is {scene.grid.shape}")
             costmaps[m.name] = c
         scene_rows = []
-        for t in scene.trajectories:
+        for t in per_scene[scene.scene_id]:
             for m in methods:
                 scene_rows.append(evaluate_trajectory(costmaps[m.name], scene.grid, t, config.settings,
                                                       scene=scene.scene_id, method=m.name))
@@ -186,10 +216,10 @@ def run_benchmark(
         for name, c in costmaps.items():
             c_rows += corr.corridor_rows(pairs, name, c, scene.grid)
         report.write_routes_geojson(out / "routes" / f"{scene.scene_id}.geojson", scene.scene_id, scene.grid,
-                                    scene.trajectories, scene_rows)
+                                    per_scene[scene.scene_id], scene_rows)
         if config.figures:
             report.plot_scene(out / "figures" / f"{scene.scene_id}.png", scene.scene_id, scene.grid, costmaps,
-                              scene.trajectories, scene_rows)
+                              per_scene[scene.scene_id], scene_rows)
         rows += scene_rows
     if bar is not None:
         bar.close()
@@ -204,7 +234,8 @@ def run_benchmark(
     extra = {
         "settings": asdict(config.settings),
         "sweep": {"step": config.sweep_step, "tune_k": config.tune_k, "features": list(GEOMETRIC_FEATURES),
-                  "seconds": tune_s},
+                  "max_trajectories_per_site": config.tune_max_trajectories, "seconds": tune_s},
+        "leg_m": config.leg_m,
         "geometric_weights": w_doc,
         "scenes": [s.scene_id for s in scenes],
         "n_trajectories": total,

@@ -109,4 +109,5 @@ class FeatureCache:
                 new = encode(images[missing])
             for j, i in enumerate(missing):
                 found[i] = self.put(keys[i], new[j])
-        return torch.stack(found).to(device=images.device, dtype=torch.float32)
+        # Cast before stacking: autocast's stack rejects a float16 list on CPU under bf16.
+        return torch.stack([v.to(device=images.device, dtype=torch.float32) for v in found])

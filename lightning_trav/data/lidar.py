@@ -156,8 +156,8 @@ class PointReprojector:
         return ox, oy
 
     def _build(self, left, bottom, right, top, step):
-        nx = max(2, int(math.ceil((right - left) / step)) + 2)
-        ny = max(2, int(math.ceil((top - bottom) / step)) + 2)
+        nx = max(2, math.ceil((right - left) / step) + 2)
+        ny = max(2, math.ceil((top - bottom) / step) + 2)
         lx0, ly0 = left - 0.5 * step, bottom - 0.5 * step
         xs = lx0 + step * np.arange(nx)
         ys = ly0 + step * np.arange(ny)

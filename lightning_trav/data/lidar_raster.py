@@ -122,7 +122,7 @@ def _cell_pass(
     imean = np.full(n_cells, np.nan, np.float32)
     count = np.zeros(n_cells, np.int32)
     n_blocks = (n_cells + block - 1) // block
-    sub = int(round(res / vres))  # voxels per cell edge in x and y
+    sub = round(res / vres)  # voxels per cell edge in x and y
     for b in numba.prange(n_blocks):
         c_lo = b * block
         c_hi = min(n_cells, c_lo + block)
@@ -267,9 +267,10 @@ def rasterize_points(
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.ascontiguousarray(y, dtype=np.float64)
     z = np.ascontiguousarray(z, dtype=np.float64)
-    inten = np.ascontiguousarray(intensity)
-    if inten.dtype.kind not in "fiu":
+    if np.asarray(intensity).dtype.kind not in "fiu":
         raise ValueError("intensity must be numeric")
+    # one dtype for every caller: each input signature is a separate (slow) numba compilation
+    inten = np.ascontiguousarray(intensity, dtype=np.float32)
     if n >= 2**31:
         raise ValueError(f"{n} points exceed the int32 point index; rasterise in tiles")
     zbase = float(np.floor(np.min(z) / voxel) * voxel)

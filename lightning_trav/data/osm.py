@@ -358,7 +358,8 @@ def _burn(grid: SceneGrid, lines: list[tuple[BaseGeometry, float]], polys: list[
         halfw = np.array([w / 2.0 / unit_m for _, w in lines])
         wide = halfw > grid.res * 0.5  # narrower ways are already covered by the centreline
         if wide.any():
-            bufs = shapely.buffer(np.asarray(geoms, dtype=object)[wide], halfw[wide], cap_style="flat")
+            # round caps: ways meeting at an angle leave no notch at the junction
+            bufs = shapely.buffer(np.asarray(geoms, dtype=object)[wide], halfw[wide], quad_segs=4)
             mask |= rasterize(((g, 1) for g in bufs if not g.is_empty), all_touched=False, **kw)
     if polys:
         mask |= rasterize(((g, 1) for g in polys), all_touched=False, **kw)

@@ -79,6 +79,8 @@ class PrepareConfig:
 
 
 def _stem(path: Path, suffixes: tuple[str, ...]) -> str | None:
+    if path.name.startswith("."):  # hidden and temp files (e.g. a writer's .x.tmp.tif)
+        return None
     name = path.name.lower()
     for s in sorted(suffixes, key=len, reverse=True):
         if name.endswith(s):
@@ -183,6 +185,7 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
 
     grid = SceneGrid.from_bounds(crs, *ext, g_res)
     covered = None
+    share = None
     if info is not None:
         covered = coverage_mask(info, grid)
         occupied = _occupied(pts, grid)
@@ -197,8 +200,9 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
             r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
             grid = grid.window(int(r0), int(c0), int(r1 - r0), int(c1 - c0))
             covered = covered[r0:r1, c0:c1]
-            warn.append(f"{scene_id}: imagery covers {100 * share:.1f} % of the LiDAR cells; scene cropped to it, "
-                        f"{int((~covered).sum())} cells without imagery marked invalid")
+            if share < 0.99:  # an edge sliver (scan edges past the orthophoto) is not worth a warning
+                warn.append(f"{scene_id}: imagery covers {100 * share:.1f} % of the LiDAR cells; scene cropped to "
+                            f"it, {int((~covered).sum())} cells without imagery marked invalid")
     r = rasterize_points(pts.x, pts.y, pts.z, pts.intensity, grid, min_cell_points=cfg.min_cell_points)
     if covered is not None and not covered.all():
         for name in LIDAR_RASTERS:
@@ -287,6 +291,7 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
             "min_points_rule": cfg.min_points,
             "g_res_from": "override" if cfg.g_res else "density",
             "valid_share": round(float(valid.mean()), 4),
+            "imagery_cover": None if share is None else round(share, 4),
             "source_crs": source_crs_name,
             "imagery_crs": info.crs.to_wkt() if info is not None else None,
             "imagery_src_res_m": info.res_m if info is not None else None,
@@ -407,8 +412,13 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
             bar.update(1)
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
-        # spawn, not fork: numba's threading layer in this process is not fork-safe
-        ctx = multiprocessing.get_context("spawn")
+        # not fork: numba's threading layer in this process is not fork-safe; a fork server that
+        # has imported this module once forks the workers cheaply (spawn where there is none)
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload([__name__])
+        else:
+            ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
                                  initargs=(threads,)) as ex:
             futs = [ex.submit(_run_one, job) for job in todo]
@@ -489,7 +499,7 @@ def cli(argv: list[str] | None = None) -> int:
     t = res.totals
     share = "n/a" if t["share_outside_osm"] is None else f"{100 * t['share_outside_osm']:.1f} %"
     print(f"prepared {t['scenes']} scenes ({len(res.skipped_done)} already done, {t['labeled']} labeled) in {args.out}: "
-          f"{t['area_km2']:.3f} km2, {t['km_driven']:.2f} km of kept driving, {t['trajectories']} trajectories, "
+          f"{t['area_km2']:.3f} km2 of valid cells, {t['km_driven']:.2f} km of kept driving, {t['trajectories']} trajectories, "
           f"{share} of driving outside the 5 m OSM buffer")
     for m in res.metas:
         print(f"  {m.scene_id}: {m.grid['width']}x{m.grid['height']} cells at G_res {m.g_res:.4f} m, "

@@ -608,11 +608,10 @@ def filter_traces(
     kept: list[Trace] = []
     for key, (tr, pieces, _, _) in zip(keys, staged):
         v, w = np.concatenate(act_speed[key]), np.concatenate(act_weight[key])
-        if not pieces:
-            dropped.append(_drop(tr, f"no usable piece: every step is a gap > {cfg.max_gap_s:g} s or a GPS jump"))
-            continue
+        no_piece = f"no usable piece: every step is a gap > {cfg.max_gap_s:g} s or a GPS jump"
         if len(v) == 0:
-            dropped.append(_drop(tr, f"stationary: never moves faster than {cfg.stationary_speed:g} m/s"))
+            reason = no_piece if not pieces else f"stationary: never moves faster than {cfg.stationary_speed:g} m/s"
+            dropped.append(_drop(tr, reason))
             continue
         med = _weighted_median(v, w)
         scope = "activity" if cfg.classify_by == "activity" else "trace"
@@ -621,6 +620,9 @@ def filter_traces(
             continue
         if med > cfg.max_vehicle_speed:
             dropped.append(_drop(tr, f"too fast for a ground vehicle: {scope} median {med:.1f} m/s"))
+            continue
+        if not pieces:
+            dropped.append(_drop(tr, no_piece))
             continue
         inscene = [q for p in pieces for q in _clip_to_grid(p, grid)]
         if not inscene:

@@ -5,11 +5,15 @@ Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
     image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,64,h,w) -+
     lidar (B,8,H,W) -> LidarCNN (full res, avg-pooled) -> (B,64,h,w) -> SpatialFiLM <-----------+
         -> Refinement -> F --> trav head -> logit_T --(bilinear)--> sigmoid -> traversability
-                           +-> [F, goal_encoder(start, goal), logit_T] -> path head -> path_logits
+                           +-> path head([F, goal_encoder(start, goal)]) + softplus(a) * logit_T
+                               --(bilinear)--> path_logits
 
 The traversability branch never sees start/goal, so T is goal-agnostic by construction. The
-path head also reads T's coarse logit: the corridor terms then shape T too (what makes the
-corridor-only ablation A learn a map at all), while T stays independent of the goal.
+path logits add T's coarse logit with a learnable weight kept positive (softplus): people
+drive where it is traversable, so the corridor terms raise T on driven corridors and lower it
+on unlabeled ground, with a fixed sign. (Feeding logit_T as a plain input channel lets the
+path head use it with either sign, and the corridor-only ablation A then learned an inverted
+T on synthetic crops: road 0.13 vs off-road 0.42.)
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
@@ -64,7 +68,9 @@ class TravNet(nn.Module):
         self.single_head = single_head
         if not single_head:
             self.goal_encoder = GoalEncoder(goal_channels, fusion_stride)
-            self.path_head = Head(feat_channels + goal_channels + 1, hidden=feat_channels)
+            self.path_head = Head(feat_channels + goal_channels, hidden=feat_channels)
+            # softplus(0.5413) = 1: path logits start as head + T's logit (see the module docstring).
+            self.trav_to_path = nn.Parameter(torch.tensor(0.5413))
         self.fusion_stride = int(fusion_stride)
         self.image_scale = int(image_scale)
         self.fixed_tile = fixed_tile if fixed_tile is not None else image_encoder.fixed_tile
@@ -136,7 +142,9 @@ class TravNet(nn.Module):
         start = zeros if start is None else start
         goal = zeros if goal is None else goal
         g = self.goal_encoder(start, goal)
-        path = self.path_head(torch.cat([f, g, t_coarse], dim=1), (h_full, w_full))
+        coupling = nn.functional.softplus(self.trav_to_path)
+        path_coarse = self.path_head.logits(torch.cat([f, g], dim=1)) + coupling * t_coarse
+        path = upsample(path_coarse, (h_full, w_full))
         return {"traversability": trav, "path_logits": path}
 
 

@@ -118,8 +118,9 @@ def distinct_alternatives(
     ``penalty_radius``, default 2 x ``buffer``) doubles up to ``tries`` times when a re-planned
     route is still too close. Each penalised route is then re-optimised on the TRUE costs inside
     a corridor of ``refine_radius`` cells around it (default ``buffer`` / 2), which undoes the
-    penalty's push away from the shared ends. Fewer than ``k`` routes means no further competitive distinct one
-    was found. Routes come in increasing TRUE (unpenalised) cost, which ``Path.cost`` holds.
+    penalty's push away from the shared ends. Fewer than ``k`` routes means no further
+    competitive distinct route was found. Routes come in increasing TRUE (unpenalised) cost,
+    which ``Path.cost`` holds.
     """
     c = check_costmap(cost, length_weight)
     s = check_cell(c.shape, start, "start")
@@ -159,7 +160,8 @@ def distinct_alternatives(
             break
         refined = _refine(w, c.shape, raw, si, ti, to_goal, refine, length_weight, space)
         # The refined route is cheaper but may slide back towards a kept one: then try the raw.
-        cells = next((r for r in (refined, raw) if are_distinct([p.cells for p in kept] + [r], buffer, max_overlap)), None)
+        kept_cells = [p.cells for p in kept]
+        cells = next((r for r in (refined, raw) if are_distinct([*kept_cells, r], buffer, max_overlap)), None)
         if cells is None:
             strength *= 2.0
             left -= 1

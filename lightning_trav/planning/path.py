@@ -10,7 +10,7 @@ import numpy as np
 SQRT2 = math.sqrt(2.0)
 
 
-@dataclass
+@dataclass(eq=False)  # arrays inside: compare cells explicitly
 class Path:
     """A grid route: ``cells`` int64 (N, 2) row/col from start to goal, ``cost`` in cell units."""
 

@@ -40,10 +40,15 @@ def traces():
 
 def test_grouping_and_clusters(traces):
     groups = endpoint_groups(traces, 15.0)
-    assert sorted(len(g) for g in groups) == [1, 5]
-    big = max(groups, key=len)
-    # the reversed trace is flipped to run like the others
-    assert all(np.hypot(*(t["xy"][0] - big[0]["xy"][0])) < 15 for t in big)
+    # anchors A, B and the short trace's end M half way: A-B holds all but the short trace,
+    # A-M the dense traces' first halves and the short trace, M-B their second halves.
+    assert sorted(len(g) for g in groups) == [4, 5, 5]
+    ab = next(g for g in groups if "sparse0" in {t["id"] for t in g})
+    assert "other" not in {t["id"] for t in ab}
+    # every section runs from A to B, the reversed trace included
+    for t in ab:
+        assert np.hypot(t["xy"][0][0] - X0, t["xy"][0][1] - Y0) < 30  # within radius of the anchor
+        assert np.hypot(t["xy"][-1][0] - X0 - 200, t["xy"][-1][1] - Y0) < 30
     pairs = find_corridor_pairs("s", traces, endpoint_radius_m=15, frechet_threshold_m=12, min_dense=3)
     assert len(pairs) == 1
     p = pairs[0]
@@ -51,6 +56,13 @@ def test_grouping_and_clusters(traces):
     assert p.separation_m > 30
     # too few traces for a dense corridor
     assert find_corridor_pairs("s", traces, min_dense=5) == []
+    # a trace chaining another trip after B still contributes its A -> B section
+    longer = [dict(t) for t in traces]
+    d0 = next(t for t in longer if t["id"] == "dense0")
+    d0["xy"] = np.vstack([d0["xy"], d0["xy"][-1] + np.stack([np.zeros(30), -np.linspace(1, 45, 30)], axis=1)])
+    chained = find_corridor_pairs("s", longer, endpoint_radius_m=15, frechet_threshold_m=12, min_dense=3)
+    assert any(sorted(p.dense_ids) == ["dense0", "dense1", "dense2", "dense3"] and p.sparse_ids == ["sparse0"]
+               for p in chained)
     # one corridor only: no pair
     assert find_corridor_pairs("s", [t for t in traces if t["id"] != "sparse0"]) == []
 
@@ -69,3 +81,44 @@ def test_delta_sign_follows_the_costmap(traces):
     assert by["good"]["delta"] == pytest.approx(by["good"]["t_dense"] - by["good"]["t_sparse"])
     s = {r["method"]: r for r in corridor_summary(rows)}
     assert s["good"]["share_delta_positive"] == 1.0 and s["bad"]["share_delta_positive"] == 0.0
+
+
+@pytest.mark.slow
+def test_grouping_matches_the_synthetic_truth(tmp_path):
+    """On a generated world, corridor pairs at an origin-destination pair of the generator
+    put its dense-route drivers in the dense corridor and its avoiders in the sparse one.
+    The truth file is read here only, to check the grouping."""
+    import json
+
+    from lightning_trav.data.prepare import cli as prepare_cli
+    from lightning_trav.data.scene import list_scenes, load_scene
+    from lightning_trav.data.synth.config import SynthConfig
+    from lightning_trav.data.synth.world import generate_world
+
+    generate_world(SynthConfig(n_scenes=1, seed=0), tmp_path / "raw", workers=1, progress=False)
+    assert prepare_cli(["--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "scenes"), "--no-progress"]) == 0
+    scene = load_scene(list_scenes(tmp_path / "scenes")[0], with_rgb=False)
+    truth = json.loads((tmp_path / "raw" / "truth" / f"{scene.scene_id}_drivers.json").read_text())
+    traces = {t["id"]: t for t in truth["traces"]}
+    x0, y0 = truth["truth_grid"]["x0"], truth["truth_grid"]["y0"]
+
+    def base(tid: str) -> dict:  # prepared id "<file stem>:<trace name>[ #k]:<piece>"
+        return traces[tid.split(":")[1].split(" ")[0]]
+
+    pairs = find_corridor_pairs(scene.scene_id, scene.trajectories, step_m=scene.grid.res)
+    assert pairs
+    matched = 0
+    for p in pairs:
+        a = (np.asarray(p.anchor_a) - (x0, y0)) * (1, -1)  # truth frame: x east, y south
+        b = (np.asarray(p.anchor_b) - (x0, y0)) * (1, -1)
+        for od in truth["od_pairs"]:
+            s, g = np.asarray(od["start"]), np.asarray(od["goal"])
+            if min(np.hypot(*(a - s)) + np.hypot(*(b - g)), np.hypot(*(a - g)) + np.hypot(*(b - s))) > 40:
+                continue
+            matched += 1
+            dense = [base(i) for i in p.dense_ids if base(i)["od_pair"] == od["id"]]
+            sparse = [base(i) for i in p.sparse_ids if base(i)["od_pair"] == od["id"]]
+            assert dense and sparse
+            assert all(t["route"] == "dense" for t in dense)
+            assert all(t["route"] == "alternative" for t in sparse)
+    assert matched >= 1

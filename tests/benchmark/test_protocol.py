@@ -143,3 +143,18 @@ def test_unreachable_goal_is_a_status_not_a_crash():
     r = evaluate_trajectory(cost, grid, t, PlanSettings(k=4), scene="s", method="m")
     assert r.status == STATUS_UNREACHABLE and r.chosen_index == -1 and not r.candidates
     assert math.isnan(r.d_frechet_m) and r.error
+
+
+def test_split_legs():
+    from lightning_trav.benchmark.protocol import split_legs
+
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 50.0], [0.0, 50.0]])  # 250 m, a U-turn
+    t = {"id": "u", "xy": xy, "length_m": 250.0}
+    assert split_legs(t, 0) == [t] and split_legs(t, 400.0) == [t]
+    legs = split_legs(t, 100.0)  # 250 / 100 rounds to 2 legs of 125 m
+    assert [leg["id"] for leg in legs] == ["u/leg00", "u/leg01"]
+    assert np.allclose(legs[0]["xy"][0], [0, 0]) and np.allclose(legs[0]["xy"][-1], [100, 25])
+    assert np.allclose(legs[1]["xy"][0], [100, 25]) and np.allclose(legs[1]["xy"][-1], [0, 50])
+    for leg in legs:
+        assert np.hypot(*np.diff(leg["xy"], axis=0).T).sum() == pytest.approx(125.0)
+        assert leg["parent_id"] == "u" and leg["length_m"] == pytest.approx(125.0)

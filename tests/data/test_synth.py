@@ -277,6 +277,17 @@ def test_cli_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture, argv: li
     assert not (tmp_path / "w").exists()
 
 
+def test_out_must_be_a_folder_and_stale_scenes_are_reported(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert cli(["--out", str(f), "--quiet"]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+    (tmp_path / "w" / "pointcloud").mkdir(parents=True)
+    (tmp_path / "w" / "pointcloud" / "synth005.laz").write_bytes(b"")
+    generate_world(SynthConfig(n_scenes=1, seed=0, size_m=60.0, density=2.0), tmp_path / "w", progress=False)
+    assert "synth005" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_full_size_scene_traces_long_enough(tmp_path: Path) -> None:
     """A default 300 m scene: vehicle traces wander 300-2000 m, point density near the default."""

@@ -13,16 +13,23 @@ from lightning_trav.data.channels import LIDAR_CHANNELS
 
 
 def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,
-                   g_res: float | None = 1.0, seed: int = 0, opset: int = 18) -> Path:
-    """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal."""
+                   g_res: float | None = 1.0, seed: int = 0, opset: int = 18, lethal_water: bool = False,
+                   lidar_channels: list[str] | None = None) -> Path:
+    """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal.
+
+    ``lethal_water``: T is exactly 0 (cost 1, lethal) on and next to OSM water cells.
+    """
     rng = np.random.default_rng(seed)
     c = len(LIDAR_CHANNELS)
     s = image_scale
+    w_lidar = (0.3 * rng.standard_normal((1, c, 3, 3))).astype(np.float32)
+    if lethal_water:
+        w_lidar[0, LIDAR_CHANNELS.index("osm_water")] = -1e4  # sigmoid underflows to exactly 0
     h = w = tile if fixed_tile else None
     dims = (lambda k: [1, k, h, w]) if fixed_tile else (lambda k: [1, k, "H", "W"])
     img_dims = [1, 3, h * s, w * s] if fixed_tile else [1, 3, "Hi", "Wi"]
     inits = [
-        numpy_helper.from_array((0.3 * rng.standard_normal((1, c, 3, 3))).astype(np.float32), "w_lidar"),
+        numpy_helper.from_array(w_lidar, "w_lidar"),
         numpy_helper.from_array((0.3 * rng.standard_normal((1, 3, s, s))).astype(np.float32), "w_image"),
         numpy_helper.from_array(np.array([0.2], np.float32), "b"),
     ]
@@ -46,7 +53,7 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)])
     model.ir_version = 10
-    meta = ModelMeta(lidar_channels=list(LIDAR_CHANNELS), image_mean=[0.485, 0.456, 0.406], image_std=[0.229, 0.224, 0.225],
+    meta = ModelMeta(lidar_channels=list(lidar_channels or LIDAR_CHANNELS), image_mean=[0.485, 0.456, 0.406], image_std=[0.229, 0.224, 0.225],
                      image_scale=s, g_res=g_res, tile=tile, fixed_tile=fixed_tile, multiple=1, opset=opset,
                      exporter="onnx.helper", training_config_hash="test", version="test")
     onnx.helper.set_model_props(model, meta.to_props())

@@ -28,13 +28,15 @@ def test_resample_spacing_exact_and_endpoints_kept() -> None:
     xy = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 25.0]])  # 55 m, one corner
     pts = resample_polyline(xy, 10.0)
     assert np.allclose(pts[0], xy[0]) and np.allclose(pts[-1], xy[-1])
-    s = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-    # every resampled point lies on the polyline at arc length i * spacing
-    assert len(pts) == 7
-    assert np.allclose(pts[3], [30.0, 0.0]) and np.allclose(pts[4], [30.0, 10.0])
+    assert np.allclose(pts[1:4], [[10, 0], [20, 0], [30, 0]])
+    # after the corner: the point on the second leg 10 m (straight line) from (30, 0)
+    assert np.allclose(pts[4], [30.0, 10.0]) and np.allclose(pts[5], [30.0, 20.0])
     gaps = np.hypot(*np.diff(pts, axis=0).T)
-    assert np.all(gaps <= 10.0 + 1e-9) and np.allclose(gaps[:2], 10.0)
-    assert s[-1] == 55.0
+    assert len(pts) == 7 and np.allclose(gaps[:-1], 10.0) and 0 < gaps[-1] <= 10.0
+    # a staircase (8-connected grid route): chords, not arc length, are the spacing
+    stair = np.cumsum(np.tile([[1.0, 0.0], [1.0, 1.0]], (40, 1)), axis=0)
+    g = np.hypot(*np.diff(resample_polyline(stair, 3.0), axis=0).T)
+    assert np.allclose(g[:-1], 3.0) and g[-1] <= 3.0
     # duplicate points and a zero-length route do not break it
     assert len(resample_polyline(np.array([[0.0, 0], [0, 0], [0, 5.0]]), 2.0)) == 4
     assert len(resample_polyline(np.array([[1.0, 1.0], [1.0, 1.0]]), 2.0)) == 2

@@ -40,7 +40,9 @@ def test_distance_maps_by_hand():
     # on the start-goal segment the detour excess is 0; off it, d_s + d_g - |s g|
     assert float(geo[0, 2, 1, 3]) == pytest.approx(0.0, abs=1e-3)
     d_s, d_g = math.hypot(12, 8), math.hypot(12, 12)
-    assert float(geo[0, 2, 4, 3]) == pytest.approx((d_s + d_g - 20.0) / DISTANCE_UNIT_CELLS, rel=1e-3)
+    assert float(geo[0, 2, 4, 3]) == pytest.approx(
+        (d_s + d_g - 20.0) / DISTANCE_UNIT_CELLS, rel=1e-3
+    )
 
 
 def test_output_shape_non_square():

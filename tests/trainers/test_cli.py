@@ -156,13 +156,29 @@ def test_scene_with_mismatched_shapes(prepared_scenes: Path, tmp_path: Path, cap
     assert rc == 2 and "slope.tif" in err and "does not match the scene grid" in err
 
 
+def _edited_checkpoint(src: Path, dst: Path, **network) -> Path:
+    """A copy of a checkpoint whose saved network config was changed (its weights were not)."""
+    ckpt = torch.load(src, map_location="cpu", weights_only=True)
+    ckpt["hyper_parameters"]["network"] = {**ckpt["hyper_parameters"]["network"], **network}
+    torch.save(ckpt, dst)
+    return dst
+
+
 def test_checkpoint_from_incompatible_config(trained: dict, prepared_scenes: Path, tmp_path: Path, capsys) -> None:
+    # LightningCLI rebuilds the model from the checkpoint's own hparams, so the mismatch that
+    # reaches a user is weights that do not fit the network their config describes.
+    ckpt = _edited_checkpoint(trained["ckpt"], tmp_path / "narrow.ckpt", feat_channels=32)
     rc, _, err = run_main(capsys, [
         "validate", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
-        "--data.init_args.scenes_root", prepared_scenes, "--ckpt_path", trained["ckpt"],
-        "--model.init_args.network.feat_channels", "32",
+        "--data.init_args.scenes_root", prepared_scenes, "--ckpt_path", ckpt,
     ])
-    assert rc == 2 and "last.ckpt" in err and "does not match the configured network" in err
+    assert rc == 2 and "narrow.ckpt" in err and "does not match the configured network" in err
+    bad = _edited_checkpoint(trained["ckpt"], tmp_path / "alien.ckpt", n_wheels=4)
+    rc, _, err = run_main(capsys, [
+        "test", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
+        "--data.init_args.scenes_root", prepared_scenes, "--ckpt_path", bad,
+    ])
+    assert rc == 2 and "model.network" in err and "n_wheels" in err
 
 
 def test_missing_scenes_root(tmp_path: Path, capsys) -> None:

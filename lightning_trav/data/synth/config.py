@@ -25,7 +25,7 @@ class SynthConfig:
     lon0: float = -122.95  # south-west corner of the scene layout (Willamette valley, Oregon)
     lat0: float = 44.05
 
-    def check(self) -> "SynthConfig":
+    def check(self) -> SynthConfig:
         """Raise InputError on options the generator cannot honour."""
         if self.n_scenes < 1:
             raise InputError(f"--scenes: must be >= 1, got {self.n_scenes}")

@@ -13,7 +13,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import cells_to_polyline, distance_to, polyline_length, smooth_walk
+from lightning_trav.data.synth.geometry import (
+    cells_to_polyline,
+    distance_to,
+    polyline_length,
+    smooth_walk,
+)
 from lightning_trav.data.synth.noise import fbm
 from lightning_trav.planning import astar, snap_to_traversable
 
@@ -107,7 +112,9 @@ class RoutePlanner:
         self.rng, self.cost, self.res, self.size = rng, cost, res, size
         self.nodes = nodes
         self.n_entries = n_entries
-        self.cells = [snap_to_traversable(cost, _cell(p, res, cost.shape), radius=40) for p in nodes]
+        # Unbounded radius: a node never fails to snap unless the whole scene is lethal.
+        self.cells = [snap_to_traversable(cost, _cell(p, res, cost.shape), radius=float(sum(cost.shape)))
+                      for p in nodes]
 
     def leg(self, c: np.ndarray, a: int, b: int, lw: float) -> np.ndarray | None:
         """Route cells between nodes a and b on costmap ``c``."""

@@ -115,8 +115,9 @@ def make_water(rng: np.random.Generator, height: np.ndarray, res: float, size: f
         carved += carve_stream(height, res, dist, s.width, s.depth)
         water |= dist < 0.35 * s.width
         hyd.streams.append(s)
-    for _ in range(int(rng.choice([0, 1, 1, 2]))):
-        radius = float(rng.uniform(12.0, 30.0))
+    r_max = min(30.0, size / 2.0 - 16.0)  # lakes keep 15 m off the scene edges
+    for _ in range(int(rng.choice([0, 1, 1, 2])) if r_max >= 8.0 else 0):
+        radius = float(rng.uniform(min(12.0, 0.6 * r_max), r_max))
         for _try in range(20):
             c = rng.uniform(radius + 15, size - radius - 15, size=2)
             m = ring_mask(lake_ring(np.random.default_rng(0), c, radius * 1.3), shape, res)

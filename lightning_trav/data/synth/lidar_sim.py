@@ -17,7 +17,7 @@ import numpy as np
 from lightning_trav.data.synth.geometry import BilinearSampler
 
 GROUND, LOW_VEG, MED_VEG, HIGH_VEG, WATER = 2, 3, 4, 5, 9
-SWATH_M, LINE_SPACING_M, AIRCRAFT_MPS, MAX_SCAN_DEG = 220.0, 150.0, 60.0, 20.0
+SWATH_M, LINE_SPACING_M, AIRCRAFT_MPS, MAX_SCAN_DEG = 220.0, 175.0, 60.0, 20.0  # ~20 % side overlap
 
 
 @dataclass
@@ -139,7 +139,7 @@ def simulate(
     t_line = line_k[pi] * 600.0 + along / AIRCRAFT_MPS  # strips 10 min apart
     scan = np.clip(off_k[pi] / (SWATH_M / 2) * MAX_SCAN_DEG, -MAX_SCAN_DEG, MAX_SCAN_DEG)
     order = np.lexsort((rn, t_line))
-    sel = lambda a: a[order]  # noqa: E731
+    sel = lambda a: a[order]
     return Points(
         x=sel(px), y=sel(py), z=sel(zz),
         intensity=np.clip(sel(inten), 1, 65535).astype(np.uint16),

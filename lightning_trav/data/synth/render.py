@@ -23,7 +23,7 @@ FOREST_FLOOR = np.array([74, 78, 52.0])
 DITCH = np.array([58, 84, 46.0])
 SOIL = np.array([168, 138, 104.0])
 GRAVEL = np.array([172, 164, 150.0])
-PATH = np.array([140, 122, 98.0])
+PATH = np.array([146, 128, 100.0])
 PIT = np.array([122, 102, 80.0])
 WATER = np.array([36, 50, 56.0])
 CONIFER = np.array([36, 60, 40.0])
@@ -51,7 +51,7 @@ def _lambert(z: np.ndarray, res: float, sun: Sun) -> np.ndarray:
     return np.clip(np.tensordot(sun.towards(), n, axes=1), 0.0, 1.0)
 
 
-def _blend(img: np.ndarray, colour: np.ndarray | np.ndarray, alpha: np.ndarray) -> None:
+def _blend(img: np.ndarray, colour: np.ndarray, alpha: np.ndarray) -> None:
     a = np.clip(alpha, 0.0, 1.0)[..., None]
     img *= 1 - a
     img += a * colour
@@ -95,7 +95,7 @@ def render_rgb(
     """
     shape = chm.shape
     up = {k: upsample_to(v.astype(np.float64), base_res, shape, img_res) for k, v in fields.items()}
-    tex = lambda s: smooth_noise(rng, shape, img_res, s)  # noqa: E731  (texture at scale s m)
+    tex = lambda s: smooth_noise(rng, shape, img_res, s)
     dry = np.clip(up["dryness"] + 0.15 * tex(3.0), 0, 1)
     img = GRASS_GREEN * (1 - dry[..., None]) + GRASS_DRY * dry[..., None]
     img *= (1 + 0.07 * tex(1.0) + 0.05 * rng.standard_normal(shape))[..., None]  # tufts

@@ -11,7 +11,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from lightning_trav.data.synth.geometry import (
-    block_mean, cells_to_polyline, distance_to, nearest_line, polyline_length, rasterise_lines,
+    block_mean,
+    cells_to_polyline,
+    distance_to,
+    nearest_line,
+    polyline_length,
+    rasterise_lines,
 )
 from lightning_trav.data.synth.noise import smooth_noise, to_unit
 from lightning_trav.planning import astar, snap_to_traversable
@@ -125,7 +130,7 @@ def build_network(
                 break
     cells_of = {}
     for i, p in enumerate(entries + hubs):
-        cells_of[i] = snap_to_traversable(cost, _to_cell(p, res, n), radius=30)
+        cells_of[i] = snap_to_traversable(cost, _to_cell(p, res, n), radius=2.0 * n)
     nodes = entries + hubs
     ways: list[Way] = []
     network_mask = np.zeros(slope.shape, dtype=bool)
@@ -135,9 +140,9 @@ def build_network(
             highway, grade, width, mapped = str(rng.choice(["unclassified", "service"])), None, rng.uniform(4.5, 6.0), True
         elif kind == "track":
             grade = str(rng.choice(TRACK_GRADES, p=[0.1, 0.25, 0.3, 0.2, 0.15]))
-            highway, width, mapped = "track", rng.uniform(2.8, 3.6), bool(rng.random() < 0.5)
+            highway, width, mapped = "track", rng.uniform(2.8, 3.6), bool(rng.random() < 0.4)
         else:
-            highway, grade, width, mapped = "path", None, rng.uniform(1.0, 1.6), bool(rng.random() < 0.6)
+            highway, grade, width, mapped = "path", None, rng.uniform(1.0, 1.6), bool(rng.random() < 0.5)
         xy = cells_to_polyline(cells, res)
         for e in endpoints:
             if e < len(entries):
@@ -186,7 +191,7 @@ def build_network(
         cw = np.where(cost < 1.0, 0.3 * cost + 0.2 * to_unit(smooth_noise(rng, slope.shape, res, 25.0)), 1.0)
         cw = cw.astype(np.float32)
         cw[network_mask] = np.minimum(cw[network_mask], 0.1)
-        p = astar(cw, cells_of[a], snap_to_traversable(cw, _to_cell(q, res, n), radius=30), length_weight=0.1)
+        p = astar(cw, cells_of[a], snap_to_traversable(cw, _to_cell(q, res, n), radius=2.0 * n), length_weight=0.1)
         if p is None:
             continue
         on = distance_to(network_mask, res) < 3.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import multiprocessing as mp
+import sys
 import time
 from pathlib import Path
 
@@ -18,11 +19,16 @@ from rasterio.crs import CRS
 from scipy.ndimage import gaussian_filter
 from tqdm import tqdm
 
-from lightning_trav import __version__
+from lightning_trav import InputError, __version__
 from lightning_trav.data.synth.config import MODALITY_DIRS, TRUTH_DIR, SynthConfig, scene_id
 from lightning_trav.data.synth.cost import stem_density, stem_mask, surface_cost, true_cost
 from lightning_trav.data.synth.drivers import RoutePlanner
-from lightning_trav.data.synth.geometry import block_max, block_mean, polyline_length, sample_bilinear
+from lightning_trav.data.synth.geometry import (
+    block_max,
+    block_mean,
+    polyline_length,
+    sample_bilinear,
+)
 from lightning_trav.data.synth.hydro import carve_ditches, make_water, ring_mask
 from lightning_trav.data.synth.lidar_sim import simulate
 from lightning_trav.data.synth.motion import drive
@@ -30,7 +36,14 @@ from lightning_trav.data.synth.render import Sun, render_rgb
 from lightning_trav.data.synth.terrain import base_height, carve_pits
 from lightning_trav.data.synth.tracks import build_network, coarse_slope, way_rasters
 from lightning_trav.data.synth.vegetation import TCONIFER, grow, stamp_crowns
-from lightning_trav.data.synth.writers import iso_times, write_gpkg, write_gpx, write_json, write_kml, write_laz
+from lightning_trav.data.synth.writers import (
+    iso_times,
+    write_gpkg,
+    write_gpx,
+    write_json,
+    write_kml,
+    write_laz,
+)
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
@@ -40,6 +53,7 @@ REFLECTANCE = {"road": 0.62, "grade1": 0.58, "grade2": 0.54, "grade3": 0.5, "gra
                "path": 0.44}
 ANTENNA_M = 1.5  # GPS antenna above ground
 SURVEY_DATE = dt.date(2023, 6, 14)
+ALIGN_M = 60.0
 
 
 def layout_crs(cfg: SynthConfig) -> CRS:
@@ -51,11 +65,13 @@ def scene_grid(cfg: SynthConfig, index: int, res: float) -> SceneGrid:
     """Grid of scene ``index`` at ``res``: scenes on a square layout with ``gap_m`` between them."""
     crs = layout_crs(cfg)
     ex, ny = from_wgs84(crs, np.array([cfg.lon0]), np.array([cfg.lat0]))
-    x00, y00 = float(np.floor(ex[0] / 10) * 10), float(np.floor(ny[0] / 10) * 10)
+    # Corners on multiples of 60 m: the grids `prepare` picks (G_res 0.3, 0.5, 1, 1.2, 1.25, 1.5,
+    # 2 m ...) then start exactly at the scene edge instead of straddling it.
+    x00, y00 = float(np.floor(ex[0] / ALIGN_M) * ALIGN_M), float(np.floor(ny[0] / ALIGN_M) * ALIGN_M)
     cols = int(np.ceil(np.sqrt(cfg.n_scenes)))
     r, c = divmod(index, cols)
-    pitch = cfg.size_m + cfg.gap_m
-    n = int(round(cfg.size_m / res))
+    pitch = float(np.ceil((cfg.size_m + cfg.gap_m) / ALIGN_M) * ALIGN_M)
+    n = round(cfg.size_m / res)
     return SceneGrid(crs, x00 + c * pitch, y00 + cfg.size_m + r * pitch, res, n, n)
 
 
@@ -68,8 +84,8 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
     """All fields and features of scene ``index`` (local metres: x east, y south of the top-left)."""
     rng = _stage_rngs(cfg, index)
     size, res = cfg.size_m, cfg.base_res
-    f = int(round(cfg.truth_res / res))
-    n = int(round(size / res))
+    f = round(cfg.truth_res / res)
+    n = round(size / res)
     shape = (n, n)
     height = base_height(rng["terrain"], shape, res)
     hyd = make_water(rng["water"], height, res, size)
@@ -110,7 +126,7 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
     clear = (way_dist <= half + 1.5) | (pit_depth > 0) | (gaussian_filter(hyd.water.astype(float), 2.0 / res) > 0.05)
     wet = (hyd.ditch_depth > 0) | (gaussian_filter(hyd.water.astype(float), 4.0 / res) > 0.02)
     veg = grow(rng["vegetation"], shape, res, clear, wet)
-    nf = int(round(size / cfg.img_res))
+    nf = round(size / cfg.img_res)
     chm_f, top_f = stamp_crowns(veg.trees, (nf, nf), cfg.img_res)
     stems = stem_mask(veg, shape, res)
     surf = surface_cost(way_dist, way_idx, ways, veg, stem_density(veg, shape, res))
@@ -129,9 +145,9 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
     if ways:
         kv = np.array([REFLECTANCE[w.surface_key] for w in ways])[np.maximum(way_idx, 0)]
         refl = np.where(way_dist <= half, kv, refl)
-    return dict(cfg=cfg, index=index, rng=rng, height=height, hyd=hyd, net=net, ways=ways, way_dist=way_dist,
-                way_idx=way_idx, pits=pits, pit_depth=pit_depth, veg=veg, chm_f=chm_f, top_f=top_f, cost=cost,
-                water_level=water_level, reflectance=refl, shape=shape)
+    return {"cfg": cfg, "index": index, "rng": rng, "height": height, "hyd": hyd, "net": net, "ways": ways, "way_dist": way_dist,
+                "way_idx": way_idx, "pits": pits, "pit_depth": pit_depth, "veg": veg, "chm_f": chm_f, "top_f": top_f, "cost": cost,
+                "water_level": water_level, "reflectance": refl, "shape": shape}
 
 
 def _to_world(grid: SceneGrid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -180,7 +196,7 @@ def _osm_layers(w: dict, grid: SceneGrid, rng: np.random.Generator, osm_base: in
 
 def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
     """Build, drive, render and survey scene ``index``; write its raw files; return its summary."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = Path(out)
     sid = scene_id(index)
     w = build_world(cfg, index)
@@ -224,7 +240,7 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
             "route": p.route, "od_pair": p.od_pair, "legs": p.legs, "driver": p.driver.to_dict(),
             "length_m": round(polyline_length(p.xy), 1), "outside_m": p.outside_m,
             "share_fixes_inside": round(float(inside.mean()), 3), "deviation_from_dense_m": p.deviation_m,
-            "n_fixes": int(len(fx.t)), "duration_s": float(fx.t[-1]), "start_time": rec["time"][0],
+            "n_fixes": len(fx.t), "duration_s": float(fx.t[-1]), "start_time": rec["time"][0],
             "stops": fx.stops,
         })
     # --- imagery
@@ -270,7 +286,7 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         "waterways": [{"kind": s.kind, "width_m": round(s.width, 2), "depth_m": round(s.depth, 2), "mapped_in_osm": s.mapped}
                       for s in w["hyd"].streams + w["hyd"].ditches],
         "lakes": [{"level_m": round(lk.level, 2), "mapped_in_osm": lk.mapped} for lk in w["hyd"].lakes],
-        "pits": [p.to_dict() for p in w["pits"]], "n_trees": int(len(w["veg"].trees)),
+        "pits": [p.to_dict() for p in w["pits"]], "n_trees": len(w["veg"].trees),
         "sun": {"azimuth": sun.azimuth, "elevation": sun.elevation},
         "lethal_share": round(float((cost >= 1.0).mean()), 4),
     }
@@ -278,10 +294,10 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
     return {
         "id": sid, "bounds": list(grid_t.bounds), "crs": grid_t.crs.to_string(),
         "files": {k: str(v.relative_to(out)) for k, v in paths.items()},
-        "n_points": int(len(pts)), "point_density": round(len(pts) / cfg.size_m**2, 2),
+        "n_points": len(pts), "point_density": round(len(pts) / cfg.size_m**2, 2),
         "n_traces": len(plans), "n_vehicle_traces": len(vehicle), "n_ways": len(w["ways"]),
-        "n_ways_mapped": sum(wy.mapped for wy in w["ways"]), "n_trees": int(len(w["veg"].trees)),
-        "seconds": round(time.perf_counter() - t0, 2),
+        "n_ways_mapped": sum(wy.mapped for wy in w["ways"]), "n_trees": len(w["veg"].trees),
+        "seconds": round(time.perf_counter() - t0, 2), "cpu_seconds": round(time.process_time() - c0, 2),
     }
 
 
@@ -293,6 +309,9 @@ def generate_world(cfg: SynthConfig, out: str | Path, workers: int = 1, progress
     """Generate all scenes (in parallel over ``workers`` processes) and write truth/world.json."""
     cfg.check()
     out = Path(out)
+    for d in (out, *(out / d for d in (*MODALITY_DIRS.values(), TRUTH_DIR))):
+        if d.exists() and not d.is_dir():
+            raise InputError(f"{d}: exists and is not a folder")
     for d in (*MODALITY_DIRS.values(), TRUTH_DIR):
         (out / d).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -319,4 +338,20 @@ def generate_world(cfg: SynthConfig, out: str | Path, workers: int = 1, progress
         "seconds": round(time.perf_counter() - t0, 2), "workers": workers,
     }
     write_json(out / TRUTH_DIR / "world.json", world)
+    stale = sorted(stale_scenes(out, {s["id"] for s in scenes}))
+    if stale:
+        print(f"warning: {out} also holds scenes from an earlier run that are not in this world: "
+              f"{', '.join(stale)}; prepare would read them too (delete them or use a fresh --out)",
+              file=sys.stderr)
     return world
+
+
+def stale_scenes(out: Path, current: set[str]) -> set[str]:
+    """Stems of synth scenes in ``out``'s modality folders that this world did not write."""
+    found = set()
+    for d in MODALITY_DIRS.values():
+        for p in (out / d).glob("synth*"):
+            stem = p.name.split(".")[0].removesuffix("_extra")
+            if stem not in current:
+                found.add(stem)
+    return found

@@ -1,0 +1,101 @@
+"""Replanning: an injected obstacle is avoided, the goal still reached, errors are clear; JSON lines."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from rasterio.crs import CRS
+
+from deploy.replan import Replanner, serve
+from lightning_trav import InputError
+from lightning_trav.geo.crs import to_wgs84
+from lightning_trav.geo.grid import SceneGrid
+
+GRID = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, 60, 40)  # 60 m x 40 m, 1 m cells
+
+
+def corridor_costmap() -> np.ndarray:
+    """Cheap straight corridor along row 20, moderate cost elsewhere, a lethal wall at the top."""
+    c = np.full(GRID.shape, 0.5, np.float32)
+    c[18:23, :] = 0.05
+    c[:3, :] = 1.0
+    return c
+
+
+def world(r: float, c: float) -> tuple[float, float]:
+    x, y = GRID.cell_to_world(r, c)
+    return float(x), float(y)
+
+
+def test_obstacle_is_avoided_and_goal_still_reached() -> None:
+    rp = Replanner(corridor_costmap(), GRID, k=2, spacing_m=5.0)
+    rp.set_pose(*world(20, 2))
+    rp.set_goal(*world(20, 57))
+    before = rp.plan()
+    assert tuple(before[0].cells[0]) == (20, 2) and tuple(before[0].cells[-1]) == (20, 57)
+    ox, oy = world(20, 30)
+    assert np.min(np.hypot(*(before[0].cells - [20, 30]).T)) < 1.0  # the old route runs through it
+    changed = rp.add_obstacle(ox, oy, radius=4.0)
+    assert changed > 40
+    after = rp.plan()
+    best = after[0]
+    assert tuple(best.cells[0]) == (20, 2) and tuple(best.cells[-1]) == (20, 57)
+    assert np.min(np.hypot(*(best.cells - [20, 30]).T)) > 4.0  # stays out of the 4 m disk
+    assert np.all(rp.cost[best.cells[:, 0], best.cells[:, 1]] < 1.0)
+    assert best.length_m > before[0].length_m
+    # the base (network) costmap is untouched; clearing restores the old route
+    assert np.array_equal(rp.base, corridor_costmap())
+    rp.clear_obstacles()
+    assert np.array_equal(rp.plan()[0].cells, before[0].cells)
+
+
+def test_errors_are_clear() -> None:
+    rp = Replanner(corridor_costmap(), GRID, snap_radius_m=1.5)
+    with pytest.raises(InputError, match="pose not set"):
+        rp.plan()
+    with pytest.raises(InputError, match="goal.*outside the costmap"):
+        rp.set_goal(GRID.x0 - 10, GRID.y0)
+    with pytest.raises(InputError, match="obstacle.*outside the costmap"):
+        rp.add_obstacle(GRID.x0 + 1000, GRID.y0, 3.0)
+    rp.set_goal(*world(20, 50))
+    rp.set_pose(*world(0, 10))  # on the lethal wall, 3 rows deep: beyond the 1.5 m snap radius
+    with pytest.raises(InputError, match="pose on lethal terrain"):
+        rp.plan()
+    rp.set_pose(*world(2, 10))  # one cell into the wall: snapped (documented fallback)
+    assert tuple(rp.plan()[0].cells[0]) == (3, 10)
+    wall = corridor_costmap()
+    wall[:, 30:32] = 1.0  # lethal from top to bottom: goal unreachable
+    rp2 = Replanner(wall, GRID)
+    rp2.set_pose(*world(20, 5))
+    rp2.set_goal(*world(20, 50))
+    with pytest.raises(InputError, match="unreachable"):
+        rp2.plan()
+
+
+def test_jsonl_session() -> None:
+    rp = Replanner(corridor_costmap(), GRID, k=2, spacing_m=5.0)
+    gx, gy = world(20, 57)
+    lon, lat = to_wgs84(GRID.crs, np.array([gx]), np.array([gy]))
+    msgs = [
+        {"type": "pose", "x": world(20, 2)[0], "y": world(20, 2)[1]},
+        {"type": "goal", "lat": float(lat[0]), "lon": float(lon[0])},
+        {"type": "obstacle", "x": world(20, 30)[0], "y": world(20, 30)[1], "radius": 4.0},
+        {"type": "obstacle", "x": GRID.x0 + 500.0, "y": GRID.y0, "radius": 2.0},
+        {"type": "bogus"},
+    ]
+    stdin = io.StringIO("\n".join(json.dumps(m) for m in msgs) + "\nnot json\n" + json.dumps({"type": "quit"}) + "\n")
+    stdout = io.StringIO()
+    assert serve(rp, stdin, stdout) == 0
+    replies = [json.loads(line) for line in stdout.getvalue().splitlines()]
+    assert [r["type"] for r in replies] == ["ack", "route", "route", "error", "error", "error"]
+    r1, r2 = replies[1], replies[2]
+    assert r1["utm_epsg"] == 26910 and r1["routes"][0]["utm"][0] == pytest.approx(list(world(20, 2)))
+    assert r2["obstacles"] == 1 and r2["routes"][0]["length_m"] > r1["routes"][0]["length_m"]
+    assert r2["routes"][0]["utm"][-1] == pytest.approx([gx, gy], abs=1e-6)  # still reaches the goal
+    e = np.array(r2["routes"][0]["utm"])
+    assert np.min(np.hypot(e[:, 0] - world(20, 30)[0], e[:, 1] - world(20, 30)[1])) > 4.0
+    assert "outside the costmap" in replies[3]["message"]
+    assert "unknown type" in replies[4]["message"] and "invalid JSON" in replies[5]["message"]
