@@ -97,12 +97,12 @@ def _horizontal(crs: PCRS) -> PCRS:
     return crs
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)  # O(N) arithmetic; serial keeps the compile short
 def _bilinear_lattice(x, y, gx, gy, lx0, ly0, step, nx, ny):  # pragma: no cover - numba
     n = x.shape[0]
     ox = np.empty(n, np.float64)
     oy = np.empty(n, np.float64)
-    for i in numba.prange(n):
+    for i in range(n):
         fx = (x[i] - lx0) / step
         fy = (y[i] - ly0) / step
         ix = min(max(math.floor(fx), 0), nx - 2)

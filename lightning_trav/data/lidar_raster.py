@@ -1,7 +1,7 @@
 """LiDAR points -> per-cell rasters: mean height, slope from voxel plane fit, inverted intensity, valid.
 
 The hot path is two numba kernels: a counting sort of the points by cell (O(N), no global
-sort of voxel keys) and a per-cell pass, parallel over blocks of cells, that averages height
+sort of voxel keys) and a per-cell pass (GIL-free, threads share out ranges of cells) that averages height
 and intensity over the cell's points, de-duplicates its voxels (edge ``voxel`` = 0.25 x G_res
 by default) and fits a plane to the voxel centroids: the normal is the smallest eigenvector of
 their 3x3 covariance, found in closed form. Voxel centroids rather than raw points weight the
@@ -11,6 +11,7 @@ fit by surface area, not by scan density (overlapping strips would otherwise dom
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -24,12 +25,12 @@ INTENSITY_PERCENTILES = (1.0, 99.0)  # robust range mapped to [0, 1]
 _INTENSITY_SAMPLE = 1_000_000  # points sampled for the percentiles (exact enough, O(1) memory)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)  # O(N) and memory-bound: threads would buy little and cost a parfor compile
 def _cell_ids(x, y, x0, y0, res, width, height):  # pragma: no cover - numba
     n = x.shape[0]
     out = np.empty(n, np.int32)
     inv = 1.0 / res
-    for i in numba.prange(n):
+    for i in range(n):
         c = math.floor((x[i] - x0) * inv)
         r = math.floor((y0 - y[i]) * inv)
         if c < 0 or c >= width or r < 0 or r >= height:
@@ -59,7 +60,7 @@ def _counting_sort(cell, n_cells):  # pragma: no cover - numba
     return counts, perm
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _smallest_eigvec(a00, a01, a02, a11, a12, a22):  # pragma: no cover - numba
     """Smallest eigenvalue pair (lambda_min, lambda_mid) and unit eigenvector of a symmetric 3x3."""
     p1 = a01 * a01 + a02 * a02 + a12 * a12
@@ -112,20 +113,14 @@ def _smallest_eigvec(a00, a01, a02, a11, a12, a22):  # pragma: no cover - numba
     return lam_min, lam_mid, vx * inv, vy * inv, vz * inv
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def _cell_pass(
-    x, y, z, inten, offsets, perm, x0, y0, res, width, vres, zbase, min_points, min_voxels, block
+    x, y, z, inten, offsets, perm, x0, y0, res, width, vres, zbase, min_points, min_voxels, c_lo, c_hi,
+    height, slope, imean, count,
 ):  # pragma: no cover - numba
-    n_cells = offsets.shape[0] - 1
-    height = np.full(n_cells, np.nan, np.float32)
-    slope = np.full(n_cells, np.nan, np.float32)
-    imean = np.full(n_cells, np.nan, np.float32)
-    count = np.zeros(n_cells, np.int32)
-    n_blocks = (n_cells + block - 1) // block
+    """Fill the outputs for cells [c_lo, c_hi); releases the GIL so threads split the cells."""
     sub = round(res / vres)  # voxels per cell edge in x and y
-    for b in numba.prange(n_blocks):
-        c_lo = b * block
-        c_hi = min(n_cells, c_lo + block)
+    if c_hi > c_lo:
         biggest = 0
         for c in range(c_lo, c_hi):
             biggest = max(biggest, offsets[c + 1] - offsets[c])
@@ -220,7 +215,6 @@ def _cell_pass(
             if lam_mid <= 1e-6 * vres * vres:
                 continue
             slope[c] = math.acos(min(1.0, abs(vz)))
-    return height, slope, imean, count
 
 
 def intensity_range(intensity: np.ndarray, percentiles: tuple[float, float] = INTENSITY_PERCENTILES,
@@ -242,6 +236,7 @@ def rasterize_points(
     voxel: float | None = None,
     min_cell_points: int = MIN_CELL_POINTS,
     intensity_lohi: tuple[float, float] | None = None,
+    threads: int | None = None,
 ) -> dict[str, np.ndarray]:
     """Per-cell rasters on ``grid`` from points in its CRS (metres).
 
@@ -249,7 +244,8 @@ def rasterize_points(
     (1 - intensity normalised to [0, 1] by robust percentiles), uint8 ``valid`` and int32
     ``count``. Cells with fewer than ``min_cell_points`` points, fewer than three voxels or
     collinear voxels are invalid and NaN in every float raster; the mean height and intensity of
-    such cells are not kept either, so no invalid cell carries a value.
+    such cells are not kept either, so no invalid cell carries a value. ``threads`` (default
+    numba's thread count) split the per-cell pass.
     """
     n = int(np.asarray(x).shape[0])
     if not (np.asarray(y).shape[0] == n == np.asarray(z).shape[0] == np.asarray(intensity).shape[0]):
@@ -277,10 +273,28 @@ def rasterize_points(
     cell = _cell_ids(x, y, grid.x0, grid.y0, grid.res, W, H)
     offsets, perm = _counting_sort(cell, H * W)
     del cell
-    height, slope, imean, count = _cell_pass(
-        x, y, z, inten, offsets, perm, grid.x0, grid.y0, grid.res, W, voxel, zbase,
-        max(int(min_cell_points), MIN_CELL_VOXELS), MIN_CELL_VOXELS, 256,
-    )
+    n_cells = H * W
+    height = np.full(n_cells, np.nan, np.float32)
+    slope = np.full(n_cells, np.nan, np.float32)
+    imean = np.full(n_cells, np.nan, np.float32)
+    count = np.zeros(n_cells, np.int32)
+    threads = max(1, int(threads or numba.get_num_threads()))
+    # cell ranges holding equal numbers of points, several per thread to even out dense areas
+    cuts = np.searchsorted(offsets, np.linspace(0, offsets[-1], 8 * threads + 1), side="left")
+    cuts[0], cuts[-1] = 0, n_cells
+    cuts = np.unique(np.minimum(cuts, n_cells))
+    minp = max(int(min_cell_points), MIN_CELL_VOXELS)
+
+    def run(k: int) -> None:
+        _cell_pass(x, y, z, inten, offsets, perm, grid.x0, grid.y0, grid.res, W, voxel, zbase, minp,
+                   MIN_CELL_VOXELS, int(cuts[k]), int(cuts[k + 1]), height, slope, imean, count)
+
+    if threads == 1 or len(cuts) <= 2:
+        for k in range(len(cuts) - 1):
+            run(k)
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            list(ex.map(run, range(len(cuts) - 1)))
     del perm, offsets
     lo, hi = intensity_range(inten) if intensity_lohi is None else intensity_lohi
     span = max(hi - lo, 1e-12)

@@ -10,7 +10,7 @@ from lightning_trav.planning.alternatives import (
     max_pairwise_overlap,
     overlap_share,
 )
-from lightning_trav.planning.frechet import frechet
+from lightning_trav.planning.frechet_distance import frechet
 from lightning_trav.planning.grid_search import astar, dijkstra_field, snap_to_traversable
 from lightning_trav.planning.metrics import (
     cells_to_world,

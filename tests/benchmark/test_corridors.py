@@ -85,9 +85,9 @@ def test_delta_sign_follows_the_costmap(traces):
 
 @pytest.mark.slow
 def test_grouping_matches_the_synthetic_truth(tmp_path):
-    """On a generated world, corridor pairs at an origin-destination pair of the generator
-    put its dense-route drivers in the dense corridor and its avoiders in the sparse one.
-    The truth file is read here only, to check the grouping."""
+    """On the generated default world, every corridor pair found at an origin-destination pair
+    of the generator puts that pair's dense-route drivers in the dense corridor and its
+    avoiders in the sparse one. The truth files are read here only, to check the grouping."""
     import json
 
     from lightning_trav.data.prepare import cli as prepare_cli
@@ -95,30 +95,29 @@ def test_grouping_matches_the_synthetic_truth(tmp_path):
     from lightning_trav.data.synth.config import SynthConfig
     from lightning_trav.data.synth.world import generate_world
 
-    generate_world(SynthConfig(n_scenes=1, seed=0), tmp_path / "raw", workers=1, progress=False)
+    generate_world(SynthConfig(n_scenes=4, seed=0), tmp_path / "raw", workers=2, progress=False)
     assert prepare_cli(["--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "scenes"), "--no-progress"]) == 0
-    scene = load_scene(list_scenes(tmp_path / "scenes")[0], with_rgb=False)
-    truth = json.loads((tmp_path / "raw" / "truth" / f"{scene.scene_id}_drivers.json").read_text())
-    traces = {t["id"]: t for t in truth["traces"]}
-    x0, y0 = truth["truth_grid"]["x0"], truth["truth_grid"]["y0"]
-
-    def base(tid: str) -> dict:  # prepared id "<file stem>:<trace name>[ #k]:<piece>"
-        return traces[tid.split(":")[1].split(" ")[0]]
-
-    pairs = find_corridor_pairs(scene.scene_id, scene.trajectories, step_m=scene.grid.res)
-    assert pairs
     matched = 0
-    for p in pairs:
-        a = (np.asarray(p.anchor_a) - (x0, y0)) * (1, -1)  # truth frame: x east, y south
-        b = (np.asarray(p.anchor_b) - (x0, y0)) * (1, -1)
-        for od in truth["od_pairs"]:
-            s, g = np.asarray(od["start"]), np.asarray(od["goal"])
-            if min(np.hypot(*(a - s)) + np.hypot(*(b - g)), np.hypot(*(a - g)) + np.hypot(*(b - s))) > 40:
-                continue
-            matched += 1
-            dense = [base(i) for i in p.dense_ids if base(i)["od_pair"] == od["id"]]
-            sparse = [base(i) for i in p.sparse_ids if base(i)["od_pair"] == od["id"]]
-            assert dense and sparse
-            assert all(t["route"] == "dense" for t in dense)
-            assert all(t["route"] == "alternative" for t in sparse)
+    for d in list_scenes(tmp_path / "scenes"):
+        scene = load_scene(d, with_rgb=False)
+        truth = json.loads((tmp_path / "raw" / "truth" / f"{scene.scene_id}_drivers.json").read_text())
+        traces = {t["id"]: t for t in truth["traces"]}
+        x0, y0 = truth["truth_grid"]["x0"], truth["truth_grid"]["y0"]
+
+        def base(tid: str, traces=traces) -> dict:  # prepared id "<file stem>:<trace name>[ #k]:<piece>"
+            return traces[tid.split(":")[1].split(" ")[0]]
+
+        for p in find_corridor_pairs(scene.scene_id, scene.trajectories, step_m=scene.grid.res):
+            a = (np.asarray(p.anchor_a) - (x0, y0)) * (1, -1)  # truth frame: x east, y south
+            b = (np.asarray(p.anchor_b) - (x0, y0)) * (1, -1)
+            for od in truth["od_pairs"]:
+                s, g = np.asarray(od["start"]), np.asarray(od["goal"])
+                if min(np.hypot(*(a - s)) + np.hypot(*(b - g)), np.hypot(*(a - g)) + np.hypot(*(b - s))) > 40:
+                    continue
+                matched += 1
+                dense = [base(i) for i in p.dense_ids if base(i)["od_pair"] == od["id"]]
+                sparse = [base(i) for i in p.sparse_ids if base(i)["od_pair"] == od["id"]]
+                assert dense and sparse
+                assert all(t["route"] == "dense" for t in dense)
+                assert all(t["route"] == "alternative" for t in sparse)
     assert matched >= 1

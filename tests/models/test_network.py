@@ -282,3 +282,19 @@ def test_network_from_a_real_lightning_checkpoint(tmp_path):
         assert torch.equal(
             task.net(image, lidar)["traversability"], net(image, lidar)["traversability"]
         )
+
+
+def test_path_logits_rise_with_traversability():
+    torch.manual_seed(0)
+    net = build_network("small_cnn").eval()
+    image, lidar = _inputs(1, 32, 32)
+    start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
+    with torch.no_grad():
+        a = net(image, lidar, start, goal)
+        net.trav_head.out.bias += 1.0  # logit_T + 1 everywhere, nothing else changes
+        b = net(image, lidar, start, goal)
+    coupling = float(torch.nn.functional.softplus(net.trav_to_path.detach()))
+    assert coupling == pytest.approx(1.0, abs=1e-3)
+    torch.testing.assert_close(
+        b["path_logits"] - a["path_logits"], torch.full_like(a["path_logits"], coupling)
+    )

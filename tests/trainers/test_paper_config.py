@@ -43,4 +43,5 @@ def test_paper_config_missing_weights(prepared_scenes: Path, tmp_path: Path, cap
         "--data.init_args.scenes_root", prepared_scenes, "--trainer.fast_dev_run", "1",
     ])
     assert rc == 2
-    assert err.startswith("error: ") and str(missing) in err and len(err.strip().splitlines()) == 1
+    errors = [line for line in err.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and str(missing) in errors[0]

@@ -219,7 +219,7 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         return out_c
 
     rm = rng["motion"]
-    day0 = np.datetime64("2023-05-01T00:00:00")
+    day0 = np.datetime64("2023-05-01T15:00:00")  # 08:00 Pacific daylight time
     kml_traces, gpx_traces, truth_traces = [], [], []
     vehicle = [p for p in plans if p.kind == "vehicle"]
     to_gpx = {p.id for p in vehicle if rm.random() < 0.2} | {p.id for p in plans if p.kind == "walking"}
@@ -227,10 +227,10 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         to_gpx.add(vehicle[int(rm.integers(len(vehicle)))].id)
     for p in plans:
         fx = drive(rm, p.xy, cost_at, p.driver, p.kind)
-        start = day0 + np.timedelta64(int(rm.integers(0, 120 * 86400)), "s")
+        start = day0 + np.timedelta64(int(rm.integers(0, 120)) * 86400 + int(rm.integers(0, 10 * 3600)), "s")
         lon, lat = _lonlat(grid_b, fx.xy)
         ele = sample_bilinear(w["height"], cfg.base_res, np.clip(fx.xy[:, 0], 0, cfg.size_m),
-                              np.clip(fx.xy[:, 1], 0, cfg.size_m)) + ANTENNA_M + rm.normal(0, 2.0, len(fx.t))
+                              np.clip(fx.xy[:, 1], 0, cfg.size_m)) + ANTENNA_M + rm.normal(0, 0.8, len(fx.t))
         rec = {"id": p.id, "lon": lon, "lat": lat, "ele": ele, "time": iso_times(start, fx.t)}
         fmt = "gpx" if p.id in to_gpx else "kml"
         (gpx_traces if fmt == "gpx" else kml_traces).append(rec)
