@@ -39,7 +39,7 @@ class PeakRSS:
     def __init__(self, every: float = 0.005) -> None:
         self.proc, self.every, self.peak, self._stop = psutil.Process(), every, 0, threading.Event()
 
-    def __enter__(self) -> "PeakRSS":
+    def __enter__(self) -> PeakRSS:
         self.base = self.proc.memory_info().rss
         self.peak = self.base
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -82,10 +82,10 @@ def bench_latency(net, onnx_path: Path, repeat: int) -> None:
     for n in (512, 1024):
         image, lidar, start, goal = example_inputs(n, n, s)
         with torch.no_grad():
-            t_torch = best_of(lambda: net(image, lidar, start, goal), repeat)
+            t_torch = best_of(lambda x=(image, lidar, start, goal): net(*x), repeat)
             ref = net(image, lidar, start, goal)["traversability"].numpy()
         feeds = [x.numpy() for x in (image, lidar, start, goal)]
-        t_ort = best_of(lambda: sess.run(*feeds), repeat)
+        t_ort = best_of(lambda f=feeds: sess.run(*f), repeat)
         diff = np.abs(sess.run(*feeds)["traversability"] - ref).max()
         print(f"{n:>9}x{n:<4} {n * s:>7}x{n * s:<4} {t_torch:>14.3f} {t_ort:>14.3f} {t_torch / t_ort:>8.2f}x {diff:>10.1e}")
 
@@ -103,7 +103,9 @@ def terrain(n: int, seed: int = 0) -> np.ndarray:
     return c
 
 
-def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 5) -> None:
+def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
+    """Corner-to-corner route (the longest search), obstacles dropped on the current best route,
+    replanned from the same pose each time; K = 4 distinct and, for reference, K = 1 (one A*)."""
     from deploy.replan import Replanner
     from lightning_trav.geo.grid import SceneGrid
     from lightning_trav.planning import snap_to_traversable
@@ -112,42 +114,43 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 5) -> None:
     grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, n, n)
     start = snap_to_traversable(cost, (n - 20, 20), 50)
     goal = snap_to_traversable(cost, (20, n - 20), 50)
-    warm = Replanner(cost[:128, :128], SceneGrid(grid.crs, grid.x0, grid.y0, 1.0, 128, 128), k=k)
+    small = SceneGrid(grid.crs, grid.x0, grid.y0, 1.0, 128, 128)
+    warm = Replanner(cost[:128, :128], small, k=k)
     warm.set_pose_cell(snap_to_traversable(cost[:128, :128], (100, 10), 30))
     warm.set_goal_cell(snap_to_traversable(cost[:128, :128], (10, 100), 30))
-    try:
-        warm.plan()  # numba compilation, not a replanning cost
-    except Exception:
-        pass
-    rp = Replanner(cost, grid, k=k)
-    rp.set_pose_cell(start)
-    rp.set_goal_cell(goal)
-    print(f"\n[2] replanning, {n}x{n} costmap, K={k} distinct (target < {REPLAN_TARGET_S:.0f} s)")
-    print(f"{'step':>26} {'plan s':>8} {'routes':>7} {'best length m':>14} {'target':>8}")
+    warm.plan()  # numba compilation, not a replanning cost
+    print(f"\n[2] replanning, {n}x{n} costmap (1 m cells), pose and goal in opposite corners, "
+          f"obstacle r = 8 m on the current best route each step (target < {REPLAN_TARGET_S:.0f} s)")
+    print(f"{'step':>22} {'K=' + str(k) + ' distinct s':>16} {'routes':>7} {'best m':>8} {'K=1 (A*) s':>11} {'target':>8}")
+    rp = {kk: Replanner(cost, grid, k=kk) for kk in (k, 1)}
+    for r in rp.values():
+        r.set_pose_cell(start)
+        r.set_goal_cell(goal)
     times = []
-    t = time.perf_counter()
-    routes = rp.plan()
-    times.append(time.perf_counter() - t)
-    print(f"{'initial plan':>26} {times[-1]:>8.3f} {len(routes):>7} {routes[0].length_m:>14.1f} "
-          f"{'ok' if times[-1] < REPLAN_TARGET_S else 'MISSED':>8}")
-    for i in range(n_obstacles):
-        cells = routes[0].cells
-        r, c = cells[len(cells) * (i + 1) // (n_obstacles + 2)]
-        x, y = grid.cell_to_world(r, c)
-        rp.add_obstacle(float(x), float(y), radius=8.0)
-        # the robot moves on along the route between obstacles
-        rp.set_pose_cell(tuple(cells[len(cells) * (i + 1) // (n_obstacles + 2) - 12]))
+    for i in range(n_obstacles + 1):
+        if i:
+            cells = routes[0].cells
+            rr, cc = cells[len(cells) * i // (n_obstacles + 1)]
+            x, y = grid.cell_to_world(rr, cc)
+            for r in rp.values():
+                r.add_obstacle(float(x), float(y), radius=8.0)
         t = time.perf_counter()
-        routes = rp.plan()
-        times.append(time.perf_counter() - t)
-        print(f"{'obstacle ' + str(i + 1) + ' (8 m) + replan':>26} {times[-1]:>8.3f} {len(routes):>7} "
-              f"{routes[0].length_m:>14.1f} {'ok' if times[-1] < REPLAN_TARGET_S else 'MISSED':>8}")
-    print(f"{'median / max':>26} {np.median(times):>8.3f} / {max(times):.3f} s   target {REPLAN_TARGET_S:.1f} s")
+        routes = rp[k].plan()
+        dt = time.perf_counter() - t
+        t = time.perf_counter()
+        one = rp[1].plan()
+        d1 = time.perf_counter() - t
+        times.append(dt)
+        label = "initial plan" if i == 0 else f"obstacle {i} + replan"
+        print(f"{label:>22} {dt:>16.3f} {len(routes):>7} {routes[0].length_m:>8.1f} {d1:>11.3f} "
+              f"{'ok' if dt < REPLAN_TARGET_S else 'MISSED':>8}")
+        assert np.isclose(one[0].cost, routes[0].cost)  # the best of K is the A* optimum
+    print(f"{'median / max K=' + str(k):>22} {np.median(times):>10.3f} / {max(times):.3f} s   target {REPLAN_TARGET_S:.1f} s")
 
 
 def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
     from deploy.session import ModelSession
-    from lightning_trav.inference import tiled_predict, tile_starts
+    from lightning_trav.inference import tile_starts, tiled_predict
 
     sess = ModelSession(onnx_path)
     m = sess.meta

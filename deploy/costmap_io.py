@@ -75,7 +75,7 @@ def read_costmap(path: str | Path) -> tuple[np.ndarray, SceneGrid]:
         raise InputError(f"{path}: costmap not found")
     try:
         arr, grid = read_geotiff(path)
-    except Exception as exc:  # rasterio raises several types for unreadable files
+    except Exception as exc:  # noqa: BLE001 - rasterio raises several types for unreadable files
         raise InputError(f"{path}: not a readable GeoTIFF costmap ({type(exc).__name__})") from None
     if arr.ndim != 2:
         raise InputError(f"{path}: costmap must have one band, found {arr.shape[0]}")

@@ -23,9 +23,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import shutil
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -151,6 +156,45 @@ def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], 
     return path
 
 
+@contextlib.contextmanager
+def staged_outputs(out: Path) -> Iterator[Path]:
+    """A hidden folder inside ``out`` to write into; its files move into ``out`` only if the
+    block succeeds (so a failure never leaves a partial set), readable per the umask."""
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    try:
+        yield stage
+        umask = os.umask(0)
+        os.umask(umask)
+        for f in sorted(stage.iterdir()):
+            os.chmod(f, 0o666 & ~umask)  # mkstemp made them 0600
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: ModelSession, cost: np.ndarray,
+                  planner: Replanner, routes: list[Route], start_cell, goal_cell, t_inf: float, t_plan: float) -> None:
+    """Every output file of one onboard run into ``stage``."""
+    chosen = routes[0].waypoints
+    unknown = ~scene.rasters["valid"].astype(bool)
+    inscribed = args.inscribed_radius / planner.res_m
+    write_costmaps(stage, cost, scene.grid, unknown=unknown, inscribed_cells=inscribed,
+                   tags={"model": Path(args.model).name, "config_hash": session.meta.training_config_hash})
+    geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
+    write_routes_geojson(stage / "route.geojson", geo_routes, chosen)
+    write_gpx(stage / "route.gpx", chosen, name=f"{scene.scene_id} route 0")
+    write_waypoints_csv(stage / "route.csv", chosen)
+    if not args.no_png:
+        render_png(stage / "routes.png", scene, cost, routes, start_cell, goal_cell)
+    summary = {
+        "scene": scene.scene_id, "model": str(args.model), "config_hash": session.meta.training_config_hash,
+        "version": lightning_trav.__version__, "utm_epsg": chosen.epsg, "utm_zone": chosen.zone,
+        "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
+        "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
+    }
+    (stage / "summary.json").write_text(json.dumps(summary, indent=2))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the onboard CLI."""
     ap = argparse.ArgumentParser(prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model.")
@@ -215,25 +259,9 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    with staged_outputs(out) as stage:
+        write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan)
     chosen = routes[0].waypoints
-    unknown = ~scene.rasters["valid"].astype(bool)
-    inscribed = args.inscribed_radius / planner.res_m
-    write_costmaps(out, cost, scene.grid, unknown=unknown, inscribed_cells=inscribed,
-                   tags={"model": Path(args.model).name, "config_hash": session.meta.training_config_hash})
-    geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
-    write_routes_geojson(out / "route.geojson", geo_routes, chosen)
-    write_gpx(out / "route.gpx", chosen, name=f"{scene.scene_id} route 0")
-    write_waypoints_csv(out / "route.csv", chosen)
-    if not args.no_png:
-        render_png(out / "routes.png", scene, cost, routes, start_cell, goal_cell)
-    summary = {
-        "scene": scene.scene_id, "model": str(args.model), "config_hash": session.meta.training_config_hash,
-        "version": lightning_trav.__version__, "utm_epsg": chosen.epsg, "utm_zone": chosen.zone,
-        "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
-        "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
-    }
-    with atomic_path(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2))
 
     print(f"scene {scene.scene_id}: {scene.grid.width}x{scene.grid.height} cells at {planner.res_m:.2f} m; "
           f"inference {t_inf:.2f} s, planning {t_plan:.2f} s", file=log)

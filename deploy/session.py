@@ -54,7 +54,7 @@ class ModelSession:
             self.session = ort.InferenceSession(
                 str(self.path), sess_options=session_options(intra_threads, inter_threads, graph_opt), providers=list(providers)
             )
-        except Exception as exc:  # onnxruntime raises Fail/InvalidProtobuf/... for corrupt files
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises Fail/InvalidProtobuf/... for corrupt files
             msg = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
             raise InputError(f"{self.path}: not a loadable ONNX model ({msg})") from None
         props = dict(self.session.get_modelmeta().custom_metadata_map)
@@ -107,4 +107,4 @@ class ModelSession:
         return self.run(image, lidar)["traversability"]
 
 
-__all__ = ["ModelSession", "session_options", "INPUT_NAMES"]
+__all__ = ["INPUT_NAMES", "ModelSession", "session_options"]

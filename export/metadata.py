@@ -47,7 +47,7 @@ class ModelMeta:
         return out
 
     @classmethod
-    def from_props(cls, props: dict[str, str], source: str = "model") -> "ModelMeta":
+    def from_props(cls, props: dict[str, str], source: str = "model") -> ModelMeta:
         """Parse metadata_props; ValueError naming the missing or malformed key."""
         if props.get("format") != FORMAT:
             raise ValueError(f"{source}: not a lightning_trav model (metadata 'format' is {props.get('format')!r})")

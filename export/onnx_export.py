@@ -103,7 +103,7 @@ def torch_to_onnx(net: nn.Module, path: Path, *, tile: int, dynamic: bool, opset
     graph = InferenceGraph(net).eval()
     s = int(net.image_scale)
     args = example_inputs(tile, tile, s)
-    kw = dict(input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES), opset_version=opset)
+    kw = {"input_names": list(INPUT_NAMES), "output_names": list(OUTPUT_NAMES), "opset_version": opset}
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # exporter deprecation / constant-folding chatter
         if exporter == "dynamo":
@@ -227,7 +227,7 @@ def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, 
         reduced_precision_model(out, tmp, precision)
         err = reduced_precision_error(out, tmp, meta.image_scale, *shape)
         red = onnx.load(str(tmp))
-        vmeta = ModelMeta(**{**meta.__dict__})
+        vmeta = ModelMeta(**meta.__dict__)
         vmeta.precision = precision
         vmeta.reduced_precision_max_abs_diff = float(err)
         set_metadata(red, vmeta)
@@ -245,4 +245,4 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = Fals
     return export_network(net, out, hparams, **kw)
 
 
-__all__ = ["export_network", "export_checkpoint", "ExportResult", "ExportError", "DEFAULT_OPSET"]
+__all__ = ["DEFAULT_OPSET", "ExportError", "ExportResult", "export_checkpoint", "export_network"]

@@ -21,7 +21,7 @@ maps imagery pixels and LiDAR cells consistently when imagery is ``image_scale``
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -167,7 +167,8 @@ def run_benchmark(
         raise InputError("benchmark: no scenes selected (check --scenes and --split)")
     out = Path(out)
     need_rgb = bool(learned)
-    scenes = [load_scene(d, with_rgb=need_rgb) for d in scene_dirs]
+    # Imagery (the largest raster) is read per scene in the loop below, only for learned models.
+    scenes = [load_scene(d, with_rgb=False) for d in scene_dirs]
     if not any(s.trajectories for s in scenes):
         raise InputError(f"{scene_dirs[0].parent}: the selected scenes hold no trajectories to benchmark against")
     t0 = time.perf_counter()
@@ -195,6 +196,8 @@ def run_benchmark(
 
         bar = tqdm(total=total, desc="benchmark", unit="traj")
     for scene in scenes:
+        if need_rgb:
+            scene = load_scene(scene.path, with_rgb=True)
         costmaps = {}
         for m in methods:
             c = np.asarray(m.costmap(scene))

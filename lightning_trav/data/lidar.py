@@ -175,7 +175,15 @@ class PointReprojector:
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reprojected (x, y) in the destination CRS (metres)."""
-        return _bilinear_lattice(np.ascontiguousarray(x, np.float64), np.ascontiguousarray(y, np.float64), *self.lattice)
+        x = np.ascontiguousarray(x, np.float64)
+        y = np.ascontiguousarray(y, np.float64)
+        ox, oy = _bilinear_lattice(x, y, *self.lattice)
+        # points beyond the lattice (a header whose bounds are stale) get the exact transform
+        _, _, lx0, ly0, step, nx, ny = self.lattice
+        out = (x < lx0) | (x > lx0 + step * (nx - 1)) | (y < ly0) | (y > ly0 + step * (ny - 1))
+        if out.any():
+            ox[out], oy[out] = self._exact(x[out], y[out])
+        return ox, oy
 
 
 def _open(path: Path, lidar_crs: str | None) -> tuple[laspy.LasReader, PCRS]:

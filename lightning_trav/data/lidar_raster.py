@@ -128,6 +128,7 @@ def _cell_pass(
         lx = np.empty(biggest, np.float64)
         ly = np.empty(biggest, np.float64)
         lz = np.empty(biggest, np.float64)
+        order = np.empty(biggest, np.int64)
         for c in range(c_lo, c_hi):
             lo = offsets[c]
             n = offsets[c + 1] - lo
@@ -160,7 +161,20 @@ def _cell_pass(
             imean[c] = isum / n
             if n < min_points:
                 continue
-            order = np.argsort(keys[:n])
+            # sort the cell's points by voxel key: insertion sort beats a general sort at these sizes
+            for k in range(n):
+                order[k] = k
+            if n <= 64:
+                for a in range(1, n):
+                    ka = keys[order[a]]
+                    oa = order[a]
+                    b = a - 1
+                    while b >= 0 and keys[order[b]] > ka:
+                        order[b + 1] = order[b]
+                        b -= 1
+                    order[b + 1] = oa
+            else:
+                order[:n] = np.argsort(keys[:n])
             # voxel centroids, accumulated into the covariance sums in one walk
             nv = 0
             sxv = 0.0
@@ -295,7 +309,6 @@ def rasterize_points(
     else:
         with ThreadPoolExecutor(max_workers=threads) as ex:
             list(ex.map(run, range(len(cuts) - 1)))
-    del perm, offsets
     lo, hi = intensity_range(inten) if intensity_lohi is None else intensity_lohi
     span = max(hi - lo, 1e-12)
     inv = (1.0 - np.clip((imean - np.float32(lo)) / np.float32(span), 0.0, 1.0)).astype(np.float32)

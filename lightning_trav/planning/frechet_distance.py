@@ -80,9 +80,7 @@ def _arclength_bound_sq(px, py, qx, qy):
     while i < n - 1 or j < m - 1:
         if i == n - 1:
             j += 1
-        elif j == m - 1:
-            i += 1
-        elif tp[i + 1] < tq[j + 1]:
+        elif j == m - 1 or tp[i + 1] < tq[j + 1]:
             i += 1
         elif tq[j + 1] < tp[i + 1]:
             j += 1

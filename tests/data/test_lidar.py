@@ -270,3 +270,18 @@ def test_coordinates_the_crs_cannot_place(tmp_path, crs, coord):
                   np.array([1.0, 2.0, 3.0]), crs=crs)
     with pytest.raises(InputError, match=r"far\.las: .*(cannot be transformed|far outside the area)"):
         read_lidar(p)
+
+
+def test_reprojection_beyond_stale_header_bounds(tmp_path):
+    # a writer that left the header bounds too small: points past them are still reprojected exactly
+    from lightning_trav.data.lidar import PointReprojector
+
+    to_ft = Transformer.from_crs(4326, 2992, always_xy=True)
+    cx, cy = to_ft.transform(-123.07, 44.05)
+    rep = PointReprojector(PCRS.from_epsg(2992), CRS.from_epsg(26910), (cx, cy, cx + 1000, cy + 1000), 0.3048,
+                           tmp_path / "x.las")
+    x = cx + np.array([0.0, 500.0, 1000.0, 5000.0, -3000.0])
+    y = cy + np.array([0.0, 500.0, 1000.0, 8000.0, -2000.0])
+    ox, oy = rep(x, y)
+    ex, ey = Transformer.from_crs(2992, 26910, always_xy=True).transform(x, y)
+    assert np.abs(ox - ex).max() < 1e-3 and np.abs(oy - ey).max() < 1e-3

@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from deploy.costmap_io import read_costmap
 from deploy.onboard import cli
@@ -49,7 +48,7 @@ def test_onboard_writes_every_output(tiny_model, prepared_scenes, tmp_path, caps
     summary = json.loads((out / "summary.json").read_text())
     assert summary["start_cell"] == [58, 4] and summary["goal_cell"] == [5, 58]
     assert summary["utm_epsg"] == 26910 and 1 <= len(summary["routes"]) <= 3
-    rows = list(csv.DictReader(open(out / "route.csv")))
+    rows = list(csv.DictReader((out / "route.csv").read_text().splitlines()))
     e = np.array([float(r["easting"]) for r in rows])
     n = np.array([float(r["northing"]) for r in rows])
     gaps = np.hypot(np.diff(e), np.diff(n))
@@ -142,7 +141,7 @@ def test_deploy_runs_without_torch(tiny_model, prepared_scenes, tmp_path) -> Non
     proc = subprocess.run(
         [sys.executable, "-c", NO_TORCH, "--model", str(tiny_model), "--scene", str(sc), "--goal-utm", utm_of(sc, 8, 50),
          "--out", str(out), "--k", "2", "--no-png"],
-        cwd=root, capture_output=True, text=True, timeout=120,
+        cwd=root, capture_output=True, text=True, timeout=120, check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "route.csv").is_file() and (out / "costmap.tif").is_file()
@@ -158,7 +157,7 @@ def test_jsonl_mode_replans_without_the_network(tiny_model, prepared_scenes, tmp
     proc = subprocess.run(
         [sys.executable, "-m", "deploy.onboard", "--model", str(tiny_model), "--scene", str(sc), "--goal-utm",
          f"{float(ox) + 25},{float(oy)}", "--out", str(tmp_path / "o"), "--k", "1", "--no-png", "--jsonl"],
-        cwd=root, input="\n".join(json.dumps(m) for m in msgs) + "\n", capture_output=True, text=True, timeout=120,
+        cwd=root, input="\n".join(json.dumps(m) for m in msgs) + "\n", capture_output=True, text=True, timeout=120, check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     replies = [json.loads(line) for line in proc.stdout.splitlines()]  # stdout holds only JSON lines

@@ -9,7 +9,14 @@ import numpy as np
 from lxml import etree
 from rasterio.crs import CRS
 
-from deploy.waypoints import resample_polyline, route_waypoints, utm_crs_of, write_gpx, write_routes_geojson, write_waypoints_csv
+from deploy.waypoints import (
+    resample_polyline,
+    route_waypoints,
+    utm_crs_of,
+    write_gpx,
+    write_routes_geojson,
+    write_waypoints_csv,
+)
 from lightning_trav.geo.crs import from_wgs84, to_wgs84
 from lightning_trav.geo.grid import SceneGrid
 
@@ -60,7 +67,7 @@ def test_writers(tmp_path) -> None:
     cells = np.stack([np.arange(10, 40), np.arange(5, 35)], axis=1)
     wp = route_waypoints(cells, grid, 7.0)
     write_waypoints_csv(tmp_path / "r.csv", wp)
-    rows = list(csv.DictReader(open(tmp_path / "r.csv")))
+    rows = list(csv.DictReader((tmp_path / "r.csv").read_text().splitlines()))
     assert len(rows) == len(wp) and rows[0]["epsg"] == "26910" and rows[0]["utm_zone"] == "10N"
     assert float(rows[1]["easting"]) == wp.easting[1]  # full precision: exact float round trip
     write_gpx(tmp_path / "r.gpx", wp)

@@ -99,7 +99,7 @@ def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
         with torch.no_grad():
             return net(torch.from_numpy(i), torch.from_numpy(l))["traversability"].numpy()
 
-    kw = dict(image_scale=2, tile=32, overlap=8, fixed_tile=True, multiple=res.meta.multiple)
+    kw = {"image_scale": 2, "tile": 32, "overlap": 8, "fixed_tile": True, "multiple": res.meta.multiple}
     a = tiled_predict(sess.traversability, image, lidar, **kw)
     b = tiled_predict(torch_run, image, lidar, **kw)
     assert a.shape == (70, 45) and np.abs(a - b).max() <= 1e-4

@@ -45,3 +45,26 @@ def test_bad_input():
         frechet(np.zeros((3, 2)), np.zeros((3, 3)))
     with pytest.raises(ValueError):
         frechet(np.array([[np.nan, 0.0]]), np.zeros((3, 2)))
+
+
+def test_pruned_band_is_exact_on_similar_curves():
+    # A route and a noisy, differently sampled copy: the case the upper-bound pruning speeds up.
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        heading = np.cumsum(rng.normal(0, 0.3, 150))
+        base = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], axis=1), axis=0)
+        n, m = rng.integers(5, 150, 2)
+        p = base[np.sort(rng.choice(150, n, replace=False))] + rng.normal(0, 0.5, (n, 2))
+        q = base[np.sort(rng.choice(150, m, replace=False))] + rng.normal(0, 0.5, (m, 2))
+        assert frechet(p, q) == frechet_dp(p, q)
+
+
+def test_pruning_bound_matches_unpruned_sweep():
+    from lightning_trav.planning.frechet_distance import _frechet_sq
+
+    rng = np.random.default_rng(3)
+    p = np.cumsum(rng.normal(size=(400, 2)), axis=0)
+    q = p[::2] + rng.normal(0, 1.0, (200, 2))
+    pr = p[::-1]
+    args = (pr[:, 0].copy(), pr[:, 1].copy(), q[:, 0].copy(), q[:, 1].copy())
+    assert np.sqrt(_frechet_sq(*args, np.inf)) == frechet(p, q)

@@ -187,3 +187,25 @@ def test_missing_scenes_root(tmp_path: Path, capsys) -> None:
         "--data.init_args.scenes_root", tmp_path / "nowhere", "--trainer.fast_dev_run", "1",
     ])
     assert rc == 2 and "nowhere" in err
+
+
+def test_ddp_two_processes_on_cpu(prepared_scenes: Path, tmp_path: Path) -> None:
+    """fit with strategy=ddp, accelerator=cpu, devices=2 (a subprocess: DDP re-launches the script)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.trainers.conftest import ROOT
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "offline"}
+    cmd = [
+        sys.executable, "-m", "lightning_trav", "fit", "--config", str(CONFIGS / "default.yaml"),
+        "--config", str(overlay(tmp_path)), *SMALL, "--data.init_args.scenes_root", str(prepared_scenes),
+        "--trainer.strategy", "ddp", "--trainer.devices", "2", "--trainer.max_steps", "2",
+        "--trainer.limit_val_batches", "1",
+    ]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "world_size: 2" in (proc.stdout + proc.stderr) or "MEMBER: 2/2" in (proc.stdout + proc.stderr)
+    ckpt = torch.load(tmp_path / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert ckpt["global_step"] == 2

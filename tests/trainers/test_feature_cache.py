@@ -73,13 +73,13 @@ def test_cached_features_give_the_same_outputs(frozen_task, prepared_scenes: Pat
 
 def test_training_step_uses_the_cache(frozen_task, prepared_scenes: Path) -> None:
     task = frozen_task.train()
+    task._cache = None  # a fresh cache for this test
     ds = TravDataset(scene_split(prepared_scenes, "all"), crop=32, image_scale=1, window_stride=8)
     batch = default_collate([ds[i] for i in range(2)])
-    before = task.feature_cache.misses
     loss = task._shared_step(batch, "val", 3.0)
     loss.backward()
     assert torch.isfinite(loss)
     assert all(p.grad is None for p in task.net.image_encoder.backbone.parameters())
     assert any(p.grad is not None for p in task.net.image_encoder.fpn.parameters())
     task._shared_step(batch, "val", 3.0)
-    assert task.feature_cache.misses == before + 2  # the second pass hit the cache
+    assert task.feature_cache.misses == 2 and task.feature_cache.hits == 2  # the second pass hit
