@@ -16,12 +16,14 @@ initialised: latency does not depend on the weights.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 import psutil
@@ -39,7 +41,7 @@ class PeakRSS:
     def __init__(self, every: float = 0.005) -> None:
         self.proc, self.every, self.peak, self._stop = psutil.Process(), every, 0, threading.Event()
 
-    def __enter__(self) -> PeakRSS:
+    def __enter__(self) -> Self:
         self.base = self.proc.memory_info().rss
         self.peak = self.base
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -121,12 +123,15 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
     warm.plan()  # numba compilation, not a replanning cost
     print(f"\n[2] replanning, {n}x{n} costmap (1 m cells), pose and goal in opposite corners, "
           f"obstacle r = 8 m on the current best route each step (target < {REPLAN_TARGET_S:.0f} s)")
-    print(f"{'step':>22} {'K=' + str(k) + ' distinct s':>16} {'routes':>7} {'best m':>8} {'K=1 (A*) s':>11} {'target':>8}")
+    print("   wall s on this shared machine; cpu s = the process's CPU time (the planner is single-threaded,")
+    print("   so cpu s is what the wall time would be on one unshared core)")
+    print(f"{'step':>22} {'K=' + str(k) + ' wall s':>11} {'cpu s':>7} {'routes':>7} {'best m':>8} {'K=1 wall s':>11} "
+          f"{'cpu s':>7} {'target':>8}")
     rp = {kk: Replanner(cost, grid, k=kk) for kk in (k, 1)}
     for r in rp.values():
         r.set_pose_cell(start)
         r.set_goal_cell(goal)
-    times = []
+    times, cpus, routes = [], [], []
     for i in range(n_obstacles + 1):
         if i:
             cells = routes[0].cells
@@ -134,18 +139,21 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
             x, y = grid.cell_to_world(rr, cc)
             for r in rp.values():
                 r.add_obstacle(float(x), float(y), radius=8.0)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         routes = rp[k].plan()
-        dt = time.perf_counter() - t
-        t = time.perf_counter()
+        dt, dc = time.perf_counter() - t, time.process_time() - c
+        t, c = time.perf_counter(), time.process_time()
         one = rp[1].plan()
-        d1 = time.perf_counter() - t
+        d1, c1 = time.perf_counter() - t, time.process_time() - c
         times.append(dt)
+        cpus.append(dc)
         label = "initial plan" if i == 0 else f"obstacle {i} + replan"
-        print(f"{label:>22} {dt:>16.3f} {len(routes):>7} {routes[0].length_m:>8.1f} {d1:>11.3f} "
-              f"{'ok' if dt < REPLAN_TARGET_S else 'MISSED':>8}")
+        verdict = "ok" if dt < REPLAN_TARGET_S else ("cpu ok" if dc < REPLAN_TARGET_S else "MISSED")
+        print(f"{label:>22} {dt:>11.3f} {dc:>7.3f} {len(routes):>7} {routes[0].length_m:>8.1f} {d1:>11.3f} "
+              f"{c1:>7.3f} {verdict:>8}")
         assert np.isclose(one[0].cost, routes[0].cost)  # the best of K is the A* optimum
-    print(f"{'median / max K=' + str(k):>22} {np.median(times):>10.3f} / {max(times):.3f} s   target {REPLAN_TARGET_S:.1f} s")
+    print(f"{'median / max K=' + str(k):>22} wall {np.median(times):.3f} / {max(times):.3f} s, "
+          f"cpu {np.median(cpus):.3f} / {max(cpus):.3f} s   target {REPLAN_TARGET_S:.1f} s")
 
 
 def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
@@ -161,7 +169,7 @@ def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
     overlap = tile // 8
     n_tiles = len(tile_starts(area, tile, overlap)) ** 2
     inputs_mb = (rgb.nbytes + lidar.nbytes) / 2**20
-    print(f"\n[3] tiled inference, onnxruntime, {area}x{area} cells ({area * s}x{area * s} px imagery), tile {tile}, "
+    print(f"\n[3] tiled inference (fresh process, torch not imported: {'torch' not in sys.modules}), onnxruntime, {area}x{area} cells ({area * s}x{area * s} px imagery), tile {tile}, "
           f"overlap {overlap}: {n_tiles} tiles")
     with PeakRSS() as mem:
         t = time.perf_counter()
@@ -174,7 +182,8 @@ def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
     print(f"{'inputs held (uint8 RGB + f32 stack)':>34} {inputs_mb:>10.0f} MiB")
     print(f"{'peak RSS above inputs':>34} {work:>10.0f} MiB   (output sum + weight maps {whole:.0f} MiB + one tile's "
           f"activations; a whole-area pass would need the activations of {area}x{area})")
-    print(f"{'peak RSS total':>34} {mem.peak / 2**20:>10.0f} MiB   output finite: {bool(np.isfinite(out).all())}")
+    print(f"{'peak RSS total':>34} {mem.peak / 2**20:>10.0f} MiB   output finite: {bool(np.isfinite(out).all())}",
+          flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,7 +217,14 @@ def main(argv: list[str] | None = None) -> int:
         if "replan" not in args.skip:
             bench_replan()
         if "tiled" not in args.skip:
-            bench_tiled(onnx_path, args.area, args.tile)
+            # A fresh interpreter without torch, as on the robot: its RSS is deploy's alone.
+            ctx = multiprocessing.get_context("spawn")
+            proc = ctx.Process(target=bench_tiled, args=(onnx_path, args.area, args.tile))
+            proc.start()
+            proc.join()
+            if proc.exitcode != 0:
+                print(f"tiled inference stage failed (exit {proc.exitcode})")
+                return 1
     return 0
 
 

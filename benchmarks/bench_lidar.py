@@ -6,7 +6,9 @@ batched eigh) -- on the same synthetic clouds (default 5 M and 20 M points at 20
 USGS-3DEP-like density: 20 M points is a 1 km^2 tile), plus LAZ decoding (lazrs, single-thread
 and parallel, and the full ``read_lidar``) of a 5 M point file. Each measurement runs in a
 fresh process so its peak RSS (sampled every 2 ms) is its own; threads are capped at
-``--threads`` (default 2, the target's core count).
+``--threads`` (default 2, the target's core count). The points come in random order, the worst
+case for the per-cell gathers (real LAS files are in scan order, spatially coherent). Wall time
+and CPU time are both printed: on a shared machine the wall time mostly measures the load.
 
     .venv/bin/python benchmarks/bench_lidar.py [--sizes 5e6,20e6] [--threads 2] [--decode 5e6]
 

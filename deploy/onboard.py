@@ -5,9 +5,11 @@
 * ``SCENE`` is a PREPARED scene folder (``python -m lightning_trav prepare`` turns raw LAZ +
   orthophoto + OSM into one); the same rasters and channel order as training, read with
   ``lightning_trav.data.scene.load_scene``.
-* Start: ``--start LAT,LON`` / ``--start-utm E,N``; when omitted, the scene centre (snapped to
-  the nearest traversable cell within ``--snap-radius``). Pose and goal on lethal terrain are
-  snapped the same way; beyond the radius it is an error.
+* Goal: ``--goal LAT,LON`` / ``--goal-utm E,N``; when omitted, the end of the scene's longest
+  recorded trajectory (and, unless ``--start`` is given, its start: the human's own mission).
+* Start: ``--start LAT,LON`` / ``--start-utm E,N``; when omitted (with a goal given), the scene
+  centre. Start and goal on lethal terrain are snapped to the nearest traversable cell within
+  ``--snap-radius`` metres; beyond it, an error.
 * Inference is tiled (``lightning_trav.inference.tiled_predict``) at the model's tile unless
   ``--tile`` says otherwise; cost C = 1 - T; routes from the shared planner
   (``lightning_trav.planning.plan_routes``).
@@ -102,6 +104,20 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
         if not allow_res_mismatch:
             raise InputError(msg + " (pass --allow-res-mismatch to run anyway)")
         print(f"warning: {msg}; running anyway (--allow-res-mismatch)", file=sys.stderr)
+
+
+def trajectory_endpoints(scene: Scene) -> tuple[tuple[int, int], tuple[int, int]]:
+    """(start, goal) cells of the scene's longest recorded trajectory: the default mission, which
+    lets the planned route be compared with how a human drove it."""
+    trajs = [t for t in scene.trajectories if len(t["xy"]) >= 2]
+    if not trajs:
+        raise InputError(f"{scene.path}: no --goal given and the scene has no trajectories to take one from")
+    xy = max(trajs, key=lambda t: float(t.get("length_m") or 0.0))["xy"]
+    cells = []
+    for x, y in (xy[0], xy[-1]):
+        r, c = scene.grid.world_to_cell(x, y)
+        cells.append((int(np.clip(r, 0, scene.grid.height - 1)), int(np.clip(c, 0, scene.grid.width - 1))))
+    return cells[0], cells[1]
 
 
 def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap: int | None, progress: bool = True,
@@ -200,11 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model.")
     ap.add_argument("--model", required=True, help="ONNX file written by `python -m export`")
     ap.add_argument("--scene", required=True, help="prepared scene folder (output of `prepare`)")
-    g = ap.add_mutually_exclusive_group(required=True)
-    g.add_argument("--goal", help="goal as LAT,LON (WGS84)")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--goal", help="goal as LAT,LON (WGS84); default: end of the scene's longest recorded trajectory")
     g.add_argument("--goal-utm", help="goal as EASTING,NORTHING in the scene's UTM zone")
     s = ap.add_mutually_exclusive_group()
-    s.add_argument("--start", help="start as LAT,LON (default: scene centre)")
+    s.add_argument("--start", help="start as LAT,LON (default: scene centre, or the trajectory's start with the default goal)")
     s.add_argument("--start-utm", help="start as EASTING,NORTHING in the scene's UTM zone")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--k", type=int, default=4, help="number of distinct alternatives")
@@ -229,19 +245,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"arguments: --k must be >= 1 and --spacing > 0 (got {args.k}, {args.spacing})")
     session = ModelSession(args.model, intra_threads=args.threads)
     scene = load_scene(args.scene)
-    goal_xy = parse_pair(args.goal, "--goal")[::-1] if args.goal else parse_pair(args.goal_utm, "--goal-utm")
-    start_arg = args.start or args.start_utm
-    start_xy = None
-    if start_arg:
-        start_xy = parse_pair(args.start, "--start")[::-1] if args.start else parse_pair(args.start_utm, "--start-utm")
-
     # Positions are checked before the (long) inference: a goal off the map fails at once.
     utm = utm_crs_of(scene.grid)
-    goal_cell = position_to_cell(scene.grid, utm, *goal_xy, lonlat=bool(args.goal), what="goal")
-    if start_xy is None:
-        start_cell = (scene.grid.height // 2, scene.grid.width // 2)
+    start_cell = None
+    if args.goal or args.goal_utm:
+        goal_xy = parse_pair(args.goal, "--goal")[::-1] if args.goal else parse_pair(args.goal_utm, "--goal-utm")
+        goal_cell = position_to_cell(scene.grid, utm, *goal_xy, lonlat=bool(args.goal), what="goal")
     else:
+        start_cell, goal_cell = trajectory_endpoints(scene)
+    if args.start or args.start_utm:
+        start_xy = parse_pair(args.start, "--start")[::-1] if args.start else parse_pair(args.start_utm, "--start-utm")
         start_cell = position_to_cell(scene.grid, utm, *start_xy, lonlat=bool(args.start), what="pose")
+    elif start_cell is None:
+        start_cell = (scene.grid.height // 2, scene.grid.width // 2)
 
     t0 = time.perf_counter()
     trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl,

@@ -150,7 +150,7 @@ class TravTask(LightningModule):
         enc_id, scale = str(self.net.encoder_id), int(self.net.image_scale)
         keys = [
             cache_key(s, w.tolist(), int(t), enc_id, scale)
-            for s, w, t in zip(batch["scene"], batch["window"], batch["transform"])
+            for s, w, t in zip(batch.get("scene_key", batch["scene"]), batch["window"], batch["transform"])
         ]
         return cache.get_or_compute(keys, batch["image"], self.net.encode_image)
 

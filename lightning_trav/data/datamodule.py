@@ -60,7 +60,7 @@ class TravDataModule(LightningDataModule):
 
     # -- model-dependent settings ------------------------------------------------------------
     def _model_net(self):
-        trainer = getattr(self, "_trainer", None)
+        trainer = getattr(self, "trainer", None)
         module = getattr(trainer, "lightning_module", None) if trainer is not None else None
         return getattr(module, "net", None)
 

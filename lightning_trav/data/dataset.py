@@ -14,6 +14,7 @@ run and every process.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -24,10 +25,10 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset, Sampler
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
+from lightning_trav.data.channels import RGB_FILE, build_lidar_stack, rgb_to_float
 from lightning_trav.data.heatmaps import DEFAULT_SIGMA, gaussian_heatmap
 from lightning_trav.data.rasterize import polyline_cells
-from lightning_trav.data.scene import TRAJ_COUNT_FILE, load_scene
+from lightning_trav.data.scene import META_FILE, TRAJ_COUNT_FILE, load_scene
 from lightning_trav.geo.grid import SceneGrid
 
 N_TRANSFORMS = 8  # the dihedral group of the square: 4 rotations x optional flip
@@ -76,6 +77,19 @@ class LoadedScene:
     traj_any: np.ndarray  # float32 (1, H, W): 1 where any kept trajectory passes
     chains: list[np.ndarray]  # per trajectory: int64 (N, 2) dense cell chain (row, col)
     labeled: bool
+    fingerprint: str = ""  # changes when the scene is re-prepared (feature-cache key)
+
+
+def scene_fingerprint(scene_dir: str | Path) -> str:
+    """Short digest of meta.json and the imagery file's size and mtime: a cache written for one
+    preparation of a scene id is never served for another (e.g. a regenerated world)."""
+    d = Path(scene_dir)
+    h = hashlib.sha1((d / META_FILE).read_bytes())
+    img = d / f"{RGB_FILE}.tif"
+    if img.exists():
+        st = img.stat()
+        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:12]
 
 
 def load_model_scene(scene_dir: str | Path) -> LoadedScene:
@@ -90,7 +104,7 @@ def load_model_scene(scene_dir: str | Path) -> LoadedScene:
             chains.append(np.stack([rows, cols], axis=1))
     return LoadedScene(
         scene.scene_id, Path(scene_dir), scene.grid, int(scene.meta.img_factor), lidar, scene.rgb,
-        traj_any, chains, bool(scene.meta.labeled and chains),
+        traj_any, chains, bool(scene.meta.labeled and chains), scene_fingerprint(scene_dir),
     )
 
 
@@ -229,6 +243,7 @@ class TravDataset(Dataset):
             "traj_mask": torch.from_numpy(rasters[4]),
             "traj_agg": torch.from_numpy(rasters[5]),
             "scene": s.scene_id,
+            "scene_key": f"{s.scene_id}@{s.fingerprint}",
             "window": torch.tensor([r0, c0, n, n], dtype=torch.int64),
             "transform": torch.tensor(t, dtype=torch.int64),
         }

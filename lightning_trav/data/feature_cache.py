@@ -20,7 +20,11 @@ from lightning_trav.geo.raster_io import atomic_path
 
 
 def cache_key(scene: str, window: tuple[int, ...], transform: int, encoder_id: str, image_scale: int) -> tuple:
-    """The identity of one crop's features: what was cropped, how it was turned, and by whom."""
+    """The identity of one crop's features: what was cropped, how it was turned, and by whom.
+
+    ``scene`` should carry the scene's fingerprint (the dataset's ``scene_key``, id@digest) so
+    that a disk cache never serves features of an earlier preparation of the same scene id.
+    """
     return (str(scene), tuple(int(v) for v in window), int(transform), str(encoder_id), int(image_scale))
 
 

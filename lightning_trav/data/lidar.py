@@ -284,14 +284,18 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
     return LidarPoints(x, y, z, inten, dst, path, src.to_wkt(), n_total, extra)
 
 
-def point_density(x: np.ndarray, y: np.ndarray, tile: float = DENSITY_TILE_M) -> float:
+def point_density(x: np.ndarray, y: np.ndarray, tile: float = DENSITY_TILE_M, chunk: int = CHUNK_POINTS) -> float:
     """Points per m^2: median over occupied ``tile`` x ``tile`` m squares (robust to holes and strip overlap)."""
     if x.size == 0:
         return 0.0
-    ix = np.floor((x - x.min()) / tile).astype(np.int64)
-    iy = np.floor((y - y.min()) / tile).astype(np.int64)
-    key = iy * (int(ix.max()) + 1) + ix
-    counts = np.bincount(key)
+    x_min, y_min = float(x.min()), float(y.min())
+    nx = math.floor((float(x.max()) - x_min) / tile) + 1
+    ny = math.floor((float(y.max()) - y_min) / tile) + 1
+    counts = np.zeros(nx * ny, np.int64)
+    for a in range(0, x.size, chunk):  # chunked: O(chunk) temporaries for tens of millions of points
+        ix = ((x[a:a + chunk] - x_min) / tile).astype(np.int64)
+        iy = ((y[a:a + chunk] - y_min) / tile).astype(np.int64)
+        counts += np.bincount(iy * nx + ix, minlength=nx * ny)
     counts = counts[counts > 0]
     # drop sparsely hit squares at the footprint's edge: below a quarter of the median
     med = np.median(counts)

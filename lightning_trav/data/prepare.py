@@ -33,7 +33,6 @@ from lightning_trav.data.imagery import IMAGERY_SUFFIXES, coverage_mask, imagery
 from lightning_trav.data.lidar import (
     LIDAR_SUFFIXES,
     MIN_POINTS_PER_CELL,
-    LidarPoints,
     choose_g_res,
     point_density,
     read_lidar,
@@ -147,15 +146,6 @@ def _one(paths: list[Path], mod: str, scene: str) -> Path:
     return paths[0]
 
 
-def _occupied(pts: LidarPoints, grid: SceneGrid) -> np.ndarray:
-    """bool (H, W): cells holding at least one point."""
-    r, c = grid.world_to_cell(pts.x, pts.y)
-    ok = grid.contains_cell(r, c)
-    occ = np.zeros(grid.height * grid.width, bool)
-    occ[r[ok] * grid.width + c[ok]] = True
-    return occ.reshape(grid.shape)
-
-
 def _scene_seed(seed: int, scene_id: str) -> int:
     return (seed * 1_000_003 + zlib.crc32(scene_id.encode())) % 2**32
 
@@ -184,11 +174,13 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
     img_res_eff = g_res / factor
 
     grid = SceneGrid.from_bounds(crs, *ext, g_res)
-    covered = None
+    r = rasterize_points(pts.x, pts.y, pts.z, pts.intensity, grid, min_cell_points=cfg.min_cell_points)
+    source_crs_name = pts.extra.get("source_crs_name")
+    del pts
     share = None
     if info is not None:
         covered = coverage_mask(info, grid)
-        occupied = _occupied(pts, grid)
+        occupied = r["count"] > 0
         share = float((covered & occupied).sum() / max(occupied.sum(), 1))
         if share < cfg.min_imagery_cover:
             raise InputError(f"{img_path}: imagery does not cover the LiDAR extent of {lidar_path.name} "
@@ -197,20 +189,17 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
             # crop to the covered cells' bounding box; the rest of the LiDAR is outside the scene
             rows = np.flatnonzero(covered.any(axis=1))
             cols = np.flatnonzero(covered.any(axis=0))
-            r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-            grid = grid.window(int(r0), int(c0), int(r1 - r0), int(c1 - c0))
+            r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+            grid = grid.window(r0, c0, r1 - r0, c1 - c0)
+            r = {k: np.ascontiguousarray(v[r0:r1, c0:c1]) for k, v in r.items()}
             covered = covered[r0:r1, c0:c1]
+            for name in LIDAR_RASTERS:
+                r[name][~covered] = np.nan
+            r["valid"][~covered] = 0
             if share < 0.99:  # an edge sliver (scan edges past the orthophoto) is not worth a warning
                 warn.append(f"{scene_id}: imagery covers {100 * share:.1f} % of the LiDAR cells; scene cropped to "
                             f"it, {int((~covered).sum())} cells without imagery marked invalid")
-    r = rasterize_points(pts.x, pts.y, pts.z, pts.intensity, grid, min_cell_points=cfg.min_cell_points)
-    if covered is not None and not covered.all():
-        for name in LIDAR_RASTERS:
-            r[name][~covered] = np.nan
-        r["valid"][~covered] = 0
     n_points = int(r["count"].sum())
-    source_crs_name = pts.extra.get("source_crs_name")
-    del pts
     valid = r["valid"].astype(bool)
     if not valid.any():
         raise InputError(f"{lidar_path}: no cell holds {cfg.min_cell_points} points at G_res {g_res:.3f} m")

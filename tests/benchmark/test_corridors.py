@@ -39,11 +39,13 @@ def traces():
 
 
 def test_grouping_and_clusters(traces):
-    groups = endpoint_groups(traces, 15.0)
-    # anchors A, B and the short trace's end M half way: A-B holds all but the short trace,
-    # A-M the dense traces' first halves and the short trace, M-B their second halves.
-    assert sorted(len(g) for g in groups) == [4, 5, 5]
-    ab = next(g for g in groups if "sparse0" in {t["id"] for t in g})
+    groups = endpoint_groups(traces, 15.0)  # anchors need 2 trace ends: A and B, not M
+    assert [len(g) for g in groups] == [5]
+    # with M an anchor too (the short trace's end, half way), A -> M -> B is A-M plus M-B: the
+    # dense traces' A-B sections pass M and leave the A-B group to the sparse trace.
+    fine = endpoint_groups(traces, 15.0, min_support=1)
+    assert sorted(len(g) for g in fine) == [4, 5]
+    ab = groups[0]
     assert "other" not in {t["id"] for t in ab}
     # every section runs from A to B, the reversed trace included
     for t in ab:

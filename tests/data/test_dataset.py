@@ -149,3 +149,11 @@ def test_scene_dataset_whole_scene(dirs: list[Path]) -> None:
     assert x["lidar"].shape == (8, 64, 64) and x["image"].shape == (3, 256, 256)
     native = SceneDataset(dirs[:1])[0]["image"]
     assert native.dtype == torch.uint8 and native.shape == (3, 128, 128)
+
+
+def test_scene_key_changes_when_a_scene_is_re_prepared(tmp_path: Path) -> None:
+    d = make_prepared_scene(tmp_path, "r00", 1)
+    k1 = TravDataset([d], crop=32)[0]["scene_key"]
+    assert k1.startswith("r00@") and TravDataset([d], crop=32)[0]["scene_key"] == k1
+    make_prepared_scene(tmp_path, "r00", 1, seed=5)  # same id, new content
+    assert TravDataset([d], crop=32)[0]["scene_key"] != k1

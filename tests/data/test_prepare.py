@@ -249,3 +249,21 @@ def test_synth_end_to_end(tmp_path, capsys):
     assert sc.rasters["valid"].mean() > 0.9
     assert sc.meta.img_factor * 0.3 == pytest.approx(sc.meta.g_res)
     assert time.perf_counter() - t0 < 300
+
+
+def test_g_res_override_and_min_points(tmp_path):
+    raw = tmp_path / "raw"
+    write_scene(raw, "s", 0, osm=False, traces=None)
+    out = tmp_path / "a"
+    # --g-res is kept exactly; the imagery resolution bends to a whole number of pixels per cell
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress",
+                "--g-res", "2.2"]) == 0
+    m = load_scene(out / "s").meta
+    assert m.g_res == pytest.approx(2.2) and m.img_factor == 4 and m.img_res == pytest.approx(0.55)
+    assert m.extra["g_res_from"] == "override"
+    # 30 points per cell at 5 pts/m2: sqrt(6) = 2.45 m -> 5 pixels of 0.5 m
+    out = tmp_path / "b"
+    assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress",
+                "--min-points", "30"]) == 0
+    m = load_scene(out / "s").meta
+    assert m.g_res == pytest.approx(2.5) and m.img_factor == 5

@@ -165,3 +165,16 @@ def test_jsonl_mode_replans_without_the_network(tiny_model, prepared_scenes, tmp
     pts = np.array(replies[1]["routes"][0]["utm"])
     assert np.all(np.hypot(pts[:, 0] - float(ox), pts[:, 1] - float(oy)) > 3.0)
     assert "outside the costmap" in replies[2]["message"]
+
+
+def test_default_mission_is_the_longest_trajectory(tiny_model, prepared_scenes, tmp_path) -> None:
+    from lightning_trav.data.scene import load_scene
+
+    sc = scene_dir(prepared_scenes)
+    scene = load_scene(sc, with_rgb=False)
+    longest = max(scene.trajectories, key=lambda t: t["length_m"])["xy"]
+    want = [[int(v) for v in scene.grid.world_to_cell(*p)] for p in (longest[0], longest[-1])]
+    out = tmp_path / "o"
+    assert cli(["--model", str(tiny_model), "--scene", str(sc), "--out", str(out), "--k", "1", "--no-png"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [summary["start_cell"], summary["goal_cell"]] == want

@@ -99,3 +99,26 @@ def test_jsonl_session() -> None:
     assert np.min(np.hypot(e[:, 0] - world(20, 30)[0], e[:, 1] - world(20, 30)[1])) > 4.0
     assert "outside the costmap" in replies[3]["message"]
     assert "unknown type" in replies[4]["message"] and "invalid JSON" in replies[5]["message"]
+
+
+def test_replan_cli_on_written_costmap(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from deploy.costmap_io import write_costmaps
+
+    f, _ = write_costmaps(tmp_path, corridor_costmap(), GRID)
+    root = Path(__file__).resolve().parents[2]
+    msgs = [{"type": "goal", "x": world(20, 57)[0], "y": world(20, 57)[1]},
+            {"type": "pose", "x": world(20, 2)[0], "y": world(20, 2)[1]}]
+    proc = subprocess.run([sys.executable, "-m", "deploy.replan", "--costmap", str(f), "--k", "1"], cwd=root,
+                          input="\n".join(json.dumps(m) for m in msgs), capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    replies = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [r["type"] for r in replies] == ["ack", "route"]
+    assert replies[1]["routes"][0]["length_m"] == pytest.approx(55.0)
+    bad = subprocess.run([sys.executable, "-m", "deploy.replan", "--costmap", str(tmp_path / "none.tif")], cwd=root,
+                         input="", capture_output=True, text=True, timeout=120, check=False)
+    assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "not found" in bad.stderr

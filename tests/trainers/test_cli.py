@@ -16,7 +16,11 @@ from lightning_trav.data.scene import read_meta
 from tests.trainers.conftest import CONFIGS, SMALL, overlay, run_main
 
 
-@pytest.mark.parametrize("config", ["default", "ablation_A", "ablation_B", "ablation_C", "ablation_D", "ablation_E"])
+# A and E differ most from the default (no anchors; single head); B, C, D only in loss weights.
+@pytest.mark.parametrize("config", [
+    "default", "ablation_A", "ablation_E",
+    *(pytest.param(c, marks=pytest.mark.slow) for c in ("ablation_B", "ablation_C", "ablation_D")),
+])
 def test_fast_dev_run_every_config(config: str, prepared_scenes: Path, tmp_path: Path, capsys) -> None:
     rc, _, err = run_main(capsys, [
         "fit", "--config", CONFIGS / f"{config}.yaml", "--config", overlay(tmp_path), *SMALL,

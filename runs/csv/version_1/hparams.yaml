@@ -1,0 +1,36 @@
+_instantiator: lightning.pytorch.cli.instantiate_module
+augment: true
+batch_size: 8
+crop: 64
+eval_samples_per_scene: 16
+feature_cache: true
+feature_cache_dir: null
+feature_cache_dtype: float32
+feature_cache_gb: 2.0
+heatmap_sigma: 2.0
+image_scale: null
+loss:
+  variant: D
+  warmup_epochs: 3
+lr: 0.002
+min_lr_ratio: 0.01
+network:
+  fusion_stride: 4
+  image_encoder: small_cnn
+  image_scale: 4
+num_workers: 0
+optimizer: adamw
+predict_overlap: 32
+predict_split: test
+predict_tile: 256
+prior_samples: 128
+samples_per_epoch: 256
+scenes_root: /tmp/bmreal/scenes
+scheduler: cosine
+seed: 0
+split_file: null
+test_fraction: 0.2
+val_fraction: 0.2
+warmup_steps: 10
+weight_decay: 0.0001
+window_stride: null
