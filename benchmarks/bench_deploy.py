@@ -194,14 +194,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ckpt", default=None)
     ap.add_argument("--skip", nargs="*", default=[], choices=("latency", "replan", "tiled"))
     args = ap.parse_args(argv)
+    print(f"bench_deploy on {os.cpu_count()} CPU cores ({psutil.cpu_count(logical=False)} physical), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    if {"latency", "tiled"} <= set(args.skip):
+        if "replan" not in args.skip:
+            bench_replan()
+        return 0
     import torch
 
     from export.onnx_export import export_network
     from lightning_trav.models.network import build_network, network_from_checkpoint
 
     torch.set_num_threads(os.cpu_count() or 1)
-    print(f"bench_deploy on {os.cpu_count()} CPU cores ({psutil.cpu_count(logical=False)} physical), "
-          f"load average {os.getloadavg()[0]:.1f}")
     if args.ckpt:
         net, hp = network_from_checkpoint(args.ckpt)
     else:

@@ -22,10 +22,10 @@ from torch.utils.data import DataLoader
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lightning_trav.data.dataset import RandomIndexSampler, TravDataset  # noqa: E402
-from lightning_trav.data.splits import scene_split  # noqa: E402
-from lightning_trav.models.dinov3 import create_dinov3  # noqa: E402
-from lightning_trav.module import TravTask  # noqa: E402
+from lightning_trav.data.dataset import RandomIndexSampler, TravDataset
+from lightning_trav.data.splits import scene_split
+from lightning_trav.models.dinov3 import create_dinov3
+from lightning_trav.module import TravTask
 
 # ViT-S/16-sized DINOv3 (timm vit_small_patch16_dinov3 defaults: 384-d, 12 blocks, 6 heads).
 VARIANT = "dinov3_vits16"
@@ -39,29 +39,34 @@ def make_task(weights: Path, cache: bool, image_scale: int) -> TravTask:
     return TravTask(network=net, loss={"variant": "D", "prior": 0.1}, feature_cache=cache, feature_cache_gb=4.0)
 
 
-def run(task: TravTask, ds: TravDataset, epochs: int, steps: int, batch: int) -> list[tuple[float, float]]:
-    """(steps/s, cache hit rate) per epoch of ``steps`` optimiser steps."""
-    opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], lr=1e-3)
-    sampler = RandomIndexSampler(steps * batch, seed=0)
-    loader = DataLoader(ds, batch_size=batch, sampler=sampler, num_workers=0)
-    task.train()
-    out = []
-    for epoch in range(epochs):
-        sampler.set_epoch(epoch)
-        c = task.feature_cache
+class Trainer:
+    """One setting's model, optimiser and loader; ``epoch(e)`` runs one epoch of optimiser steps."""
+
+    def __init__(self, task: TravTask, ds: TravDataset, steps: int, batch: int) -> None:
+        self.task = task.train()
+        self.opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], lr=1e-3)
+        self.sampler = RandomIndexSampler(steps * batch, seed=0)
+        self.loader = DataLoader(ds, batch_size=batch, sampler=self.sampler, num_workers=0)
+        self.steps = steps
+
+    def epoch(self, e: int) -> tuple[float, float]:
+        """(steps/s, cache hit rate) of epoch ``e``."""
+        self.sampler.set_epoch(e)
+        c = self.task.feature_cache
         h0, m0 = (c.hits, c.misses) if c is not None else (0, 0)
         t = time.perf_counter()
-        for b in loader:
-            feats = task._image_feats(b)
-            res = task.net(b["image"], b["lidar"], b["start"], b["goal"], image_feats=feats)
-            loss = task.loss(res, b, epoch=float(epoch))["total"]
-            opt.zero_grad(set_to_none=True)
+        for b in self.loader:
+            feats = self.task._image_feats(b)
+            res = self.task.net(b["image"], b["lidar"], b["start"], b["goal"], image_feats=feats)
+            loss = self.task.loss(res, b, epoch=float(e))["total"]
+            self.opt.zero_grad(set_to_none=True)
             loss.backward()
-            opt.step()
+            self.opt.step()
         dt = time.perf_counter() - t
-        hits = (c.hits - h0) / max(1, (c.hits - h0) + (c.misses - m0)) if c is not None else 0.0
-        out.append((steps / dt, hits))
-    return out
+        if c is None:
+            return self.steps / dt, 0.0
+        n = (c.hits - h0) + (c.misses - m0)
+        return self.steps / dt, (c.hits - h0) / max(1, n)
 
 
 def main() -> None:
@@ -72,7 +77,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=16, help="optimiser steps per epoch")
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--crop", type=int, default=48)
-    ap.add_argument("--stride", type=int, default=16, help="crop-origin quantum (cells)")
+    ap.add_argument("--stride", type=int, default=48, help="crop-origin quantum (cells)")
     ap.add_argument("--image-scale", type=int, default=4, help="imagery px per cell (crop 48 x 4 = 192 px)")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
@@ -99,11 +104,14 @@ def main() -> None:
         print(f"frozen {VARIANT} ({sum(p.numel() for p in backbone.parameters()) / 1e6:.1f} M params), "
               f"imagery {args.crop * args.image_scale} px, batch {args.batch}, {args.steps} steps/epoch, "
               f"<= {keys} distinct (window, transform) keys, {torch.get_num_threads()} threads")
-        base = run(make_task(weights, False, args.image_scale), ds, args.epochs, args.steps, args.batch)
-        cached = run(make_task(weights, True, args.image_scale), ds, args.epochs, args.steps, args.batch)
-    print(f"{'epoch':>5} {'no cache steps/s':>17} {'cache steps/s':>14} {'hit rate':>9} {'speed-up':>9}")
-    for e, ((b, _), (c, h)) in enumerate(zip(base, cached)):
-        print(f"{e:>5} {b:>17.3f} {c:>14.3f} {h:>9.0%} {c / b:>8.2f}x")
+        base = Trainer(make_task(weights, False, args.image_scale), ds, args.steps, args.batch)
+        cached = Trainer(make_task(weights, True, args.image_scale), ds, args.steps, args.batch)
+        print(f"{'epoch':>5} {'no cache steps/s':>17} {'cache steps/s':>14} {'hit rate':>9} {'speed-up':>9}", flush=True)
+        # Epochs of the two settings alternate, so a change in machine load hits both alike.
+        for e in range(args.epochs):
+            b, _ = base.epoch(e)
+            c, h = cached.epoch(e)
+            print(f"{e:>5} {b:>17.3f} {c:>14.3f} {h:>9.0%} {c / b:>8.2f}x", flush=True)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ seed_everything: 0
 trainer:
   accelerator: cpu
   devices: 1
-  max_epochs: 8
+  max_epochs: 6
   log_every_n_steps: 4
   default_root_dir: runs/ablation_E
   logger:
@@ -51,6 +51,6 @@ data:
     scenes_root: data/synth_default/scenes
     crop: 64
     batch_size: 8
-    samples_per_epoch: 256
+    samples_per_epoch: 192
     eval_samples_per_scene: 16
     num_workers: 0

@@ -32,7 +32,7 @@ from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import plan_routes, snap_to_traversable
-from lightning_trav.planning.metrics import path_length, path_mean_cost
+from lightning_trav.planning.metrics import path_length
 
 
 @dataclass
@@ -141,7 +141,7 @@ class Replanner:
         if not 0 <= value:
             raise InputError(f"obstacle: cost must be >= 0, got {value}")
         rc = radius / self.res_m
-        k = int(math.ceil(rc))
+        k = math.ceil(rc)
         h, w = self.grid.shape
         ra, rb, ca, cb = max(0, r0 - k), min(h, r0 + k + 1), max(0, c0 - k), min(w, c0 + k + 1)
         rr, cc = np.mgrid[ra:rb, ca:cb]
@@ -172,9 +172,13 @@ class Replanner:
         routes = []
         for i, p in enumerate(paths):
             length = path_length(p.cells, self.res_m)
+            cells_len = length / self.res_m
+            # The objective is sum((mean of end costs + length_weight) * step): its per-cell mean
+            # minus length_weight is exactly path_mean_cost for an 8-connected route, in O(1).
+            mean = float(p.cost) / cells_len - self.length_weight if cells_len > 0 else float(self.cost[tuple(p.cells[0])])
             routes.append(Route(
                 rank=i, cells=p.cells, cost=float(p.cost), length_m=length,
-                mean_cost=path_mean_cost(self.cost, p.cells),
+                mean_cost=mean,
                 cost_per_m=float(p.cost) * self.res_m / length if length > 0 else 0.0,
                 waypoints=route_waypoints(p.cells, self.grid, self.spacing_m, self.utm_crs),
             ))

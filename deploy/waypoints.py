@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -70,30 +71,33 @@ def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
     xy = xy[keep]  # repeated points would give zero-length segments
     if len(xy) < 2:
         return np.concatenate([xy, xy])
-    out = [xy[0]]
-    cur, seg, u0 = xy[0], 0, 0.0
-    r2 = spacing * spacing
+    # Plain floats: this loop runs once per segment and waypoint, numpy 2-vectors cost 10x more.
+    px, py = xy[:, 0].tolist(), xy[:, 1].tolist()
+    n = len(px)
+    cx, cy = px[0], py[0]
+    out = [(cx, cy)]
+    seg, u0 = 0, 0.0
+    r2 = float(spacing) * float(spacing)
     while True:
-        hit = None
-        for j in range(seg, len(xy) - 1):
-            a, e = xy[j], xy[j + 1] - xy[j]
-            d = a - cur
-            qa, qb, qc = e @ e, 2.0 * (d @ e), d @ d - r2
+        hit = False
+        for j in range(seg, n - 1):
+            ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
+            dx, dy = px[j] - cx, py[j] - cy
+            qa, qb, qc = ex * ex + ey * ey, 2.0 * (dx * ex + dy * ey), dx * dx + dy * dy - r2
             disc = qb * qb - 4.0 * qa * qc
-            if disc >= 0:
-                u = (-qb + np.sqrt(disc)) / (2.0 * qa)  # the exit of the circle
+            if disc >= 0.0:
+                u = (-qb + math.sqrt(disc)) / (2.0 * qa)  # where the segment leaves the circle
                 lo = u0 if j == seg else 0.0
                 if lo - 1e-12 <= u <= 1.0:
-                    hit = (j, max(u, lo))
+                    seg, u0, hit = j, max(u, lo), True
                     break
-        if hit is None:
+        if not hit:
             break
-        seg, u0 = hit
-        cur = xy[seg] + u0 * (xy[seg + 1] - xy[seg])
-        out.append(cur)
-    if np.hypot(*(xy[-1] - out[-1])) > 1e-9 * spacing:
-        out.append(xy[-1])
-    return np.array(out)
+        cx, cy = px[seg] + u0 * (px[seg + 1] - px[seg]), py[seg] + u0 * (py[seg + 1] - py[seg])
+        out.append((cx, cy))
+    if math.hypot(px[-1] - cx, py[-1] - cy) > 1e-9 * spacing:
+        out.append((px[-1], py[-1]))
+    return np.array(out, dtype=np.float64)
 
 
 def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None) -> Waypoints:
@@ -108,13 +112,12 @@ def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_cr
 
 def write_waypoints_csv(path: str | Path, wp: Waypoints) -> Path:
     """CSV of waypoints: UTM easting/northing at full precision (repr), zone, EPSG, lon, lat."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["index", "easting", "northing", "utm_zone", "epsg", "lon", "lat"])
-            for i in range(len(wp)):
-                w.writerow([i, repr(float(wp.easting[i])), repr(float(wp.northing[i])), wp.zone, wp.epsg,
-                            repr(float(wp.lon[i])), repr(float(wp.lat[i]))])
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["index", "easting", "northing", "utm_zone", "epsg", "lon", "lat"])
+        for i in range(len(wp)):
+            w.writerow([i, repr(float(wp.easting[i])), repr(float(wp.northing[i])), wp.zone, wp.epsg,
+                        repr(float(wp.lon[i])), repr(float(wp.lat[i]))])
     return Path(path)
 
 
@@ -141,8 +144,8 @@ def write_gpx(path: str | Path, wp: Waypoints, name: str = "route") -> Path:
     now = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<gpx version="1.1" creator="lightning_trav {lightning_trav.__version__}" '
-        'xmlns="http://www.topografix.com/GPX/1/1">',
+        (f'<gpx version="1.1" creator="lightning_trav {lightning_trav.__version__}" '
+         'xmlns="http://www.topografix.com/GPX/1/1">'),
         f"  <metadata><name>{escape(name)}</name><time>{now}</time></metadata>",
         f"  <rte><name>{escape(name)}</name>",
     ]

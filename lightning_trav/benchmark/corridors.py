@@ -3,7 +3,7 @@
 Found from a scene's own trajectories, no truth needed:
 
 1. anchors: the trajectories' end points, merged when within ``endpoint_radius_m``, where at
-   least ``min_dense`` traces end (scene entries, hubs where trips start or end);
+   least ``min_support`` traces end (scene entries, hubs where trips start or end);
 2. for every pair of anchors (A, B), each trace that passes within the radius of A and of B
    contributes its shortest section from A to B (oriented A -> B). A trace that simply starts
    at A and ends at B contributes itself, so this is "trajectories with nearby endpoints",
@@ -158,10 +158,11 @@ def find_corridor_pairs(
     min_dense: int = 3,
     step_m: float = 1.0,
     max_stretch: float = 2.0,
+    min_support: int = 2,
 ) -> list[CorridorPair]:
     """Dense-corridor / sparse-alternative pairs among a scene's trajectories (world metres)."""
     out = []
-    for gi, group in enumerate(endpoint_groups(trajectories, endpoint_radius_m, max_stretch, min_dense)):
+    for gi, group in enumerate(endpoint_groups(trajectories, endpoint_radius_m, max_stretch, min_support)):
         if len(group) < min_dense + 1:
             continue
         d = frechet_matrix(group, step_m)

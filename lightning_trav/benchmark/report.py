@@ -93,14 +93,15 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
         "",
         f"Best baseline (reference of the Wilcoxon test): {best or '-'}",
         "",
-        "| method | kind | n ok / n | d_F (m) | r_c | r_d | win rate | p (Wilcoxon) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | kind | n ok / n | d_F (m) | median d_F (m) | r_c | r_d | win rate | p (Wilcoxon) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         pm = {m: f"{_fmt(s[f'{m}_mean'])} ± {_fmt(s[f'{m}_std'])}" for m in ("d_frechet_m", "r_cost", "r_dist")}
         p = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
         lines.append(
             f"| {s['method']} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | {pm['d_frechet_m']} | "
+            f"{_fmt(s['d_frechet_m_median'])} | "
             f"{pm['r_cost']} | {pm['r_dist']} | {_fmt(s['win_rate'])} | {p} |"
         )
     return "\n".join(lines) + "\n"

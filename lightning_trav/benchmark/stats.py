@@ -23,7 +23,7 @@ METRICS = ("d_frechet_m", "r_cost", "r_dist")
 # Summary table columns, in order (README documents each one).
 SUMMARY_COLUMNS = (
     "method", "kind", "n_trajectories", "n_ok", "n_unreachable", "n_snap_failed",
-    "d_frechet_m_mean", "d_frechet_m_std", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
+    "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
     "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline",
 )
 # Kinds that compete for "best baseline"; learned models and the sanity row do not.
@@ -106,6 +106,8 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
         }
         for metric in METRICS:
             row[f"{metric}_mean"], row[f"{metric}_std"] = _mean_std([getattr(r, metric) for r in ok])
+        d = [r.d_frechet_m for r in ok if math.isfinite(r.d_frechet_m)]
+        row["d_frechet_m_median"] = float(np.median(d)) if d else math.nan
         row["planning_time_s_mean"], _ = _mean_std([r.planning_time_s for r in ok])
         row["win_rate"] = wr[m]
         if ref is None or m == ref:

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from pathlib import Path
-from typing import Callable, Hashable
 
 import torch
 
@@ -76,7 +76,7 @@ class FeatureCache:
             if f.exists():
                 try:
                     value = torch.load(f, map_location="cpu", weights_only=True)
-                except Exception:  # a torn or foreign file is a miss, and is rewritten
+                except Exception:  # noqa: BLE001 - a torn or foreign file is a miss, rewritten on put
                     return None
                 self._remember(key, value)
                 return value

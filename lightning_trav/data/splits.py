@@ -151,9 +151,9 @@ def footprint_groups(entries: list[dict]) -> list[list[str]]:
 
     for i, a in enumerate(entries):
         for b in entries[i + 1 :]:
-            if len(a["bounds"]) == 4 and len(b["bounds"]) == 4 and a["crs"] == b["crs"]:
-                if _boxes_intersect(a["bounds"], b["bounds"]):
-                    parent[find(a["id"])] = find(b["id"])
+            comparable = len(a["bounds"]) == 4 and len(b["bounds"]) == 4 and a["crs"] == b["crs"]
+            if comparable and _boxes_intersect(a["bounds"], b["bounds"]):
+                parent[find(a["id"])] = find(b["id"])
     groups: dict[str, list[str]] = {}
     for e in entries:
         groups.setdefault(find(e["id"]), []).append(e["id"])

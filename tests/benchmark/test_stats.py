@@ -54,3 +54,9 @@ def test_win_rate_splits_ties():
 def test_wilcoxon_edge_cases():
     assert math.isnan(paired_wilcoxon(np.array([1.0]), np.array([2.0])))
     assert paired_wilcoxon(np.ones(5), np.ones(5)) == 1.0
+
+
+def test_median_is_reported():
+    rows = _rows({"a": [1.0, 2.0, 10.0], "b": [1.0, 1.0, 1.0]})
+    summary, _ = summarize(rows, {"a": "baseline", "b": "baseline"})
+    assert summary[0]["d_frechet_m_median"] == 2.0

@@ -122,3 +122,15 @@ def test_replan_cli_on_written_costmap(tmp_path) -> None:
     bad = subprocess.run([sys.executable, "-m", "deploy.replan", "--costmap", str(tmp_path / "none.tif")], cwd=root,
                          input="", capture_output=True, text=True, timeout=120, check=False)
     assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "not found" in bad.stderr
+
+
+def test_route_mean_cost_equals_shared_metric() -> None:
+    from lightning_trav.planning.metrics import path_mean_cost
+
+    rng = np.random.default_rng(3)
+    cost = np.clip(corridor_costmap() + 0.2 * rng.random(GRID.shape).astype(np.float32), 0, 0.99)
+    rp = Replanner(cost, GRID, k=3)
+    rp.set_pose(*world(30, 2))
+    rp.set_goal(*world(8, 57))
+    for r in rp.plan():
+        assert r.mean_cost == pytest.approx(path_mean_cost(cost, r.cells), rel=1e-9, abs=1e-9)

@@ -61,7 +61,7 @@ def test_checkpoint_loads_weights_only(trained: dict) -> None:
     assert 0.0 < pi < 1.0
     task = TravTask.load_from_checkpoint(trained["ckpt"], map_location="cpu", weights_only=True).eval()
     assert task.loss.prior == pytest.approx(pi)
-    net, hp = network_from_checkpoint(trained["ckpt"])
+    net, _ = network_from_checkpoint(trained["ckpt"])
     x, lid = torch.rand(1, 3, 64, 64), torch.rand(1, 8, 32, 32)
     with torch.no_grad():
         assert torch.equal(task.net(x, lid)["traversability"], net(x, lid)["traversability"])
@@ -136,7 +136,7 @@ def _copy_scenes(src: Path, dst: Path) -> Path:
 
 def test_scene_missing_a_raster(prepared_scenes: Path, tmp_path: Path, capsys) -> None:
     root = _copy_scenes(prepared_scenes, tmp_path / "scenes")
-    sid = sorted(p.name for p in root.iterdir() if p.is_dir())[0]
+    sid = min(p.name for p in root.iterdir() if p.is_dir())
     (root / sid / "osm_track.tif").unlink()
     rc, _, err = run_main(capsys, [
         "fit", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
@@ -208,7 +208,7 @@ def test_ddp_two_processes_on_cpu(prepared_scenes: Path, tmp_path: Path) -> None
         "--trainer.strategy", "ddp", "--trainer.devices", "2", "--trainer.max_steps", "2",
         "--trainer.limit_val_batches", "1",
     ]
-    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "world_size: 2" in (proc.stdout + proc.stderr) or "MEMBER: 2/2" in (proc.stdout + proc.stderr)
     ckpt = torch.load(tmp_path / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)

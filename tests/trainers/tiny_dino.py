@@ -11,6 +11,7 @@ from lightning_trav.models.dinov3 import create_dinov3
 
 # Same architecture family as ViT-L/16 (RoPE, registers, layer scale), CPU-sized.
 TINY_VIT = {"embed_dim": 32, "depth": 4, "num_heads": 2}
+ENCODER_KWARGS = "{" + ", ".join(f"{k}: {v}" for k, v in {**TINY_VIT, "fpn_width": 16}.items()) + "}"
 
 
 def write_tiny_dinov3(path: Path, seed: int = 0) -> Path:
@@ -27,8 +28,7 @@ def tiny_paper_overrides(weights: Path, tmp: Path) -> list[str]:
         "--trainer.accelerator", "cpu", "--trainer.devices", "1",
         "--model.init_args.network.weights", str(weights),
         "--model.init_args.network.tile", "32",
-        "--model.init_args.network.encoder_kwargs", f"{{embed_dim: {TINY_VIT['embed_dim']}, depth: {TINY_VIT['depth']}, "
-        f"num_heads: {TINY_VIT['num_heads']}, fpn_width: 16}}",
+        "--model.init_args.network.encoder_kwargs", ENCODER_KWARGS,
         "--model.init_args.feature_cache_dir", str(tmp / "feature_cache"),
         "--model.init_args.feature_cache_gb", "0.1",
         "--model.init_args.predict_tile", "32", "--model.init_args.predict_overlap", "8",
