@@ -23,7 +23,7 @@ def cost_to_nav2(
     cost: np.ndarray, *, lethal: float = 1.0, unknown: np.ndarray | None = None, inscribed_cells: float = 0.0
 ) -> np.ndarray:
     """uint8 nav2 coding of a float cost grid: (0, lethal) -> 1..252, NaN / ``unknown`` -> 255."""
-    c = np.asarray(cost, dtype=np.float32)
+    c = np.asarray(cost, dtype=np.float64)  # lethal exactly as the planner sees it
     out = np.empty(c.shape, np.uint8)
     finite = np.isfinite(c)
     frac = np.clip(np.where(finite, c, 0.0) / lethal, 0.0, 1.0)

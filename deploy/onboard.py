@@ -263,7 +263,9 @@ def run(args: argparse.Namespace) -> int:
     trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl,
                          allow_res_mismatch=args.allow_res_mismatch)
     t_inf = time.perf_counter() - t0
-    cost = np.clip(1.0 - trav, 0.0, 1.0).astype(np.float32)
+    # float64 like the benchmark's learned costmap, so both plan on the same values (the float32
+    # GeoTIFF rounds cells with T < 6e-8 to 1.0 = lethal; a robot reading it sees them as such).
+    cost = np.clip(1.0 - trav.astype(np.float64), 0.0, 1.0)
 
     planner = Replanner(cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
     planner.set_goal_cell(goal_cell)

@@ -88,7 +88,8 @@ class Replanner:
         utm_crs: CRS | None = None,
         **planner_kw,
     ) -> None:
-        cost = np.asarray(costmap, dtype=np.float32)
+        # float64, as the benchmark plans: 1 - T for T ~ 1e-8 must stay below lethal (in float32 it is 1.0)
+        cost = np.asarray(costmap, dtype=np.float64)
         if cost.shape != grid.shape:
             raise InputError(f"costmap: shape {cost.shape} does not match its grid {grid.shape}")
         self.base = cost.copy()

@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="learned model, .ckpt or .onnx (repeat for several variants, e.g. A=a.ckpt)")
     p.add_argument("--costmap", action="append", default=[], metavar="NAME=PATTERN",
                    help="external costmap GeoTIFF per scene; {scene} in PATTERN is the scene id")
+    p.add_argument("--oracle-costmap", action="append", default=[], metavar="NAME=PATTERN",
+                   help="a known true cost per scene (e.g. the synthetic world's truth/{scene}_cost.tif): "
+                   "scored like --costmap but never the reference baseline")
     p.add_argument("--methods", nargs="*", default=None, choices=BUILTIN_METHODS,
                    help="built-in methods to score (default: learned if --model, geometric, height, "
                    "uniform); give none to score only --costmap files")
@@ -76,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
         methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform"]
     if args.model and "learned" not in methods:
         methods = ["learned", *methods]  # a model given is a model to score
-    if not methods and not args.costmap:
+    if not methods and not args.costmap and not args.oracle_costmap:
         raise InputError("--methods: nothing to score (no built-in method and no --costmap)")
     if "learned" in methods and not args.model:
         raise InputError("--methods learned: needs --model PATH (.ckpt or .onnx)")
@@ -86,6 +89,7 @@ def main(args: argparse.Namespace) -> int:
             name, path = parse_model_spec(spec)
             learned.append(LearnedCostmap(path, name=name, tile=args.tile))
     externals = [parse_costmap_spec(s) for s in args.costmap]
+    oracles = [parse_costmap_spec(s) for s in args.oracle_costmap]
     scene_dirs = _scene_dirs(args.scenes, args.split, args.split_file, args.seed)
     if not scene_dirs:
         raise InputError(f"{args.scenes}: split '{args.split}' holds no scenes (try --split all or a --split-file)")
@@ -101,10 +105,11 @@ def main(args: argparse.Namespace) -> int:
                        tune_max_trajectories=args.tune_max_trajectories)
     run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
-                "models": list(args.model), "costmaps": list(args.costmap)}
+                "models": list(args.model), "costmaps": list(args.costmap),
+                "oracle_costmaps": list(args.oracle_costmap)}
     result = run_benchmark(
         scene_dirs, args.out, builtins=tuple(m for m in methods if m != "learned"), learned=learned,
-        externals=externals, tune_dirs=tune_dirs, config=config, run_info=run_info,
+        externals=externals, oracles=oracles, tune_dirs=tune_dirs, config=config, run_info=run_info,
     )
     from lightning_trav.benchmark.report import summary_markdown
 

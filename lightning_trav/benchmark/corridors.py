@@ -7,8 +7,7 @@ Found from a scene's own trajectories, no truth needed:
 2. for every pair of anchors (A, B), each trace that passes within the radius of A and of B
    contributes its shortest section from A to B (oriented A -> B). A trace that simply starts
    at A and ends at B contributes itself, so this is "trajectories with nearby endpoints",
-   extended to traces that chain several trips through A and B. Sections through a third
-   anchor are left out (A -> B -> C gives the pairs A-B and B-C, not A-C);
+   extended to traces that chain several trips through A and B;
 3. the sections are clustered by discrete Frechet distance with single linkage at
    ``frechet_threshold_m``: every section of one cluster is more than the threshold from
    every section of another, so two clusters are genuinely different ways from A to B;
@@ -107,14 +106,16 @@ def _passes_other_anchor(xy: np.ndarray, ends: np.ndarray, skip: tuple[int, int]
 
 
 def endpoint_groups(
-    trajectories: list[dict], radius: float, max_stretch: float = 2.0, min_support: int = 2
+    trajectories: list[dict], radius: float, max_stretch: float = 2.0, min_support: int = 3,
+    through_anchors: bool = False,
 ) -> list[list[dict]]:
     """Per anchor pair (A, B) at least 2 radii apart: the traces' sections from A to B.
 
     Anchors need ``min_support`` trace ends. Sections longer than ``max_stretch`` times the
     group's shortest one are dropped (a trace that wanders off and back between A and B is not
-    a way from A to B), and so are sections through a third anchor: A -> B -> C is the pairs
-    A-B and B-C, not a third corridor A-C. Each section keeps its trace's properties; ``xy`` is
+    a way from A to B). With ``through_anchors`` sections through a third anchor are dropped too
+    (A -> B -> C is then only A-B and B-C); off by default, as traces split by GPS gaps leave
+    spurious anchors along real corridors. Each section keeps its trace's properties; ``xy`` is
     the section, ``anchors`` the pair.
     """
     ends = anchors(trajectories, radius, min_support)
@@ -127,7 +128,7 @@ def endpoint_groups(
             g = []
             for t in trajectories:
                 sec = section_between(t["xy"], a, b, radius)
-                if sec is not None and not _passes_other_anchor(sec, ends, (ai, bi), radius):
+                if sec is not None and not (through_anchors and _passes_other_anchor(sec, ends, (ai, bi), radius)):
                     g.append({**t, "xy": sec, "anchors": (a.tolist(), b.tolist())})
             if len(g) < 2:
                 continue
@@ -158,7 +159,7 @@ def find_corridor_pairs(
     min_dense: int = 3,
     step_m: float = 1.0,
     max_stretch: float = 2.0,
-    min_support: int = 2,
+    min_support: int = 3,
 ) -> list[CorridorPair]:
     """Dense-corridor / sparse-alternative pairs among a scene's trajectories (world metres)."""
     out = []

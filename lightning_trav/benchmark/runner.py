@@ -43,7 +43,7 @@ class Method:
     """A named costmap source: ``costmap(scene) -> (H, W)`` cost on the scene grid."""
 
     name: str
-    kind: str  # learned | baseline | external | sanity
+    kind: str  # learned | baseline | external | sanity | oracle
     costmap: Callable[[Scene], np.ndarray]
 
 
@@ -145,9 +145,9 @@ def builtin_method(name: str, weights: dict[str, SweepResult]) -> Method:
     raise InputError(f"--methods: unknown method '{name}'")
 
 
-def external_method(spec: ExternalSpec) -> Method:
-    """Method scoring one external costmap pattern."""
-    return Method(spec.name, "external", lambda scene: external_costmap(spec, scene.scene_id, scene.grid))
+def external_method(spec: ExternalSpec, kind: str = "external") -> Method:
+    """Method scoring one external costmap pattern (kind 'oracle' for a known true cost)."""
+    return Method(spec.name, kind, lambda scene: external_costmap(spec, scene.scene_id, scene.grid))
 
 
 def run_benchmark(
@@ -157,6 +157,7 @@ def run_benchmark(
     builtins: tuple[str, ...] = ("geometric", "height", "uniform"),
     learned: list = (),
     externals: list[ExternalSpec] = (),
+    oracles: list[ExternalSpec] = (),
     tune_dirs: list[Path] = (),
     config: RunConfig | None = None,
     run_info: dict | None = None,
@@ -180,6 +181,7 @@ def run_benchmark(
     methods: list[Method] = [Method(m.name, m.kind, m.costmap) for m in learned]
     methods += [builtin_method(b, weights) for b in builtins if b != "learned"]
     methods += [external_method(e) for e in externals]
+    methods += [external_method(e, "oracle") for e in oracles]
     names = [m.name for m in methods]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

@@ -4,7 +4,7 @@
 * win rate: over trajectories every method planned (status ok for all), the share where the
   method's d_F is the smallest (ties split evenly between the tied methods);
 * Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of paired d_F against the best
-  baseline = the non-learned, non-sanity method with the smallest mean d_F, over trajectories
+  baseline = the baseline or external method with the smallest mean d_F, over trajectories
   both methods planned.
 """
 
@@ -26,7 +26,7 @@ SUMMARY_COLUMNS = (
     "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
     "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline",
 )
-# Kinds that compete for "best baseline"; learned models and the sanity row do not.
+# Kinds that compete for "best baseline"; learned models, the sanity row and oracles do not.
 BASELINE_KINDS = ("baseline", "external")
 
 

@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lightning_trav.models.fpn import conv_norm_act
+from lightning_trav.models.fpn import conv_norm_act, norm2d
 
 
 class SpatialFiLM(nn.Module):
@@ -42,13 +42,12 @@ class ResidualBlock(nn.Module):
 
     def __init__(self, channels: int, dilation: int = 1) -> None:
         super().__init__()
-        g = 8 if channels % 8 == 0 else 1
         self.body = nn.Sequential(
             nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation, bias=False),
-            nn.GroupNorm(g, channels),
+            norm2d(channels),
             nn.ReLU(inplace=True),
             nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation, bias=False),
-            nn.GroupNorm(g, channels),
+            norm2d(channels),
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -7,15 +7,19 @@ import torch.nn.functional as F
 from torch import nn
 
 
-def conv_norm_act(
-    cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 8
-) -> nn.Sequential:
-    """Conv -> GroupNorm -> ReLU; GroupNorm because batches of 1024^2 tiles are tiny and it
-    behaves the same in train and eval (export parity)."""
-    g = groups if cout % groups == 0 else 1
+def norm2d(channels: int) -> nn.Module:
+    """The network's normalisation: BatchNorm, because at inference it is a fixed per-channel
+    affine map. GroupNorm/LayerNorm normalise over the spatial extent of whatever input they
+    get, so a tiled prediction (deploy, benchmark) would differ from a whole-scene one by up to
+    ~0.1 in T; BatchNorm in eval mode makes tiles agree to float precision."""
+    return nn.BatchNorm2d(channels)
+
+
+def conv_norm_act(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Sequential:
+    """Conv -> norm2d -> ReLU."""
     return nn.Sequential(
         nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, bias=False),
-        nn.GroupNorm(g, cout),
+        norm2d(cout),
         nn.ReLU(inplace=True),
     )
 
@@ -61,7 +65,7 @@ class SimplePyramid(nn.Module):
                 for _ in range(int(s).bit_length() - 1):
                     layers += [
                         nn.ConvTranspose2d(width, width, 2, stride=2),
-                        nn.GroupNorm(8, width),
+                        norm2d(width),
                         nn.GELU(),
                     ]
             elif s < 1:

@@ -60,3 +60,11 @@ def test_median_is_reported():
     rows = _rows({"a": [1.0, 2.0, 10.0], "b": [1.0, 1.0, 1.0]})
     summary, _ = summarize(rows, {"a": "baseline", "b": "baseline"})
     assert summary[0]["d_frechet_m_median"] == 2.0
+
+
+def test_oracle_and_sanity_rows_are_never_the_reference():
+    rows = _rows({"truth": [0.1, 0.2, 0.1], "uniform": [0.5, 0.5, 0.5], "geo": [2.0, 3.0, 1.0], "ext": [4.0, 4.0, 4.0]})
+    kinds = {"truth": "oracle", "uniform": "sanity", "geo": "baseline", "ext": "external"}
+    summary, best = summarize(rows, kinds)
+    assert best == "geo"
+    assert {s["method"]: s["n_paired"] for s in summary} == {"truth": 3, "uniform": 3, "geo": 0, "ext": 3}
