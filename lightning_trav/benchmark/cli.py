@@ -88,6 +88,7 @@ def main(args: argparse.Namespace) -> int:
         for spec in args.model:
             name, path = parse_model_spec(spec)
             learned.append(LearnedCostmap(path, name=name, tile=args.tile))
+            learned[-1].load()  # a bad model fails now, not after the weight sweep
     externals = [parse_costmap_spec(s) for s in args.costmap]
     oracles = [parse_costmap_spec(s) for s in args.oracle_costmap]
     scene_dirs = _scene_dirs(args.scenes, args.split, args.split_file, args.seed)

@@ -47,6 +47,10 @@ class LearnedCostmap:
         self._run: Callable | None = None
         self._info: dict = {}
 
+    def load(self) -> None:
+        """Load the model now (the CLI does, so a bad file fails before the long sweep)."""
+        self._load()
+
     def _load(self) -> None:
         if self._run is not None:
             return

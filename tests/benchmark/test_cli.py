@@ -127,3 +127,13 @@ def test_costmap_grid_that_cannot_be_placed(tmp_path, prepared_scenes, capsys):
               "--costmap", f"bad={tmp_path}/{{scene}}.tif"])
     assert rc == 2
     assert "no CRS to reproject from" in capsys.readouterr().err
+
+
+def test_unloadable_checkpoint_fails_before_any_work(tmp_path, prepared_scenes, capsys):
+    pytest.importorskip("torch")
+    bad = tmp_path / "junk.ckpt"
+    bad.write_bytes(b"not a checkpoint")
+    out = tmp_path / "res"
+    rc = cli(["--scenes", str(prepared_scenes), "--out", str(out), "--no-progress", "--model", str(bad)])
+    assert rc == 2 and "junk.ckpt" in capsys.readouterr().err
+    assert not out.exists()
