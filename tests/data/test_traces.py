@@ -359,6 +359,24 @@ def test_augmented_lengths_and_geometry() -> None:
         augment_trajectories(kept, GRID, rng, min_len_m=500, max_len_m=100)
 
 
+def test_augmented_windows_are_goal_directed() -> None:
+    # a closed square loop of 4 km: whole-loop windows end where they start and are redrawn
+    loop = _drive([(X0 + 500, Y0 + 500), (X0 + 1500, Y0 + 500), (X0 + 1500, Y0 + 1500),
+                   (X0 + 500, Y0 + 1500), (X0 + 500, Y0 + 510)], 8.0, name="loop")
+    kept, _ = filter_traces([loop], GRID)
+    trajs = augment_trajectories(kept, GRID, np.random.default_rng(0), min_directness=0.5)
+    assert trajs, "windows along one or two sides are direct enough"
+    for t in trajs:
+        straight = float(np.hypot(*(t.xy[-1] - t.xy[0])))
+        assert straight / t.length_m >= 0.5 - 1e-9
+    # no window of a tight loop qualifies when every window closes on itself
+    tight = _drive([(X0 + 500, Y0 + 500), (X0 + 600, Y0 + 500), (X0 + 600, Y0 + 600),
+                    (X0 + 500, Y0 + 600), (X0 + 500, Y0 + 505)] * 1, 8.0, name="tight")
+    kept_t, _ = filter_traces([tight], GRID, TraceFilterConfig(min_length_m=100.0))
+    assert augment_trajectories(kept_t, GRID, np.random.default_rng(0), min_len_m=350.0,
+                                min_directness=0.5) == []
+
+
 def test_geojson_round_trip(tmp_path: Path) -> None:
     tr = _drive([(X0 + 50, Y0 + 50), (X0 + 1950, Y0 + 1950)], 8.0)
     kept, _ = filter_traces([tr], GRID)
