@@ -17,24 +17,7 @@ import psutil
 
 from lightning_trav.planning import frechet
 from lightning_trav.planning.frechet_distance import _frechet_sq
-
-
-def frechet_dp(p: np.ndarray, q: np.ndarray) -> float:
-    """Plain Python DP over the full coupling table (Eiter and Mannila 1994)."""
-    n, m = len(p), len(q)
-    ca = [[0.0] * m for _ in range(n)]
-    for i in range(n):
-        for j in range(m):
-            d = math.sqrt((p[i][0] - q[j][0]) ** 2 + (p[i][1] - q[j][1]) ** 2)
-            if i == 0 and j == 0:
-                ca[i][j] = d
-            elif i == 0:
-                ca[i][j] = max(ca[i][j - 1], d)
-            elif j == 0:
-                ca[i][j] = max(ca[i - 1][j], d)
-            else:
-                ca[i][j] = max(min(ca[i - 1][j], ca[i - 1][j - 1], ca[i][j - 1]), d)
-    return ca[n - 1][m - 1]
+from lightning_trav.planning.frechet_distance import frechet_reference as frechet_dp
 
 
 def walk(n: int, seed: int) -> np.ndarray:

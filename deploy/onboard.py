@@ -102,7 +102,7 @@ def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source:
     if img_factor <= 0 or image_scale <= 0:
         raise InputError(f"{source}: invalid imagery scale {img_factor} px per cell (model: {image_scale})")
     x = rgb.astype(np.float32) / np.float32(255.0)
-    c, h, w = x.shape
+    h, w = x.shape[1:]
     out_h, out_w = h // img_factor * image_scale, w // img_factor * image_scale
     if image_scale < img_factor:  # training decides by the row count: area when shrinking
         return _area_axis(_area_axis(x, out_h, 1), out_w, 2)

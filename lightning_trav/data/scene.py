@@ -131,6 +131,9 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
         arr, g = read_geotiff(p)
         if arr.shape != grid.shape:
             raise InputError(f"{p}: shape {arr.shape} does not match the scene grid {grid.shape}")
+        tol = 1e-6 * grid.res
+        if abs(g.x0 - grid.x0) > tol or abs(g.y0 - grid.y0) > tol or abs(g.res - grid.res) > tol:
+            raise InputError(f"{p}: georeferencing {tuple(g.transform)[:6]} differs from the scene grid {tuple(grid.transform)[:6]}")
         rasters[name] = arr
     rgb = np.zeros((3, 0, 0), np.uint8)
     if with_rgb:

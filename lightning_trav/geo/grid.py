@@ -57,18 +57,18 @@ class SceneGrid:
         row, col = np.asarray(row), np.asarray(col)
         return (row >= 0) & (row < self.height) & (col >= 0) & (col < self.width)
 
-    def scaled(self, factor: int) -> "SceneGrid":
+    def scaled(self, factor: int) -> SceneGrid:
         """The same footprint at ``factor`` times finer cells (e.g. imagery pixels per LiDAR cell)."""
         return SceneGrid(self.crs, self.x0, self.y0, self.res / factor, self.width * factor, self.height * factor)
 
-    def window(self, row0: int, col0: int, height: int, width: int) -> "SceneGrid":
+    def window(self, row0: int, col0: int, height: int, width: int) -> SceneGrid:
         """Sub-grid starting at cell (row0, col0)."""
         return SceneGrid(
             self.crs, self.x0 + col0 * self.res, self.y0 - row0 * self.res, self.res, width, height
         )
 
     @classmethod
-    def from_bounds(cls, crs: CRS, left: float, bottom: float, right: float, top: float, res: float) -> "SceneGrid":
+    def from_bounds(cls, crs: CRS, left: float, bottom: float, right: float, top: float, res: float) -> SceneGrid:
         """Smallest grid of ``res`` cells snapped to multiples of ``res`` covering the bounds."""
         x0 = np.floor(left / res) * res
         y0 = np.ceil(top / res) * res
@@ -77,7 +77,7 @@ class SceneGrid:
         return cls(CRS.from_user_input(crs), float(x0), float(y0), float(res), max(width, 1), max(height, 1))
 
     @classmethod
-    def from_transform(cls, crs: CRS, transform: Affine, width: int, height: int) -> "SceneGrid":
+    def from_transform(cls, crs: CRS, transform: Affine, width: int, height: int) -> SceneGrid:
         """Grid from a north-up rasterio transform with square cells."""
         if abs(transform.b) > 1e-12 or abs(transform.d) > 1e-12 or abs(transform.a + transform.e) > 1e-9 * abs(transform.a):
             raise ValueError(f"transform is not north-up with square cells: {tuple(transform)[:6]}")
@@ -96,7 +96,7 @@ class SceneGrid:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SceneGrid":
+    def from_dict(cls, d: dict) -> SceneGrid:
         """Inverse of :meth:`to_dict`."""
         crs = CRS.from_epsg(d["epsg"]) if d.get("epsg") else CRS.from_wkt(d["crs"])
         return cls(crs, float(d["x0"]), float(d["y0"]), float(d["res"]), int(d["width"]), int(d["height"]))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import rasterio
@@ -40,7 +40,7 @@ def write_geotiff(
     path: str | Path,
     data: np.ndarray,
     grid: SceneGrid,
-    nodata: float | int | None = None,
+    nodata: float | None = None,
     band_names: list[str] | None = None,
     tags: dict | None = None,
 ) -> Path:
@@ -64,14 +64,13 @@ def write_geotiff(
     if arr.dtype.kind == "f":
         profile["predictor"] = 3
     path = Path(path)
-    with atomic_path(path) as tmp:
-        with rasterio.open(tmp, "w", **profile) as dst:
-            dst.write(arr)
-            if band_names:
-                for i, name in enumerate(band_names, start=1):
-                    dst.set_band_description(i, name)
-            if tags:
-                dst.update_tags(**{k: str(v) for k, v in tags.items()})
+    with atomic_path(path) as tmp, rasterio.open(tmp, "w", **profile) as dst:
+        dst.write(arr)
+        if band_names:
+            for i, name in enumerate(band_names, start=1):
+                dst.set_band_description(i, name)
+        if tags:
+            dst.update_tags(**{k: str(v) for k, v in tags.items()})
     return path
 
 

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from lightning_trav import InputError
+from lightning_trav.models.state_dict import state_dict_mismatch
 
 # SAT-493M (Maxar) normalisation, from timm's vit_large_patch16_dinov3.sat493m config.
 SAT_MEAN = (0.430, 0.411, 0.296)
@@ -229,19 +230,8 @@ def load_dinov3(variant: str, weights: str | Path, **timm_kwargs) -> tuple[nn.Mo
     model = create_dinov3(variant, qkv_bias=has_qkv_bias(sd, layout), **timm_kwargs)
     converted = to_timm_state_dict(sd, model)
     own = model.state_dict()
-    missing = sorted(set(own) - set(converted))
-    unexpected = sorted(set(converted) - set(own))
-    wrong = sorted(k for k in set(own) & set(converted) if own[k].shape != converted[k].shape)
-    if missing or unexpected or wrong:
-        detail = "; ".join(
-            f"{name} {len(keys)} (e.g. {keys[0]})"
-            for name, keys in (
-                ("missing", missing),
-                ("unexpected", unexpected),
-                ("shape mismatch", wrong),
-            )
-            if keys
-        )
+    detail = state_dict_mismatch(own, converted)
+    if detail:
         raise InputError(f"{path}: does not match {variant} ({layout} layout): {detail}")
     model.load_state_dict(converted, strict=True)
     return model, file_digest(path)

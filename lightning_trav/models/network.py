@@ -35,6 +35,7 @@ from lightning_trav.models.goal_encoder import GoalEncoder
 from lightning_trav.models.heads import Head, upsample
 from lightning_trav.models.image_encoders import ImageEncoder, build_image_encoder
 from lightning_trav.models.lidar_cnn import LidarCNN
+from lightning_trav.models.state_dict import state_dict_mismatch
 
 STATE_PREFIX = "net."  # TravTask stores the network as ``self.net``
 HPARAMS_KEY = "network"  # TravTask saves build_network's kwargs under hparams["network"]
@@ -251,19 +252,8 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     if not has_backbone:
         # A checkpoint saved without the frozen backbone: it was just read from the weights file.
         state.update({k: v for k, v in own.items() if k.startswith("image_encoder.backbone.")})
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    wrong = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
-    if missing or unexpected or wrong:
-        detail = "; ".join(
-            f"{n} {len(ks)} (e.g. {ks[0]})"
-            for n, ks in (
-                ("missing", missing),
-                ("unexpected", unexpected),
-                ("shape mismatch", wrong),
-            )
-            if ks
-        )
+    detail = state_dict_mismatch(own, state)
+    if detail:
         raise InputError(f"{path}: checkpoint does not match its network config: {detail}")
     net.load_state_dict(state, strict=True)
     return net.eval(), hparams

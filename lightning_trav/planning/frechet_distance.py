@@ -193,3 +193,21 @@ def frechet(p: np.ndarray, q: np.ndarray) -> float:
     if not math.isfinite(sq):  # cannot happen with an exact bound; kept as a guard
         sq = _frechet_sq(*args, np.inf)
     return math.sqrt(sq)
+
+
+def frechet_reference(p: np.ndarray, q: np.ndarray) -> float:
+    """Plain full-table discrete Frechet DP (Eiter and Mannila 1994), recursion written out."""
+    n, m = len(p), len(q)
+    ca = [[0.0] * m for _ in range(n)]
+    for i in range(n):
+        for j in range(m):
+            d = math.sqrt(sum((float(a) - float(b)) ** 2 for a, b in zip(p[i], q[j])))
+            if i == 0 and j == 0:
+                ca[i][j] = d
+            elif i == 0:
+                ca[i][j] = max(ca[i][j - 1], d)
+            elif j == 0:
+                ca[i][j] = max(ca[i - 1][j], d)
+            else:
+                ca[i][j] = max(min(ca[i - 1][j], ca[i - 1][j - 1], ca[i][j - 1]), d)
+    return ca[n - 1][m - 1]

@@ -98,7 +98,7 @@ def make_prepared_scene(
             "geometry": {"type": "LineString", "coordinates": t["xy"].tolist()},
             "properties": {"id": t["id"], "source": t["source"], "length_m": t["length_m"],
                            "start": t["xy"][0].tolist(), "goal": t["xy"][-1].tolist(),
-                           "n_points": int(len(t["xy"]))},
+                           "n_points": len(t["xy"])},
         }
         for t in trajs
     ]

@@ -26,19 +26,4 @@ def grid_graph(cost: np.ndarray, length_weight: float = 0.05, lethal: float = 1.
     return g
 
 
-def frechet_dp(p: np.ndarray, q: np.ndarray) -> float:
-    """Plain full-table discrete Frechet DP (Eiter and Mannila 1994), recursion written out."""
-    n, m = len(p), len(q)
-    ca = [[0.0] * m for _ in range(n)]
-    for i in range(n):
-        for j in range(m):
-            d = math.sqrt(sum((float(a) - float(b)) ** 2 for a, b in zip(p[i], q[j])))
-            if i == 0 and j == 0:
-                ca[i][j] = d
-            elif i == 0:
-                ca[i][j] = max(ca[i][j - 1], d)
-            elif j == 0:
-                ca[i][j] = max(ca[i - 1][j], d)
-            else:
-                ca[i][j] = max(min(ca[i - 1][j], ca[i - 1][j - 1], ca[i][j - 1]), d)
-    return ca[n - 1][m - 1]
+from lightning_trav.planning.frechet_distance import frechet_reference as frechet_dp  # noqa: F401
