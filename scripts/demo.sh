@@ -19,8 +19,8 @@ echo "== 3/6 fit: default config, $EPOCHS epochs on CPU -> $OUT/train"
 $PY -m lightning_trav fit --config configs/default.yaml \
   --data.scenes_root "$OUT/scenes" --trainer.max_epochs "$EPOCHS" \
   --trainer.default_root_dir "$OUT/train"
-CKPT=$(ls -t "$OUT"/train/**/checkpoints/last.ckpt "$OUT"/train/checkpoints/last.ckpt 2>/dev/null | head -1 || true)
-[ -n "$CKPT" ] || CKPT=$(find "$OUT/train" -name last.ckpt | head -1)
+CKPT="$OUT/train/checkpoints/last.ckpt"
+[ -f "$CKPT" ] || { echo "error: no checkpoint at $CKPT" >&2; exit 1; }
 echo "checkpoint: $CKPT"
 
 echo "== 4/6 benchmark: held-out scenes, learned vs baselines -> $OUT/benchmark"
@@ -34,4 +34,17 @@ TEST_SCENE=$($PY -c "
 from lightning_trav.data.splits import scene_split
 print(scene_split('$OUT/scenes', 'test')[0])")
 $PY -m deploy.onboard --model "$OUT/model.onnx" --scene "$TEST_SCENE" --out "$OUT/onboard"
+
+# The real Autzen sample (LiDAR in Oregon Lambert US feet + JPEG orthophoto) when the team's
+# shared data is present: prepare it and plan on it with the same model.
+AUTZEN=../shared/data/real/autzen
+if [ -d "$AUTZEN" ]; then
+  echo "== extra: real Autzen scene -> $OUT/autzen"
+  RAW="$OUT/autzen/raw"; mkdir -p "$RAW/pointcloud" "$RAW/geotiff"
+  ln -sf "$(realpath $AUTZEN/autzen_trim.laz)" "$RAW/pointcloud/autzen.laz"
+  for f in autzen.jpg autzen.wld autzen.jpg.aux.xml; do ln -sf "$(realpath $AUTZEN/$f)" "$RAW/geotiff/$f"; done
+  $PY -m lightning_trav prepare --raw "$RAW" --out "$OUT/autzen/scenes" --require lidar,imagery
+  $PY -m deploy.onboard --model "$OUT/model.onnx" --scene "$OUT/autzen/scenes/autzen" \
+    --start-utm 494128.3,4877559.6 --goal-utm 494469.7,4877469.3 --allow-res-mismatch --out "$OUT/autzen/onboard"
+fi
 echo "demo finished: outputs under $OUT/"
