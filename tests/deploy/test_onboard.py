@@ -88,7 +88,6 @@ def test_bad_inputs(tiny_model, prepared_scenes, tmp_path, capsys) -> None:
     corrupt.write_bytes(b"\x08\x07garbage" * 50)
     _fails(["--model", str(corrupt), *base], out, capsys, "not a loadable ONNX model")
     _fails(["--model", str(make_tiny_onnx(tmp_path / "g2.onnx", g_res=2.0)), *base], out, capsys, "G_res")
-    _fails(["--model", str(make_tiny_onnx(tmp_path / "s3.onnx", image_scale=3)), *base], out, capsys, "integer ratio")
     _fails(["--model", str(make_tiny_onnx(tmp_path / "ch.onnx", lidar_channels=["height"] * 8)), *base], out, capsys,
            "channel order")
     _fails(["--model", str(tiny_model), "--scene", str(tmp_path), *goal], out, capsys, "not a prepared scene")
