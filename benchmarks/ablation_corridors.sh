@@ -3,13 +3,13 @@
 # mean T on dense corridors than on sparse alternatives between the same endpoints, and a
 # larger gap than the corridor-only loss (A)? Trains A and D with the same data, split and
 # schedule on CPU, then scores both checkpoints with `benchmark` (corridor table included).
-#   bash benchmarks/ablation_corridors.sh [OUT] ; env: SCENES (default 6), EPOCHS (default 6)
+#   bash benchmarks/ablation_corridors.sh [OUT] ; env: SCENES (default 6), EPOCHS (default 12)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/ablation_corridors}
 PY=.venv/bin/python
 SCENES=${SCENES:-6}
-EPOCHS=${EPOCHS:-6}
+EPOCHS=${EPOCHS:-12}
 mkdir -p "$OUT"
 [ -f "$OUT/scenes/index.json" ] || {
   $PY -m lightning_trav synth --out "$OUT/raw" --scenes "$SCENES" --seed 0
