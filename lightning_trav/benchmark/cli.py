@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tune-k", type=int, default=1, help="routes per trajectory during the sweep (default 1)")
     p.add_argument("--tune-max-trajectories", type=int, default=30,
                    help="trajectories per site the sweep plans on, drawn by seed (0: all; default 30)")
+    p.add_argument("--min-directness", type=float, default=0.5,
+                   help="score only goal-directed trajectories: straight start-goal distance >= this x "
+                        "driven length (default 0.5; 0 scores all)")
     p.add_argument("--leg-m", type=float, default=0.0,
                    help="score consecutive legs of this many driven metres instead of whole trajectories "
                    "(for traces that chain trips or loop; default 0: whole trajectories)")
@@ -102,7 +105,7 @@ def main(args: argparse.Namespace) -> int:
     config = RunConfig(settings=settings, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,
                        endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,
-                       corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m,
+                       corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m, min_directness=args.min_directness,
                        tune_max_trajectories=args.tune_max_trajectories)
     run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,

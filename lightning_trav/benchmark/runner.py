@@ -33,6 +33,7 @@ from lightning_trav.benchmark.protocol import (
 )
 from lightning_trav.benchmark.stats import summarize
 from lightning_trav.data.scene import Scene, load_scene
+from lightning_trav.data.traces import directness
 
 BUILTIN_METHODS = ("learned", "geometric", "height", "uniform")
 KINDS = {"geometric": "baseline", "height": "baseline", "uniform": "sanity"}
@@ -60,6 +61,9 @@ class RunConfig:
     corridor_frechet_m: float = 12.0
     corridor_min_dense: int = 3
     leg_m: float = 0.0  # > 0: score legs of this driven length instead of whole trajectories
+    # Queries must be goal-directed: a drive that loops back is no planning query (the planner
+    # returns the direct route and d_F measures the loop, not the costmap).
+    min_directness: float = 0.5
     tune_max_trajectories: int = 30  # per site; the sweep plans 126 x this many routes
 
 
@@ -76,8 +80,10 @@ class BenchmarkResult:
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
-    """The start -> goal queries of a scene: its trajectories, or their legs with ``leg_m``."""
-    return [leg for t in scene.trajectories for leg in split_legs(t, config.leg_m)]
+    """The start -> goal queries of a scene: its goal-directed trajectories (or their legs with
+    ``leg_m``), straight start-goal distance >= ``min_directness`` x driven length."""
+    legs = [leg for t in scene.trajectories for leg in split_legs(t, config.leg_m)]
+    return [leg for leg in legs if len(leg["xy"]) >= 2 and directness(leg["xy"]) >= config.min_directness]
 
 
 def cap_trajectories(data: list[SiteTrajectories], n_max: int, seed: int = 0) -> list[SiteTrajectories]:

@@ -689,7 +689,7 @@ def traces_to_trajectories(kept: Iterable[Trace], grid: SceneGrid) -> list[Traje
     return out
 
 
-def _directness(xy: np.ndarray, unit_m: float) -> float:
+def directness(xy: np.ndarray) -> float:
     """Straight start-goal distance over driven length (1 = straight, ~0 = a closed loop)."""
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
     return float(np.hypot(*(xy[-1] - xy[0]))) / length if length > 0 else 0.0
@@ -703,18 +703,18 @@ def augment_trajectories(
     max_len_m: float = 1500.0,
     per_km: float = 2.0,
     max_per_trace: int = 20,
-    min_directness: float = 0.5,
+    min_directness: float = 0.0,
     tries_per_window: int = 20,
 ) -> list[Trajectory]:
     """Random start-goal windows of ``min_len_m``..``max_len_m`` along each kept trace.
 
     A trace of length L yields up to ``clip(ceil(per_km * L / 1000), 1, max_per_trace)``
     windows (overlap allowed); one no longer than ``max_len_m`` contributes itself whole as the
-    first; traces shorter than ``min_len_m`` yield none. Each window must be goal-directed:
-    straight start-goal distance / driven length >= ``min_directness``. A window that loops
-    back (one logged drive chaining several trips) is no planning query — a planner asked for
-    its start and goal returns the direct route and d_F measures the loop, not the costmap —
-    so such windows are redrawn, at most ``tries_per_window`` times per window wanted.
+    first; traces shorter than ``min_len_m`` yield none. With ``min_directness`` > 0 a window
+    must be goal-directed (straight start-goal distance / driven length >= it) and is redrawn
+    otherwise, at most ``tries_per_window`` times per window wanted. The default keeps every
+    window: whole drives end at real origins and destinations, which the corridor grouping
+    needs; the benchmark selects goal-directed queries itself (``--min-directness``).
     """
     if not 0 < min_len_m <= max_len_m:
         raise ValueError(f"need 0 < min_len_m <= max_len_m, got {min_len_m}, {max_len_m}")
@@ -733,7 +733,7 @@ def augment_trajectories(
         segs: list[tuple[float, float, np.ndarray]] = []
         if total <= max_len_m:
             seg = _cut(xy, s, 0.0, total)
-            if _directness(seg, unit_m) >= min_directness:
+            if directness(seg) >= min_directness:
                 segs.append((0.0, total, seg))
         for _ in range(tries_per_window * n):
             if len(segs) >= n:
@@ -741,12 +741,12 @@ def augment_trajectories(
             length = rng.uniform(min_len_m, min(max_len_m, total))
             a = rng.uniform(0.0, total - length)
             seg = _cut(xy, s, a, a + length)
-            if _directness(seg, unit_m) >= min_directness:
+            if directness(seg) >= min_directness:
                 segs.append((a, a + length, seg))
         for k, (a, b, seg) in enumerate(segs):
             out.append(_make_traj(f"{stem}:{tr.name}:{k:03d}", src, seg, unit_m,
                                   {"trace": tr.name, "from_m": round(a, 2), "to_m": round(b, 2),
-                                   "directness": round(_directness(seg, unit_m), 3)}))
+                                   "directness": round(directness(seg), 3)}))
     return out
 
 
