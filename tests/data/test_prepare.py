@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
@@ -196,13 +195,9 @@ def test_trace_prefix_matching(tmp_path):
 
 @pytest.mark.real
 def test_autzen_real(real_data, tmp_path, capsys):
-    src = real_data / "autzen"
-    raw = tmp_path / "raw"
-    (raw / "pointcloud").mkdir(parents=True)
-    (raw / "geotiff").mkdir()
-    os.symlink(src / "autzen_trim.laz", raw / "pointcloud" / "autzen.laz")
-    for name in ("autzen.jpg", "autzen.wld", "autzen.jpg.aux.xml"):
-        os.symlink(src / name, raw / "geotiff" / name)
+    from tests.helpers.scenes import autzen_raw_layout
+
+    raw = autzen_raw_layout(real_data, tmp_path / "raw")
     out = tmp_path / "scenes"
     assert cli(["--raw", str(raw), "--out", str(out), "--require", "lidar,imagery", "--no-progress"]) == 0
     sc = load_scene(out / "autzen")
@@ -219,6 +214,7 @@ def test_autzen_real(real_data, tmp_path, capsys):
 
     from lightning_trav.data.lidar import read_lidar
 
+    src = real_data / "autzen"
     las = laspy.read(src / "autzen_trim.laz")
     pts = read_lidar(src / "autzen_trim.laz")
     g = sc.grid.scaled(m.img_factor)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +39,9 @@ def test_exported_model_plans_on_held_out_scene(small_onnx, prepared_scenes, tmp
 @pytest.mark.real
 def test_onboard_plans_on_prepared_autzen(real_data: Path, small_onnx, tmp_path) -> None:
     from lightning_trav.data.prepare import cli as prepare
+    from tests.helpers.scenes import autzen_raw_layout
 
-    src = real_data / "autzen"
-    raw = tmp_path / "raw"
-    (raw / "pointcloud").mkdir(parents=True)
-    (raw / "geotiff").mkdir()
-    os.symlink(src / "autzen_trim.laz", raw / "pointcloud" / "autzen.laz")
-    for name in ("autzen.jpg", "autzen.wld", "autzen.jpg.aux.xml"):
-        os.symlink(src / name, raw / "geotiff" / name)
+    raw = autzen_raw_layout(real_data, tmp_path / "raw")
     scenes = tmp_path / "scenes"
     if prepare(["--raw", str(raw), "--out", str(scenes), "--require", "lidar,imagery", "--no-progress"]) != 0:
         pytest.fail("prepare failed on Autzen")

@@ -125,3 +125,16 @@ def make_prepared_scenes(root: Path, n_scenes: int = 3, size: int = 64, seed: in
                         "crs": g.crs.to_string(), "labeled": meta["labeled"]})
     write_index(root, entries)
     return dirs
+
+
+def autzen_raw_layout(real_data: Path, raw: Path) -> Path:
+    """A raw dataset layout of symlinks to the real Autzen sample (LiDAR + JPEG orthophoto)."""
+    import os
+
+    src = Path(real_data) / "autzen"
+    (raw / "pointcloud").mkdir(parents=True)
+    (raw / "geotiff").mkdir()
+    os.symlink(src / "autzen_trim.laz", raw / "pointcloud" / "autzen.laz")
+    for name in ("autzen.jpg", "autzen.wld", "autzen.jpg.aux.xml"):
+        os.symlink(src / name, raw / "geotiff" / name)
+    return raw
