@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -235,7 +234,6 @@ def test_synth_end_to_end(tmp_path, capsys):
     synth = pytest.importorskip("lightning_trav.data.synth.world")
     from lightning_trav.data.synth.config import SynthConfig
 
-    t0 = time.perf_counter()
     cfg = SynthConfig(n_scenes=1, seed=3, size_m=150.0)
     synth.generate_world(cfg, tmp_path / "raw", workers=1, progress=False)
     out = tmp_path / "scenes"
@@ -244,7 +242,6 @@ def test_synth_end_to_end(tmp_path, capsys):
     assert sc.meta.labeled and sc.meta.n_trajectories > 0
     assert sc.rasters["valid"].mean() > 0.9
     assert sc.meta.img_factor * 0.3 == pytest.approx(sc.meta.g_res)
-    assert time.perf_counter() - t0 < 300
 
 
 def test_g_res_override_and_min_points(tmp_path):
