@@ -1,27 +1,63 @@
 #!/usr/bin/env bash
 # Corridor ablation (issue 3): on held-out synthetic scenes, does the full loss (D) give a higher
 # mean T on dense corridors than on sparse alternatives between the same endpoints, and a
-# larger gap than the corridor-only loss (A)? Trains A and D with the same data, split and
-# schedule on CPU, then scores both checkpoints with `benchmark` (corridor table included).
-#   bash benchmarks/ablation_corridors.sh [OUT] ; env: SCENES (default 6), EPOCHS (default 12)
+# larger gap than the corridor-only loss (A)?
+#
+# Trains A and D on one synthetic world (seed 0; its own train/val split) with the same data,
+# network and schedule, once per training seed, and scores each seed's pair on a second world
+# that no model saw (seed 1), with the world's true cost as an oracle row. Per seed it prints the
+# corridor table (Delta = T_dense - T_sparse; "Delta - Delta(A)" is paired over the same corridor
+# pairs), then the mean over seeds.
+#   bash benchmarks/ablation_corridors.sh [OUT]
+#   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
+#        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/ablation_corridors}
 PY=.venv/bin/python
 SCENES=${SCENES:-6}
+HELDOUT=${HELDOUT:-4}
 EPOCHS=${EPOCHS:-12}
+SEEDS=${SEEDS:-0 1 2}
 mkdir -p "$OUT"
-[ -f "$OUT/scenes/index.json" ] || {
-  $PY -m lightning_trav synth --out "$OUT/raw" --scenes "$SCENES" --seed 0
-  $PY -m lightning_trav prepare --raw "$OUT/raw" --out "$OUT/scenes"
+
+world() {  # NAME SEED N_SCENES
+  [ -f "$OUT/$1/scenes/index.json" ] && return 0
+  $PY -m lightning_trav synth --out "$OUT/$1/raw" --scenes "$3" --seed "$2"
+  $PY -m lightning_trav prepare --raw "$OUT/$1/raw" --out "$OUT/$1/scenes"
 }
-for V in A D; do
-  [ -f "$OUT/train_$V/checkpoints/last.ckpt" ] && continue
-  $PY -m lightning_trav fit --config "configs/ablation_$V.yaml" --data.scenes_root "$OUT/scenes" \
-    --trainer.max_epochs "$EPOCHS" --trainer.default_root_dir "$OUT/train_$V" \
-    --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$OUT/train_$V"
+world train 0 "$SCENES"
+world heldout 1 "$HELDOUT"
+
+for S in $SEEDS; do
+  for V in A D; do
+    R="$OUT/train_${V}_s$S"
+    [ -f "$R/checkpoints/last.ckpt" ] && continue
+    $PY -m lightning_trav fit --config "configs/ablation_$V.yaml" --data.scenes_root "$OUT/train/scenes" \
+      --seed_everything "$S" --trainer.max_epochs "$EPOCHS" --trainer.default_root_dir "$R" \
+      --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$R" \
+      --trainer.enable_progress_bar false
+  done
+  $PY -m lightning_trav benchmark --scenes "$OUT/heldout/scenes" --split all --methods --no-figures \
+    --model "A=$OUT/train_A_s$S/checkpoints/last.ckpt" --model "D=$OUT/train_D_s$S/checkpoints/last.ckpt" \
+    --oracle-costmap "truth=$OUT/heldout/raw/truth/{scene}_cost.tif" --out "$OUT/benchmark_s$S"
 done
-$PY -m lightning_trav benchmark --scenes "$OUT/scenes" --split test \
-  --model "A=$OUT/train_A/checkpoints/last.ckpt" --model "D=$OUT/train_D/checkpoints/last.ckpt" \
-  --out "$OUT/benchmark"
-echo "corridor table: $OUT/benchmark (dense vs sparse mean T per method; Delta = T_dense - T_sparse)"
+
+$PY - "$OUT" $SEEDS <<'EOF'
+import json, sys
+import numpy as np
+out, seeds = sys.argv[1], sys.argv[2:]
+rows = {}
+for s in seeds:
+    for rec in json.load(open(f"{out}/benchmark_s{s}/table.json"))["corridors"]["summary"]:
+        rows.setdefault(rec["method"], []).append(rec)
+print(f"Over {len(seeds)} training seed(s), held-out world:")
+for m, recs in rows.items():
+    line = (f"  {m:6s} T_dense {np.mean([r['t_dense_mean'] for r in recs]):.3f}  "
+            f"T_sparse {np.mean([r['t_sparse_mean'] for r in recs]):.3f}  "
+            f"Delta {np.mean([r['delta_mean'] for r in recs]):+.4f}")
+    if all("delta_vs_ref_mean" in r for r in recs):
+        v = [r["delta_vs_ref_mean"] for r in recs]
+        line += f"  Delta - Delta(A) per seed {' '.join(f'{x:+.4f}' for x in v)} (mean {np.mean(v):+.4f})"
+    print(line)
+EOF

@@ -118,6 +118,11 @@ def main(args: argparse.Namespace) -> int:
     from lightning_trav.benchmark.report import summary_markdown
 
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
+    from lightning_trav.benchmark.corridors import corridor_markdown
+
+    corridors = corridor_markdown(result.corridor_summary)
+    if corridors:
+        print(corridors)
     print(f"results written to {args.out}")
     return 0
 

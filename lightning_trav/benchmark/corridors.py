@@ -205,8 +205,13 @@ def corridor_rows(pairs: list[CorridorPair], method: str, cost: np.ndarray, grid
     return rows
 
 
-def corridor_summary(rows: list[dict]) -> list[dict]:
-    """Per method: mean +- std of T_dense, T_sparse and Delta, and the share of pairs with Delta > 0."""
+def corridor_summary(rows: list[dict], reference: str | None = None) -> list[dict]:
+    """Per method: mean +- std (and standard error) of T_dense, T_sparse and Delta, the share of
+    pairs with Delta > 0, and with ``reference`` (a method name) the paired difference
+    Delta - Delta_reference over the pairs both scored: its mean, standard error and the share
+    of pairs where the method's Delta is larger. Pairing removes the pair-to-pair spread (some
+    alternatives are much worse than others for every costmap), which dominates the std."""
+    ref = {r["pair_id"]: r["delta"] for r in rows if r["method"] == reference and math.isfinite(r["delta"])}
     out = []
     for m in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == m and math.isfinite(r["delta"])]
@@ -216,6 +221,36 @@ def corridor_summary(rows: list[dict]) -> list[dict]:
         for k in ("t_dense", "t_sparse", "delta"):
             v = np.asarray([r[k] for r in mine])
             rec[f"{k}_mean"], rec[f"{k}_std"] = float(v.mean()), float(v.std())
+        rec["delta_se"] = rec["delta_std"] / math.sqrt(len(mine))
         rec["share_delta_positive"] = float(np.mean([r["delta"] > 0 for r in mine]))
+        if reference is not None and m != reference:
+            diff = np.asarray([r["delta"] - ref[r["pair_id"]] for r in mine if r["pair_id"] in ref])
+            if diff.size:
+                rec["reference"] = reference
+                rec["delta_vs_ref_mean"] = float(diff.mean())
+                rec["delta_vs_ref_se"] = float(diff.std() / math.sqrt(diff.size))
+                rec["share_beats_ref"] = float(np.mean(diff > 0))
         out.append(rec)
     return out
+
+
+def corridor_markdown(summary: list[dict]) -> str:
+    """The corridor summary as a Markdown table (empty string when no pair was found)."""
+    if not summary:
+        return ""
+    ref = next((s["reference"] for s in summary if "reference" in s), None)
+    head = "| method | pairs | T dense | T sparse | Delta (± s.e.) | Delta > 0 |"
+    if ref:
+        head += f" Delta - Delta({ref}) (± s.e.) | beats {ref} |"
+    lines = ["Dense corridor vs sparse alternative (Delta = T_dense - T_sparse, mean over pairs)", "", head,
+             "|" + "---|" * (head.count("|") - 1)]
+    for s in summary:
+        line = (f"| {s['method']} | {s['n_pairs']} | {s['t_dense_mean']:.3f} | {s['t_sparse_mean']:.3f} | "
+                f"{s['delta_mean']:+.4f} ± {s['delta_se']:.4f} | {s['share_delta_positive']:.2f} |")
+        if ref:
+            if "delta_vs_ref_mean" in s:
+                line += f" {s['delta_vs_ref_mean']:+.4f} ± {s['delta_vs_ref_se']:.4f} | {s['share_beats_ref']:.2f} |"
+            else:
+                line += " ref | - |"
+        lines.append(line)
+    return "\n".join(lines) + "\n"

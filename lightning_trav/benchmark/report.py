@@ -7,6 +7,7 @@ Layout of ``RESULTS/``::
                                       geometric weights per site and the corridor ablation
     rows.csv                          one row per trajectory and method (protocol.ROW_COLUMNS)
     corridors.csv                     dense vs sparse corridor traversability per method
+    corridors.md                      its summary per method (paired against the first model)
     routes/<scene>.geojson            driven paths and every candidate route, scene CRS
     figures/<scene>.png               costmap per method with driven path and chosen routes
     figures/d_frechet.png             d_F distribution per method

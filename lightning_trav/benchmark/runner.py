@@ -236,9 +236,12 @@ def run_benchmark(
         bar.close()
 
     summary, best = summarize(rows, kinds)
-    c_summary = corr.corridor_summary(c_rows)
+    # Paired corridor comparison against the first learned model (e.g. ablation A vs D).
+    c_summary = corr.corridor_summary(c_rows, reference=learned[0].name if learned else None)
     report.write_rows_csv(out / "rows.csv", rows)
     report.write_corridors_csv(out / "corridors.csv", c_rows)
+    if c_summary:
+        report.write_text(out / "corridors.md", corr.corridor_markdown(c_summary))
     if config.figures:
         report.plot_d_frechet(out / "figures" / "d_frechet.png", rows, list(kinds))
     w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}

@@ -93,6 +93,8 @@ def test_learned_onnx_model(tmp_path, prepared_scenes):
     assert all(0 < float(r["driven_mean_cost"]) < 1 for r in learned)
     doc = json.loads((out / "table.json").read_text())
     assert {m["method"]: m["kind"] for m in doc["methods"]} == {"tiny": "learned", "uniform": "sanity"}
+    # these tiny scenes have no dense/sparse corridor pair: no corridor table is written
+    assert doc["corridors"]["summary"] == [] and not (out / "corridors.md").exists()
 
 
 @pytest.mark.parametrize(

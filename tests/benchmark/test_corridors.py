@@ -7,6 +7,7 @@ import pytest
 from rasterio.crs import CRS
 
 from lightning_trav.benchmark.corridors import (
+    corridor_markdown,
     corridor_rows,
     corridor_summary,
     endpoint_groups,
@@ -85,6 +86,36 @@ def test_delta_sign_follows_the_costmap(traces):
     assert by["good"]["delta"] == pytest.approx(by["good"]["t_dense"] - by["good"]["t_sparse"])
     s = {r["method"]: r for r in corridor_summary(rows)}
     assert s["good"]["share_delta_positive"] == 1.0 and s["bad"]["share_delta_positive"] == 0.0
+
+
+def test_summary_pairs_methods_against_a_reference():
+    """Paired difference over the pairs both methods scored, by hand."""
+
+    def row(method, pair, td, ts):
+        return {"method": method, "pair_id": pair, "t_dense": td, "t_sparse": ts, "delta": td - ts}
+
+    rows = [row("A", "p1", 0.8, 0.6), row("A", "p2", 0.7, 0.7), row("A", "p3", 0.9, 0.5),
+            row("D", "p1", 0.9, 0.6), row("D", "p2", 0.6, 0.7), row("D", "p4", 0.5, 0.5),
+            row("D", "p5", float("nan"), 0.5)]
+    s = {r["method"]: r for r in corridor_summary(rows, reference="A")}
+    a, d = s["A"], s["D"]
+    assert "delta_vs_ref_mean" not in a and a["n_pairs"] == 3
+    assert a["delta_mean"] == pytest.approx((0.2 + 0.0 + 0.4) / 3)
+    assert a["delta_se"] == pytest.approx(np.std([0.2, 0.0, 0.4]) / np.sqrt(3))
+    # D's non-finite pair is dropped; p4 has no A row: the paired mean uses p1 and p2 only
+    assert d["n_pairs"] == 3 and d["reference"] == "A"
+    diffs = [0.3 - 0.2, -0.1 - 0.0]
+    assert d["delta_vs_ref_mean"] == pytest.approx(np.mean(diffs))
+    assert d["delta_vs_ref_se"] == pytest.approx(np.std(diffs) / np.sqrt(2))
+    assert d["share_beats_ref"] == 0.5
+    md = corridor_markdown(list(s.values())).splitlines()
+    assert md[2].count("|") == md[3].count("|") == 9
+    assert md[4].startswith("| A | 3 |") and md[4].endswith("| ref | - |")
+    assert md[5].endswith("| +0.0000 ± 0.0707 | 0.50 |")  # diffs +0.1, -0.1: s.e. 0.1 / sqrt(2)
+    assert corridor_markdown([]) == ""
+    # without a reference: no paired columns
+    plain = corridor_markdown(corridor_summary(rows)).splitlines()
+    assert plain[2].count("|") == 7 and "delta_vs_ref_mean" not in corridor_summary(rows)[1]
 
 
 @pytest.mark.slow
