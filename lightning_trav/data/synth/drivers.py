@@ -3,7 +3,11 @@ their own noise (a perturbed cost and their own preference weights).
 
 Popular origin-destination pairs are driven by many drivers: their routes, planned on mildly
 perturbed costs, pile up in one dense corridor. A few drivers between the same ends avoid that
-corridor (a penalty around it) and give the sparse alternatives. Some traces chain a free leg
+corridor (a penalty around it) and give the sparse alternatives: they are in a hurry and tolerant
+of rough ground (a cost exponent well below 1 flattens the difference between a track and the
+meadow or scrub beside it, and their length term is 3-6 times larger), so they cut across what
+the others drive around, and their routes are physically worse, as the few traces off the
+popular way usually are in real driving logs. Some traces chain a free leg
 to another node, some start or end outside the scene, a few are walkers or parked vehicles.
 """
 
@@ -173,6 +177,9 @@ class RoutePlanner:
             for j in range(n_dense + n_alt):
                 route = "dense" if j < n_dense else "alternative"
                 drv = make_driver(rng)
+                if route == "alternative":  # shortcutters (see the module docstring)
+                    drv.length_weight *= float(rng.uniform(3.0, 6.0))
+                    drv.gamma = float(rng.uniform(0.3, 0.5))
                 c = perceived_cost(rng, self.cost, self.res, drv)
                 if route == "alternative":
                     c = np.where(c >= 1.0, c, np.minimum(c + penalty, 0.97)).astype(np.float32)
