@@ -7,7 +7,7 @@
 # network and schedule, once per training seed, and scores each seed's pair on a second world
 # that no model saw (seed 1), with the world's true cost as an oracle row. Per seed it prints the
 # corridor table (Delta = T_dense - T_sparse; "Delta - Delta(A)" is paired over the same corridor
-# pairs), then the mean over seeds.
+# pairs) and each model's agreement with the true cost, then the means over seeds.
 #   bash benchmarks/ablation_corridors.sh [OUT]
 #   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
 #        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2")
@@ -60,4 +60,11 @@ for m, recs in rows.items():
         v = [r["delta_vs_ref_mean"] for r in recs]
         line += f"  Delta - Delta(A) per seed {' '.join(f'{x:+.4f}' for x in v)} (mean {np.mean(v):+.4f})"
     print(line)
+agree = {}
+for s in seeds:
+    for rec in json.load(open(f"{out}/benchmark_s{s}/table.json"))["oracle_agreement"]:
+        agree.setdefault(rec["method"], []).append(rec)
+for m, recs in agree.items():
+    rho = " ".join(f"{r['spearman']:.3f}" for r in recs)
+    print(f"  {m:6s} vs true cost: Spearman per seed {rho}, MAE {np.mean([r['mae'] for r in recs]):.3f}")
 EOF

@@ -120,9 +120,11 @@ def main(args: argparse.Namespace) -> int:
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
     from lightning_trav.benchmark.corridors import corridor_markdown
 
-    corridors = corridor_markdown(result.corridor_summary)
-    if corridors:
-        print(corridors)
+    from lightning_trav.benchmark.agreement import agreement_markdown
+
+    for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
+        if extra:
+            print(extra)
     print(f"results written to {args.out}")
     return 0
 

@@ -8,6 +8,7 @@ Layout of ``RESULTS/``::
     rows.csv                          one row per trajectory and method (protocol.ROW_COLUMNS)
     corridors.csv                     dense vs sparse corridor traversability per method
     corridors.md                      its summary per method (paired against the first model)
+    oracle_agreement.csv              with --oracle-costmap: MAE / Spearman vs the true cost per scene
     routes/<scene>.geojson            driven paths and every candidate route, scene CRS
     figures/<scene>.png               costmap per method with driven path and chosen routes
     figures/d_frechet.png             d_F distribution per method
@@ -114,7 +115,16 @@ def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict)
     write_text(out / "table.csv", csv_text(SUMMARY_COLUMNS, summary))
     doc = {"best_baseline": best, "methods": [{k: _clean(v) for k, v in s.items()} for s in summary]}
     doc.update(extra)
-    write_text(out / "table.json", json.dumps(doc, indent=2, default=_clean_json))
+    write_text(out / "table.json", json.dumps(_clean_tree(doc), indent=2, default=_clean_json))
+
+
+def _clean_tree(o):
+    """``_clean`` through nested dicts and lists: table.json stays strict JSON (no NaN)."""
+    if isinstance(o, dict):
+        return {k: _clean_tree(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean_tree(v) for v in o]
+    return _clean(o)
 
 
 def _clean_json(o):

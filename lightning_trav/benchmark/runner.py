@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from lightning_trav import InputError
+from lightning_trav.benchmark import agreement as agree
 from lightning_trav.benchmark import corridors as corr
 from lightning_trav.benchmark import report
 from lightning_trav.benchmark.baselines import (
@@ -77,6 +78,7 @@ class BenchmarkResult:
     weights: dict[str, dict]
     corridor_rows: list[dict]
     corridor_summary: list[dict]
+    agreement_summary: list[dict] = field(default_factory=list)
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
@@ -196,6 +198,8 @@ def run_benchmark(
 
     rows: list[TrajectoryResult] = []
     c_rows: list[dict] = []
+    a_rows: list[dict] = []
+    oracle_names = [m.name for m in methods if m.kind == "oracle"]
     per_scene = {s.scene_id: queries(s, config) for s in scenes}
     total = sum(len(q) for q in per_scene.values())
     bar = None
@@ -226,6 +230,7 @@ def run_benchmark(
         )
         for name, c in costmaps.items():
             c_rows += corr.corridor_rows(pairs, name, c, scene.grid)
+        a_rows += agree.agreement_rows(scene.scene_id, costmaps, oracle_names)
         report.write_routes_geojson(out / "routes" / f"{scene.scene_id}.geojson", scene.scene_id, scene.grid,
                                     per_scene[scene.scene_id], scene_rows)
         if config.figures:
@@ -242,6 +247,9 @@ def run_benchmark(
     report.write_corridors_csv(out / "corridors.csv", c_rows)
     if c_summary:
         report.write_text(out / "corridors.md", corr.corridor_markdown(c_summary))
+    a_summary = agree.agreement_summary(a_rows)
+    if a_rows:
+        report.write_text(out / "oracle_agreement.csv", report.csv_text(agree.AGREEMENT_COLUMNS, a_rows))
     if config.figures:
         report.plot_d_frechet(out / "figures" / "d_frechet.png", rows, list(kinds))
     w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}
@@ -255,11 +263,12 @@ def run_benchmark(
         "n_trajectories": total,
         "corridors": {"endpoint_radius_m": config.endpoint_radius_m, "frechet_threshold_m": config.corridor_frechet_m,
                       "min_dense": config.corridor_min_dense, "summary": c_summary},
+        "oracle_agreement": a_summary,
         "run": run_info or {},
         "status_counts": _status_counts(rows),
     }
     report.write_summary(out, summary, best, extra)
-    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary)
+    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary)
 
 
 def _status_counts(rows: list[TrajectoryResult]) -> dict[str, dict[str, int]]:
