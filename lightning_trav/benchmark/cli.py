@@ -118,9 +118,8 @@ def main(args: argparse.Namespace) -> int:
     from lightning_trav.benchmark.report import summary_markdown
 
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
-    from lightning_trav.benchmark.corridors import corridor_markdown
-
     from lightning_trav.benchmark.agreement import agreement_markdown
+    from lightning_trav.benchmark.corridors import corridor_markdown
 
     for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
         if extra:
