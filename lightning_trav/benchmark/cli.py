@@ -115,12 +115,11 @@ def main(args: argparse.Namespace) -> int:
         scene_dirs, args.out, builtins=tuple(m for m in methods if m != "learned"), learned=learned,
         externals=externals, oracles=oracles, tune_dirs=tune_dirs, config=config, run_info=run_info,
     )
+    from lightning_trav.benchmark.agreement import agreement_markdown
+    from lightning_trav.benchmark.corridors import corridor_markdown
     from lightning_trav.benchmark.report import summary_markdown
 
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
-    from lightning_trav.benchmark.agreement import agreement_markdown
-    from lightning_trav.benchmark.corridors import corridor_markdown
-
     for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
         if extra:
             print(extra)
