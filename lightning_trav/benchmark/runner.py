@@ -78,7 +78,7 @@ class BenchmarkResult:
     weights: dict[str, dict]
     corridor_rows: list[dict]
     corridor_summary: list[dict]
-    agreement_summary: list[dict] = field(default_factory=list)
+    agreement_summary: list[dict]
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
