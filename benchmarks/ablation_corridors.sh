@@ -47,10 +47,13 @@ $PY - "$OUT" $SEEDS <<'EOF'
 import json, sys
 import numpy as np
 out, seeds = sys.argv[1], sys.argv[2:]
-rows = {}
+rows, agree = {}, {}
 for s in seeds:
-    for rec in json.load(open(f"{out}/benchmark_s{s}/table.json"))["corridors"]["summary"]:
+    doc = json.load(open(f"{out}/benchmark_s{s}/table.json"))
+    for rec in doc["corridors"]["summary"]:
         rows.setdefault(rec["method"], []).append(rec)
+    for rec in doc["oracle_agreement"]:
+        agree.setdefault(rec["method"], []).append(rec)
 print(f"Over {len(seeds)} training seed(s), held-out world:")
 for m, recs in rows.items():
     line = (f"  {m:6s} T_dense {np.mean([r['t_dense_mean'] for r in recs]):.3f}  "
@@ -60,11 +63,7 @@ for m, recs in rows.items():
         v = [r["delta_vs_ref_mean"] for r in recs]
         line += f"  Delta - Delta(A) per seed {' '.join(f'{x:+.4f}' for x in v)} (mean {np.mean(v):+.4f})"
     print(line)
-agree = {}
-for s in seeds:
-    for rec in json.load(open(f"{out}/benchmark_s{s}/table.json"))["oracle_agreement"]:
-        agree.setdefault(rec["method"], []).append(rec)
 for m, recs in agree.items():
-    rho = " ".join(f"{r['spearman']:.3f}" for r in recs)
+    rho = " ".join("n/a" if r["spearman"] is None else f"{r['spearman']:.3f}" for r in recs)
     print(f"  {m:6s} vs true cost: Spearman per seed {rho}, MAE {np.mean([r['mae'] for r in recs]):.3f}")
 EOF
