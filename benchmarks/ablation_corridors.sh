@@ -10,7 +10,9 @@
 # pairs) and each model's agreement with the true cost, then the means over seeds.
 #   bash benchmarks/ablation_corridors.sh [OUT]
 #   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
-#        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2")
+#        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2"),
+#        FIT_ARGS (extra `fit` arguments for both variants, e.g.
+#        "--model.network.trav_coupling false" for the uncoupled heads)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/ablation_corridors}
@@ -19,6 +21,7 @@ SCENES=${SCENES:-6}
 HELDOUT=${HELDOUT:-4}
 EPOCHS=${EPOCHS:-12}
 SEEDS=${SEEDS:-0 1 2}
+read -r -a FIT_EXTRA <<< "${FIT_ARGS:-}"
 mkdir -p "$OUT"
 
 world() {  # NAME SEED N_SCENES
@@ -36,7 +39,7 @@ for S in $SEEDS; do
     $PY -m lightning_trav fit --config "configs/ablation_$V.yaml" --data.scenes_root "$OUT/train/scenes" \
       --seed_everything "$S" --trainer.max_epochs "$EPOCHS" --trainer.default_root_dir "$R" \
       --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$R" \
-      --trainer.enable_progress_bar false
+      --trainer.enable_progress_bar false "${FIT_EXTRA[@]}"
   done
   $PY -m lightning_trav benchmark --scenes "$OUT/heldout/scenes" --split all --methods --no-figures \
     --model "A=$OUT/train_A_s$S/checkpoints/last.ckpt" --model "D=$OUT/train_D_s$S/checkpoints/last.ckpt" \

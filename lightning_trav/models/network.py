@@ -14,6 +14,9 @@ drive where it is traversable, so the corridor terms raise T on driven corridors
 on unlabeled ground, with a fixed sign. (Feeding logit_T as a plain input channel lets the
 path head use it with either sign, and the corridor-only ablation A then learned an inverted
 T on synthetic crops: road 0.13 vs off-road 0.42.)
+``trav_coupling=False`` drops the ``+ softplus(a) * logit_T`` term: the issue's literal two
+heads, where the corridor terms reach T only through the shared features F (in ablation A, T
+then gets no gradient at all). Kept to measure what the coupling does; the default couples.
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
@@ -55,6 +58,7 @@ class TravNet(nn.Module):
         lidar_width: int = 64,
         n_refine: int = 2,
         fixed_tile: int | None = None,
+        trav_coupling: bool = True,
     ) -> None:
         super().__init__()
         if lidar_width != feat_channels:
@@ -70,8 +74,10 @@ class TravNet(nn.Module):
         if not single_head:
             self.goal_encoder = GoalEncoder(goal_channels, fusion_stride)
             self.path_head = Head(feat_channels + goal_channels, hidden=feat_channels)
-            # softplus(0.5413) = 1: path logits start as head + T's logit (see the module docstring).
-            self.trav_to_path = nn.Parameter(torch.tensor(0.5413))
+            if trav_coupling:
+                # softplus(0.5413) = 1: path logits start as head + T's logit (module docstring).
+                self.trav_to_path = nn.Parameter(torch.tensor(0.5413))
+        self.trav_coupling = bool(trav_coupling) and not single_head
         self.fusion_stride = int(fusion_stride)
         self.image_scale = int(image_scale)
         self.fixed_tile = fixed_tile if fixed_tile is not None else image_encoder.fixed_tile
@@ -143,8 +149,9 @@ class TravNet(nn.Module):
         start = zeros if start is None else start
         goal = zeros if goal is None else goal
         g = self.goal_encoder(start, goal)
-        coupling = nn.functional.softplus(self.trav_to_path)
-        path_coarse = self.path_head.logits(torch.cat([f, g], dim=1)) + coupling * t_coarse
+        path_coarse = self.path_head.logits(torch.cat([f, g], dim=1))
+        if self.trav_coupling:
+            path_coarse = path_coarse + nn.functional.softplus(self.trav_to_path) * t_coarse
         path = upsample(path_coarse, (h_full, w_full))
         return {"traversability": trav, "path_logits": path}
 
@@ -161,6 +168,7 @@ def build_network(
     n_refine: int = 2,
     encoder_kwargs: dict[str, Any] | None = None,
     load_weights: bool = True,
+    trav_coupling: bool = True,
 ) -> TravNet:
     """Build TravNet from plain config values (what TravTask saves under hparams['network']).
 
@@ -168,7 +176,8 @@ def build_network(
     ``weights`` = local .pth/.safetensors). ``tile``: fixed tile side in LiDAR cells for export
     (DINOv3 defaults to 1024). ``encoder_kwargs``: extra encoder options (fpn_width, n_levels,
     timm sizes such as embed_dim/depth/num_heads for tests). ``load_weights=False`` builds the
-    architecture only (the weights then come from a training checkpoint).
+    architecture only (the weights then come from a training checkpoint). ``trav_coupling``:
+    add softplus(a) * logit_T to the path logits (see the module docstring).
     """
     kw = dict(encoder_kwargs or {})
     if image_encoder == "small_cnn":
@@ -191,6 +200,7 @@ def build_network(
         goal_channels=goal_channels,
         lidar_width=feat_channels,
         n_refine=n_refine,
+        trav_coupling=trav_coupling,
     )
 
 

@@ -298,3 +298,17 @@ def test_path_logits_rise_with_traversability():
     torch.testing.assert_close(
         b["path_logits"] - a["path_logits"], torch.full_like(a["path_logits"], coupling)
     )
+
+
+def test_uncoupled_path_logits_ignore_traversability():
+    torch.manual_seed(0)
+    net = build_network("small_cnn", trav_coupling=False).eval()
+    assert not hasattr(net, "trav_to_path")
+    image, lidar = _inputs(1, 32, 32)
+    start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
+    with torch.no_grad():
+        a = net(image, lidar, start, goal)
+        net.trav_head.out.bias += 1.0
+        b = net(image, lidar, start, goal)
+    assert torch.equal(a["path_logits"], b["path_logits"])
+    assert not torch.equal(a["traversability"], b["traversability"])
