@@ -1,4 +1,5 @@
-"""Baseline costmaps: normalised height, a hand-designed geometric blend tuned per site, uniform.
+"""Baseline costmaps: normalised height, a hand-designed geometric blend tuned per site, uniform,
+and the loss's own LiDAR priors as a costmap (``priors_costmap``, an ablation row).
 
 The geometric costmap is the weighted sum of six terrain features, each mapped to [0, 1] with a
 fixed physical scale (so one weight means the same on every site):
@@ -63,6 +64,29 @@ def height_costmap(scene: Scene) -> np.ndarray:
 def uniform_costmap(scene: Scene) -> np.ndarray:
     """Zero cost everywhere: routes minimise length only (the sanity row)."""
     return np.zeros(scene.grid.shape, np.float32)
+
+
+def priors_costmap(scene: Scene) -> np.ndarray:
+    """1 - the loss's LiDAR priors (intensity, slope, height gradient) averaged with their
+    default weights: per cell, the T that minimises those three terms, so what the priors
+    alone say before any learning. The height prior's 95th percentile is the whole scene's
+    (training takes it per crop); LiDAR holes take the nearest valid cell's cost."""
+    import torch  # the priors are the loss's own torch functions; only this method needs torch
+
+    from lightning_trav.data.channels import build_lidar_stack
+    from lightning_trav.losses import LossWeights
+    from lightning_trav.priors import height_prior, intensity_prior, slope_prior
+
+    w = LossWeights()
+    lidar = torch.from_numpy(build_lidar_stack(scene.rasters, scene.meta.height_offset))[None]
+    with torch.no_grad():
+        h_prior, h_mask = height_prior(lidar)
+        t = (w.intensity * intensity_prior(lidar) + w.slope * slope_prior(lidar)
+             + w.height * torch.where(h_mask, h_prior, torch.ones_like(h_prior)))
+        t = (t / (w.intensity + w.slope + w.height))[0, 0].numpy().astype(np.float64)
+    t[~scene.rasters["valid"].astype(bool)] = np.nan
+    cost = 1.0 - fill_nearest(t, f"{scene.path}/valid.tif")
+    return np.clip(cost, 0.0, MAX_BASELINE_COST).astype(np.float32)
 
 
 def _neighbour_diffs(z: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from lightning_trav.benchmark.baselines import (
     blend,
     geometric_features,
     height_costmap,
+    priors_costmap,
     site_of,
     sweep_weights,
     uniform_costmap,
@@ -36,8 +37,7 @@ from lightning_trav.benchmark.stats import summarize
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.data.traces import directness
 
-BUILTIN_METHODS = ("learned", "geometric", "height", "uniform")
-KINDS = {"geometric": "baseline", "height": "baseline", "uniform": "sanity"}
+BUILTIN_METHODS = ("learned", "geometric", "height", "uniform", "priors")
 
 
 @dataclass
@@ -142,6 +142,8 @@ def builtin_method(name: str, weights: dict[str, SweepResult]) -> Method:
         return Method("height", "baseline", height_costmap)
     if name == "uniform":
         return Method("uniform", "sanity", uniform_costmap)
+    if name == "priors":  # the training targets, not a baseline of the paper: never the reference
+        return Method("priors", "ablation", priors_costmap)
     if name == "geometric":
         def geo(scene: Scene) -> np.ndarray:
             sw = weights.get(site_of(scene))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,12 +19,14 @@ from lightning_trav.benchmark.baselines import (
     geometric_features,
     height_costmap,
     horn_slope,
+    priors_costmap,
     simplex_grid,
     step_height,
     sweep_weights,
     terrain_ruggedness,
 )
 from lightning_trav.benchmark.protocol import PlanSettings
+from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import astar, cells_to_world
@@ -60,6 +63,22 @@ def test_fill_nearest_and_features_have_no_nan(prepared_scenes):
     # off_way is 0 on the mapped track, water 1 on the mapped pond
     assert f[GEOMETRIC_FEATURES.index("off_way")][scene.rasters["osm_track"] > 0].max() == 0.0
     assert f[GEOMETRIC_FEATURES.index("water")][scene.rasters["osm_water"] > 0].min() == 1.0
+
+
+def test_priors_costmap_by_hand():
+    shape = (6, 8)
+    rasters = {name: np.zeros(shape, np.float32) for name in LIDAR_CHANNELS}
+    rasters["height"][:] = 102.0  # flat: height prior 1
+    rasters["inv_intensity"][:] = 0.4  # intensity prior 0.6
+    rasters["slope"][1, 2] = 0.445  # one sigma: slope prior exp(-1/2)
+    rasters["valid"][:] = 1.0
+    rasters["valid"][4, 7] = 0.0  # a hole takes its nearest valid neighbour's cost
+    scene = SimpleNamespace(rasters=rasters, meta=SimpleNamespace(height_offset=100.0), path="s")
+    c = priors_costmap(scene)
+    flat = 1.0 - (0.05 * 0.6 + 0.02 * 1.0 + 0.02 * 1.0) / 0.09
+    assert c.dtype == np.float32 and c.shape == shape
+    assert c[0, 0] == pytest.approx(flat, abs=1e-6) and c[4, 7] == pytest.approx(flat, abs=1e-6)
+    assert c[1, 2] == pytest.approx(1.0 - (0.05 * 0.6 + 0.02 * math.exp(-0.5) + 0.02) / 0.09, abs=1e-6)
 
 
 def test_simplex_grid():

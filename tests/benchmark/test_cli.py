@@ -84,15 +84,16 @@ def test_learned_onnx_model(tmp_path, prepared_scenes):
     model = make_tiny_onnx(tmp_path / "tiny.onnx", image_scale=2, tile=32)
     out = tmp_path / "res"
     rc = cli(["--scenes", str(prepared_scenes), "--split", "test", "--out", str(out), "--no-progress",
-              "--no-figures", "--model", f"tiny={model}", "--methods", "learned", "uniform"])
+              "--no-figures", "--model", f"tiny={model}", "--methods", "learned", "uniform", "priors"])
     assert rc == 0
     rows = _read_csv(out / "rows.csv")
-    assert {r["method"] for r in rows} == {"tiny", "uniform"}
+    assert {r["method"] for r in rows} == {"tiny", "uniform", "priors"}
     learned = [r for r in rows if r["method"] == "tiny"]
     assert learned and all(r["status"] == "ok" for r in learned)
     assert all(0 < float(r["driven_mean_cost"]) < 1 for r in learned)
     doc = json.loads((out / "table.json").read_text())
-    assert {m["method"]: m["kind"] for m in doc["methods"]} == {"tiny": "learned", "uniform": "sanity"}
+    kinds = {m["method"]: m["kind"] for m in doc["methods"]}
+    assert kinds == {"tiny": "learned", "uniform": "sanity", "priors": "ablation"}
     # these tiny scenes have no dense/sparse corridor pair: no corridor table is written
     assert doc["corridors"]["summary"] == [] and not (out / "corridors.md").exists()
 
