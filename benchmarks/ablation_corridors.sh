@@ -7,7 +7,8 @@
 # network and schedule, once per training seed, and scores each seed's pair on a second world
 # that no model saw (seed 1), with the world's true cost as an oracle row. Per seed it prints the
 # corridor table (Delta = T_dense - T_sparse; "Delta - Delta(A)" is paired over the same corridor
-# pairs) and each model's agreement with the true cost, then the means over seeds.
+# pairs) and each model's agreement with the true cost, then the means over seeds. The "priors"
+# row is the loss's LiDAR priors as a costmap: what the priors alone say, before any learning.
 #   bash benchmarks/ablation_corridors.sh [OUT]
 #   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
 #        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2"),
@@ -41,7 +42,7 @@ for S in $SEEDS; do
       --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$R" \
       --trainer.enable_progress_bar false "${FIT_EXTRA[@]}"
   done
-  $PY -m lightning_trav benchmark --scenes "$OUT/heldout/scenes" --split all --methods --no-figures \
+  $PY -m lightning_trav benchmark --scenes "$OUT/heldout/scenes" --split all --methods priors --no-figures \
     --model "A=$OUT/train_A_s$S/checkpoints/last.ckpt" --model "D=$OUT/train_D_s$S/checkpoints/last.ckpt" \
     --oracle-costmap "truth=$OUT/heldout/raw/truth/{scene}_cost.tif" --out "$OUT/benchmark_s$S"
 done

@@ -45,6 +45,7 @@ model:
       image_scale: 1
       fusion_stride: 4
       tile: 1024
+      trav_coupling: false  # true: the path logits also add logit(T) (models/network.py)
     loss:
       variant: D
       warmup_epochs: 3

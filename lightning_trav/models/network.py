@@ -5,18 +5,21 @@ Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
     image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,64,h,w) -+
     lidar (B,8,H,W) -> LidarCNN (full res, avg-pooled) -> (B,64,h,w) -> SpatialFiLM <-----------+
         -> Refinement -> F --> trav head -> logit_T --(bilinear)--> sigmoid -> traversability
-                           +-> path head([F, goal_encoder(start, goal)]) + softplus(a) * logit_T
-                               --(bilinear)--> path_logits
+                           +-> path head([F, goal_encoder(start, goal)]) --(bilinear)--> path_logits
 
-The traversability branch never sees start/goal, so T is goal-agnostic by construction. The
-path logits add T's coarse logit with a learnable weight kept positive (softplus): people
-drive where it is traversable, so the corridor terms raise T on driven corridors and lower it
-on unlabeled ground, with a fixed sign. (Feeding logit_T as a plain input channel lets the
-path head use it with either sign, and the corridor-only ablation A then learned an inverted
-T on synthetic crops: road 0.13 vs off-road 0.42.)
-``trav_coupling=False`` drops the ``+ softplus(a) * logit_T`` term: the issue's literal two
-heads, where the corridor terms reach T only through the shared features F (in ablation A, T
-then gets no gradient at all). Kept to measure what the coupling does; the default couples.
+The traversability branch never sees start/goal, so T is goal-agnostic by construction. The two
+heads share only F: the corridor terms shape F, and T is fitted by the anchors and LiDAR priors
+on top of it (in the corridor-only ablation A, T receives no gradient at all).
+
+``trav_coupling=True`` adds ``softplus(a) * logit_T`` to the path logits (a learnable weight
+kept positive), so the corridor terms also push T itself up on driven corridors and down on
+unlabeled ground. It is off by default because it makes T learn where people drive rather than
+what is traversable: on a held-out synthetic world (5 training seeds, 12 epochs; see
+benchmarks/ablation_corridors.sh) the full-loss model's T ranked the true cost with Spearman
+0.51 coupled vs 0.72 uncoupled (MAE 0.221 vs 0.152), its routes were 31.8 vs 30.5 m from the
+driven ones (d_F), and the coupled corridor-only ablation A got the same dense-vs-sparse gap as
+the full loss, because T was trained on the corridors alone. (Feeding logit_T as a plain input
+channel instead lets the path head use it with either sign; A then learned an inverted T.)
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
@@ -58,7 +61,7 @@ class TravNet(nn.Module):
         lidar_width: int = 64,
         n_refine: int = 2,
         fixed_tile: int | None = None,
-        trav_coupling: bool = True,
+        trav_coupling: bool = False,
     ) -> None:
         super().__init__()
         if lidar_width != feat_channels:
@@ -168,7 +171,7 @@ def build_network(
     n_refine: int = 2,
     encoder_kwargs: dict[str, Any] | None = None,
     load_weights: bool = True,
-    trav_coupling: bool = True,
+    trav_coupling: bool = False,
 ) -> TravNet:
     """Build TravNet from plain config values (what TravTask saves under hparams['network']).
 
@@ -246,6 +249,8 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     if not state:
         raise InputError(f"{path}: state_dict has no '{STATE_PREFIX}*' keys")
     net_kwargs = dict(net_kwargs)
+    # Checkpoints from before the option existed were coupled: their state says so.
+    net_kwargs.setdefault("trav_coupling", "trav_to_path" in state)
     has_backbone = any(k.startswith("image_encoder.backbone.") for k in state)
     if net_kwargs.get("image_encoder", "small_cnn") != "small_cnn" and has_backbone:
         # The frozen backbone is inside the checkpoint: no need for the original weights file.

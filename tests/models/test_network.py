@@ -96,8 +96,13 @@ def test_gradients_flow_only_where_expected():
     net.zero_grad(set_to_none=True)
     net(image, lidar, start, goal)["path_logits"].mean().backward()
     g = _grads(net)
-    for prefix in ("goal_encoder.", "path_head.", "lidar.", "image_encoder.", "trav_head."):
+    for prefix in ("goal_encoder.", "path_head.", "lidar.", "image_encoder."):
         assert any(v for n, v in g.items() if n.startswith(prefix)), prefix
+    # the heads share only F: the path logits never reach the traversability head
+    assert not any(v for n, v in g.items() if n.startswith("trav_head."))
+    coupled = build_network("small_cnn", trav_coupling=True).train()
+    coupled(image, lidar, start, goal)["path_logits"].mean().backward()
+    assert any(v for n, v in _grads(coupled).items() if n.startswith("trav_head."))
 
 
 def test_single_head_has_no_goal_path():
@@ -210,6 +215,21 @@ def test_network_from_checkpoint_round_trip(tmp_path, net):
         assert torch.equal(net(image, lidar)["path_logits"], net2(image, lidar)["path_logits"])
 
 
+def test_checkpoint_without_the_coupling_option_keeps_its_coupling(tmp_path):
+    torch.manual_seed(0)
+    coupled = build_network("small_cnn", trav_coupling=True).eval()
+    path = _save_ckpt(tmp_path / "old.ckpt", coupled, {"image_encoder": "small_cnn"})
+    net2, _ = network_from_checkpoint(path)
+    assert net2.trav_coupling
+    image, lidar = _inputs(1, 32, 32)
+    start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
+    with torch.no_grad():
+        assert torch.equal(
+            coupled(image, lidar, start, goal)["path_logits"],
+            net2(image, lidar, start, goal)["path_logits"],
+        )
+
+
 def test_network_from_checkpoint_dinov3_without_weights_file(tmp_path, dino_weights):
     net = _dino_net(dino_weights).eval()
     kw = {
@@ -284,9 +304,9 @@ def test_network_from_a_real_lightning_checkpoint(tmp_path):
         )
 
 
-def test_path_logits_rise_with_traversability():
+def test_coupled_path_logits_rise_with_traversability():
     torch.manual_seed(0)
-    net = build_network("small_cnn").eval()
+    net = build_network("small_cnn", trav_coupling=True).eval()
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
     with torch.no_grad():
@@ -302,7 +322,7 @@ def test_path_logits_rise_with_traversability():
 
 def test_uncoupled_path_logits_ignore_traversability():
     torch.manual_seed(0)
-    net = build_network("small_cnn", trav_coupling=False).eval()
+    net = build_network("small_cnn").eval()  # the default: heads share only F
     assert not hasattr(net, "trav_to_path")
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
