@@ -51,9 +51,11 @@ $PY - "$OUT" $SEEDS <<'EOF'
 import json, sys
 import numpy as np
 out, seeds = sys.argv[1], sys.argv[2:]
-rows, agree = {}, {}
+rows, agree, dfr = {}, {}, {}
 for s in seeds:
     doc = json.load(open(f"{out}/benchmark_s{s}/table.json"))
+    for rec in doc["methods"]:
+        dfr.setdefault(rec["method"], []).append(rec["d_frechet_m_mean"])
     for rec in doc["corridors"]["summary"]:
         rows.setdefault(rec["method"], []).append(rec)
     for rec in doc["oracle_agreement"]:
@@ -63,11 +65,17 @@ for m, recs in rows.items():
     line = (f"  {m:6s} T_dense {np.mean([r['t_dense_mean'] for r in recs]):.3f}  "
             f"T_sparse {np.mean([r['t_sparse_mean'] for r in recs]):.3f}  "
             f"Delta {np.mean([r['delta_mean'] for r in recs]):+.4f}")
-    if all("delta_vs_ref_mean" in r for r in recs):
-        v = [r["delta_vs_ref_mean"] for r in recs]
-        line += f"  Delta - Delta(A) per seed {' '.join(f'{x:+.4f}' for x in v)} (mean {np.mean(v):+.4f})"
+    if len(recs) > 1:
+        line += f" (seed std {np.std([r['delta_mean'] for r in recs], ddof=1):.4f})"
     print(line)
+    if m != "A" and all(r.get("delta_vs_ref_mean") is not None for r in recs):
+        v = np.array([r["delta_vs_ref_mean"] for r in recs])
+        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+        print(f"         Delta - Delta(A) per seed {' '.join(f'{x:+.4f}' for x in v)}: mean {v.mean():+.4f}"
+              f" +- {se:.4f} (s.e. over seeds), larger than A in {(v > 0).sum()} of {len(v)} seeds")
 for m, recs in agree.items():
     rho = " ".join("n/a" if r["spearman"] is None else f"{r['spearman']:.3f}" for r in recs)
     print(f"  {m:6s} vs true cost: Spearman per seed {rho}, MAE {np.mean([r['mae'] for r in recs]):.3f}")
+for m, v in dfr.items():
+    print(f"  {m:6s} route d_F {np.mean(v):.2f} m (mean over seeds; per seed {' '.join(f'{x:.1f}' for x in v)})")
 EOF

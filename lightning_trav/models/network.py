@@ -13,12 +13,12 @@ on top of it (in the corridor-only ablation A, T receives no gradient at all).
 
 ``trav_coupling=True`` adds ``softplus(a) * logit_T`` to the path logits (a learnable weight
 kept positive), so the corridor terms also push T itself up on driven corridors and down on
-unlabeled ground. It is off by default because it makes T learn where people drive rather than
-what is traversable: on a held-out synthetic world (5 training seeds, 12 epochs; see
-benchmarks/ablation_corridors.sh) the full-loss model's T ranked the true cost with Spearman
-0.51 coupled vs 0.72 uncoupled (MAE 0.221 vs 0.152), its routes were 31.8 vs 30.5 m from the
-driven ones (d_F), and the coupled corridor-only ablation A got the same dense-vs-sparse gap as
-the full loss, because T was trained on the corridors alone. (Feeding logit_T as a plain input
+unlabeled ground. It is off by default because T then learns where people drive rather than
+what is traversable. On a held-out synthetic world (benchmarks/ablation_corridors.sh, 12
+epochs), the full-loss model's T ranked the true cost with Spearman 0.51 coupled (5 training
+seeds) vs 0.72 uncoupled (10 seeds), MAE 0.221 vs 0.150; its routes were 31.8 vs 30.4 m from the
+driven ones (d_F); and the coupled corridor-only ablation A, trained on the corridors alone,
+got the full loss's dense-vs-sparse gap (+0.159 vs +0.162). (Feeding logit_T as a plain input
 channel instead lets the path head use it with either sign; A then learned an inverted T.)
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
