@@ -37,7 +37,7 @@ model:
       image_encoder: small_cnn
       image_scale: 2
       fusion_stride: 4
-      trav_coupling: false  # true: the path logits also add logit(T) (models/network.py)
+      trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
     loss:
       variant: D
       warmup_epochs: 3

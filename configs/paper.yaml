@@ -45,7 +45,7 @@ model:
       image_scale: 1
       fusion_stride: 4
       tile: 1024
-      trav_coupling: false  # true: the path logits also add logit(T) (models/network.py)
+      trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
     loss:
       variant: D
       warmup_epochs: 3

@@ -5,21 +5,24 @@ Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
     image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,64,h,w) -+
     lidar (B,8,H,W) -> LidarCNN (full res, avg-pooled) -> (B,64,h,w) -> SpatialFiLM <-----------+
         -> Refinement -> F --> trav head -> logit_T --(bilinear)--> sigmoid -> traversability
-                           +-> path head([F, goal_encoder(start, goal)]) --(bilinear)--> path_logits
+                           +-> path head([F, goal_encoder(start, goal)]) + softplus(a) * logit_T
+                               --(bilinear)--> path_logits
 
-The traversability branch never sees start/goal, so T is goal-agnostic by construction. The two
-heads share only F: the corridor terms shape F, and T is fitted by the anchors and LiDAR priors
-on top of it (in the corridor-only ablation A, T receives no gradient at all).
+The traversability branch never sees start/goal, so T is goal-agnostic by construction. The
+path logits add T's coarse logit with a learnable weight kept positive (softplus): people
+drive where it is traversable, so the corridor terms raise T on driven corridors and lower it
+on ground nobody drives (ponds, thickets), with a fixed sign. (Feeding logit_T as a plain
+input channel lets the path head use it with either sign, and the corridor-only ablation A
+then learned an inverted T on synthetic crops: road 0.13 vs off-road 0.42.)
 
-``trav_coupling=True`` adds ``softplus(a) * logit_T`` to the path logits (a learnable weight
-kept positive), so the corridor terms also push T itself up on driven corridors and down on
-unlabeled ground. It is off by default because T then learns where people drive rather than
-what is traversable. On a held-out synthetic world (benchmarks/ablation_corridors.sh, 12
-epochs), the full-loss model's T ranked the true cost with Spearman 0.51 coupled (5 training
-seeds) vs 0.72 uncoupled (10 seeds), MAE 0.221 vs 0.150; its routes were 31.8 vs 30.4 m from the
-driven ones (d_F); and the coupled corridor-only ablation A, trained on the corridors alone,
-got the full loss's dense-vs-sparse gap (+0.159 vs +0.162). (Feeding logit_T as a plain input
-channel instead lets the path head use it with either sign; A then learned an inverted T.)
+``trav_coupling=False`` drops that term: the heads share only F, T is fitted by the anchors and
+LiDAR priors alone, and in the corridor-only ablation A it gets no gradient at all. Measured on
+a held-out synthetic world (benchmarks/ablation_corridors.sh, 12 epochs; coupled 5 training
+seeds, uncoupled 10), the uncoupled full-loss T ranks the true cost of passable cells better
+(Spearman 0.72 vs 0.51, MAE 0.150 vs 0.221; route d_F 30.4 vs 31.8 m) but puts less cost on
+lethal cells (0.42 vs 0.61; water has no LiDAR returns, so no prior speaks for it), and on the
+demo world's test scene its routes were 44.3 m from the driven ones vs 31.1 m coupled (uniform
+costmap 36.9 m). The coupled network is the default for that reason.
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
@@ -61,7 +64,7 @@ class TravNet(nn.Module):
         lidar_width: int = 64,
         n_refine: int = 2,
         fixed_tile: int | None = None,
-        trav_coupling: bool = False,
+        trav_coupling: bool = True,
     ) -> None:
         super().__init__()
         if lidar_width != feat_channels:
@@ -171,7 +174,7 @@ def build_network(
     n_refine: int = 2,
     encoder_kwargs: dict[str, Any] | None = None,
     load_weights: bool = True,
-    trav_coupling: bool = False,
+    trav_coupling: bool = True,
 ) -> TravNet:
     """Build TravNet from plain config values (what TravTask saves under hparams['network']).
 

@@ -82,7 +82,7 @@ def _grads(net) -> dict[str, bool]:
 
 def test_gradients_flow_only_where_expected():
     torch.manual_seed(0)
-    net = build_network("small_cnn").train()
+    net = build_network("small_cnn", trav_coupling=False).train()
     # FiLM's output conv starts at zero (identity fusion); after any step it is not.
     torch.nn.init.normal_(net.film.out.weight, std=0.01)
     image, lidar = _inputs(2, 32, 32)
@@ -98,9 +98,9 @@ def test_gradients_flow_only_where_expected():
     g = _grads(net)
     for prefix in ("goal_encoder.", "path_head.", "lidar.", "image_encoder."):
         assert any(v for n, v in g.items() if n.startswith(prefix)), prefix
-    # the heads share only F: the path logits never reach the traversability head
+    # uncoupled, the heads share only F: the path logits never reach the traversability head
     assert not any(v for n, v in g.items() if n.startswith("trav_head."))
-    coupled = build_network("small_cnn", trav_coupling=True).train()
+    coupled = build_network("small_cnn").train()
     coupled(image, lidar, start, goal)["path_logits"].mean().backward()
     assert any(v for n, v in _grads(coupled).items() if n.startswith("trav_head."))
 
@@ -215,17 +215,18 @@ def test_network_from_checkpoint_round_trip(tmp_path, net):
         assert torch.equal(net(image, lidar)["path_logits"], net2(image, lidar)["path_logits"])
 
 
-def test_checkpoint_without_the_coupling_option_keeps_its_coupling(tmp_path):
+@pytest.mark.parametrize("coupling", [True, False])
+def test_checkpoint_without_the_coupling_key_loads_as_saved(tmp_path, coupling):
     torch.manual_seed(0)
-    coupled = build_network("small_cnn", trav_coupling=True).eval()
-    path = _save_ckpt(tmp_path / "old.ckpt", coupled, {"image_encoder": "small_cnn"})
-    net2, _ = network_from_checkpoint(path)
-    assert net2.trav_coupling
+    saved = build_network("small_cnn", trav_coupling=coupling).eval()
+    path = _save_ckpt(tmp_path / "c.ckpt", saved, {"image_encoder": "small_cnn"})
+    net2, _ = network_from_checkpoint(path)  # the state dict says whether it was coupled
+    assert net2.trav_coupling is coupling
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
     with torch.no_grad():
         assert torch.equal(
-            coupled(image, lidar, start, goal)["path_logits"],
+            saved(image, lidar, start, goal)["path_logits"],
             net2(image, lidar, start, goal)["path_logits"],
         )
 
@@ -306,7 +307,7 @@ def test_network_from_a_real_lightning_checkpoint(tmp_path):
 
 def test_coupled_path_logits_rise_with_traversability():
     torch.manual_seed(0)
-    net = build_network("small_cnn", trav_coupling=True).eval()
+    net = build_network("small_cnn").eval()  # the default couples
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
     with torch.no_grad():
@@ -322,7 +323,7 @@ def test_coupled_path_logits_rise_with_traversability():
 
 def test_uncoupled_path_logits_ignore_traversability():
     torch.manual_seed(0)
-    net = build_network("small_cnn").eval()  # the default: heads share only F
+    net = build_network("small_cnn", trav_coupling=False).eval()
     assert not hasattr(net, "trav_to_path")
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
