@@ -3,17 +3,19 @@
 # mean T on dense corridors than on sparse alternatives between the same endpoints, and a
 # larger gap than the corridor-only loss (A)?
 #
-# Trains A and D on one synthetic world (seed 0; its own train/val split) with the same data,
-# network and schedule, once per training seed, and scores each seed's pair on a second world
-# that no model saw (seed 1), with the world's true cost as an oracle row. Per seed it prints the
-# corridor table (Delta = T_dense - T_sparse; "Delta - Delta(A)" is paired over the same corridor
-# pairs) and each model's agreement with the true cost, then the means over seeds. The "priors"
-# row is the loss's LiDAR priors as a costmap: what the priors alone say, before any learning.
+# Trains A and D (configs/ablation_{A,D}.yaml: the paper's two heads) on one synthetic world
+# (seed 0; its own train/val split) with the same data, network and schedule, once per training
+# seed, and scores each seed's pair on a second world that no model saw (seed 1), with the
+# world's true cost as an oracle row and the loss's LiDAR priors as a costmap. Per seed it prints
+# the corridor table (Delta = T_dense - T_sparse; "Delta - Delta(A)" is paired over the same
+# corridor pairs) and each model's agreement with the true cost, then over seeds: the gaps, the
+# paired D - A with its standard error, agreement with the true cost and route d_F.
 #   bash benchmarks/ablation_corridors.sh [OUT]
 #   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
-#        EPOCHS (default 12), SEEDS (training seeds, default "0 1 2"),
+#        EPOCHS (default 12), SEEDS (training seeds, default 0-9: one seed's gap is noisy),
 #        FIT_ARGS (extra `fit` arguments for both variants, e.g.
-#        "--model.network.trav_coupling false" for the uncoupled heads)
+#        "--model.network.trav_coupling true" for default.yaml's coupled network)
+# About 35 minutes on 2 CPU cores with the defaults.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/ablation_corridors}
@@ -21,7 +23,7 @@ PY=.venv/bin/python
 SCENES=${SCENES:-6}
 HELDOUT=${HELDOUT:-4}
 EPOCHS=${EPOCHS:-12}
-SEEDS=${SEEDS:-0 1 2}
+SEEDS=${SEEDS:-0 1 2 3 4 5 6 7 8 9}
 read -r -a FIT_EXTRA <<< "${FIT_ARGS:-}"
 mkdir -p "$OUT"
 

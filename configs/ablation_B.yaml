@@ -1,5 +1,6 @@
 # Ablation B: A + OSM-track and aggregated-trajectory anchors on T.
-# Same data, network and schedule as default.yaml; only the loss differ.
+# Same data and schedule as default.yaml, on the paper's two heads (trav_coupling: false;
+# default.yaml adds logit(T) to the path logits, see models/network.py); A-D differ only in loss.
 #   python -m lightning_trav fit --config configs/ablation_B.yaml --data.init_args.scenes_root DIR
 seed_everything: 0
 trainer:
@@ -34,6 +35,7 @@ model:
       image_encoder: small_cnn
       image_scale: 2
       fusion_stride: 4
+      trav_coupling: false  # the paper's ablation network
     loss:
       variant: B
       warmup_epochs: 3
