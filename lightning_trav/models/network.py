@@ -17,12 +17,13 @@ then learned an inverted T on synthetic crops: road 0.13 vs off-road 0.42.)
 
 ``trav_coupling=False`` drops that term: the heads share only F, T is fitted by the anchors and
 LiDAR priors alone, and in the corridor-only ablation A it gets no gradient at all. Measured on
-a held-out synthetic world (benchmarks/ablation_corridors.sh, 12 epochs; coupled 5 training
-seeds, uncoupled 10), the uncoupled full-loss T ranks the true cost of passable cells better
-(Spearman 0.72 vs 0.51, MAE 0.150 vs 0.221; route d_F 30.4 vs 31.8 m) but puts less cost on
-lethal cells (0.42 vs 0.61; water has no LiDAR returns, so no prior speaks for it), and on the
-demo world's test scene its routes were 44.3 m from the driven ones vs 31.1 m coupled (uniform
-costmap 36.9 m). The coupled network is the default for that reason.
+a held-out synthetic world (benchmarks/ablation_corridors.sh, 12 epochs, 10 training seeds),
+the uncoupled full-loss T ranks the true cost of passable cells better (Spearman 0.72 vs 0.47,
+MAE 0.150 vs 0.215; route d_F 30.4 vs 31.6 m) but puts less cost on lethal cells (0.42 vs 0.60):
+the priors call a pond flat and level, only its dark returns lower them, and a third of its
+cells have no returns at all. On the demo world's test scene its routes were 41.8 m from the
+driven ones vs 35.8 m coupled (5 seeds; uniform costmap 36.9 m). The coupled network is the
+default for that reason: nobody drives into ponds, and the coupling tells T so.
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
