@@ -13,8 +13,10 @@
 #   bash benchmarks/ablation_corridors.sh [OUT]
 #   env: SCENES (training world, default 6), HELDOUT (held-out world, default 4),
 #        EPOCHS (default 12), SEEDS (training seeds, default 0-9: one seed's gap is noisy),
-#        FIT_ARGS (extra `fit` arguments for both variants, e.g.
+#        FIT_ARGS (extra `fit` arguments for both variants, split on spaces, e.g.
 #        "--model.network.trav_coupling true" for default.yaml's coupled network)
+# A rerun skips the fits already in OUT, and refuses when they were made with other EPOCHS,
+# FIT_ARGS or configs: give each setting its own OUT.
 # About 35 minutes on 2 CPU cores with the defaults.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,11 +40,19 @@ world heldout 1 "$HELDOUT"
 for S in $SEEDS; do
   for V in A D; do
     R="$OUT/train_${V}_s$S"
-    [ -f "$R/checkpoints/last.ckpt" ] && continue
+    RUN_ARGS="epochs=$EPOCHS fit_args=${FIT_ARGS:-} config=$(sha256sum "configs/ablation_$V.yaml" | cut -c1-12)"
+    if [ -f "$R/checkpoints/last.ckpt" ]; then
+      if [ "$(cat "$R/run_args.txt" 2>/dev/null)" != "$RUN_ARGS" ]; then
+        echo "error: $R was trained with other settings ($(cat "$R/run_args.txt" 2>/dev/null || echo unknown)); use another OUT" >&2
+        exit 1
+      fi
+      continue
+    fi
     $PY -m lightning_trav fit --config "configs/ablation_$V.yaml" --data.scenes_root "$OUT/train/scenes" \
       --seed_everything "$S" --trainer.max_epochs "$EPOCHS" --trainer.default_root_dir "$R" \
       --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$R" \
-      --trainer.enable_progress_bar false "${FIT_EXTRA[@]}"
+      --trainer.enable_progress_bar false ${FIT_EXTRA[@]+"${FIT_EXTRA[@]}"}
+    echo "$RUN_ARGS" > "$R/run_args.txt"
   done
   $PY -m lightning_trav benchmark --scenes "$OUT/heldout/scenes" --split all --methods priors --no-figures \
     --model "A=$OUT/train_A_s$S/checkpoints/last.ckpt" --model "D=$OUT/train_D_s$S/checkpoints/last.ckpt" \
@@ -57,7 +67,8 @@ rows, agree, dfr = {}, {}, {}
 for s in seeds:
     doc = json.load(open(f"{out}/benchmark_s{s}/table.json"))
     for rec in doc["methods"]:
-        dfr.setdefault(rec["method"], []).append(rec["d_frechet_m_mean"])
+        if rec["d_frechet_m_mean"] is not None:  # null: no route of this method succeeded
+            dfr.setdefault(rec["method"], []).append(rec["d_frechet_m_mean"])
     for rec in doc["corridors"]["summary"]:
         rows.setdefault(rec["method"], []).append(rec)
     for rec in doc["oracle_agreement"]:
@@ -77,7 +88,11 @@ for m, recs in rows.items():
               f" +- {se:.4f} (s.e. over seeds), larger than A in {(v > 0).sum()} of {len(v)} seeds")
 for m, recs in agree.items():
     rho = " ".join("n/a" if r["spearman"] is None else f"{r['spearman']:.3f}" for r in recs)
-    print(f"  {m:6s} vs true cost: Spearman per seed {rho}, MAE {np.mean([r['mae'] for r in recs]):.3f}")
+    def mean(key):
+        v = [r[key] for r in recs if r[key] is not None]
+        return f"{np.mean(v):.3f}" if v else "n/a"
+    print(f"  {m:6s} vs true cost: Spearman per seed {rho}, MAE {mean('mae')}, "
+          f"mean cost on lethal cells {mean('cost_on_lethal')}")
 for m, v in dfr.items():
     print(f"  {m:6s} route d_F {np.mean(v):.2f} m (mean over seeds; per seed {' '.join(f'{x:.1f}' for x in v)})")
 EOF

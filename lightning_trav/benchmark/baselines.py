@@ -69,8 +69,10 @@ def uniform_costmap(scene: Scene) -> np.ndarray:
 def priors_costmap(scene: Scene) -> np.ndarray:
     """1 - the loss's LiDAR priors (intensity, slope, height gradient) averaged with their
     default weights: per cell, the T that minimises those three terms, so what the priors
-    alone say before any learning. The height prior's 95th percentile is the whole scene's
-    (training takes it per crop); LiDAR holes take the nearest valid cell's cost."""
+    alone say before any learning. Where the height prior is masked (next to a LiDAR hole, on
+    the last row and column) it drops out of the average, as it does from the loss. The height
+    prior's 95th percentile is the whole scene's (training takes it per crop), and the loss's
+    per-term mask normalisation is ignored. LiDAR holes take the nearest valid cell's cost."""
     import torch  # the priors are the loss's own torch functions; only this method needs torch
 
     from lightning_trav.data.channels import build_lidar_stack
@@ -81,9 +83,9 @@ def priors_costmap(scene: Scene) -> np.ndarray:
     lidar = torch.from_numpy(build_lidar_stack(scene.rasters, scene.meta.height_offset))[None]
     with torch.no_grad():
         h_prior, h_mask = height_prior(lidar)
-        t = (w.intensity * intensity_prior(lidar) + w.slope * slope_prior(lidar)
-             + w.height * torch.where(h_mask, h_prior, torch.ones_like(h_prior)))
-        t = (t / (w.intensity + w.slope + w.height))[0, 0].numpy().astype(np.float64)
+        wh = w.height * h_mask.to(h_prior.dtype)
+        t = w.intensity * intensity_prior(lidar) + w.slope * slope_prior(lidar) + wh * h_prior
+        t = (t / (w.intensity + w.slope + wh))[0, 0].numpy().astype(np.float64)
     t[~scene.rasters["valid"].astype(bool)] = np.nan
     cost = 1.0 - fill_nearest(t, f"{scene.path}/valid.tif")
     return np.clip(cost, 0.0, MAX_BASELINE_COST).astype(np.float32)

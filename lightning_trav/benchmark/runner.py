@@ -45,7 +45,7 @@ class Method:
     """A named costmap source: ``costmap(scene) -> (H, W)`` cost on the scene grid."""
 
     name: str
-    kind: str  # learned | baseline | external | sanity | oracle
+    kind: str  # learned | baseline | external | sanity | ablation | oracle
     costmap: Callable[[Scene], np.ndarray]
 
 

@@ -26,7 +26,8 @@ SUMMARY_COLUMNS = (
     "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
     "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline",
 )
-# Kinds that compete for "best baseline"; learned models, the sanity row and oracles do not.
+# Kinds that compete for "best baseline"; learned models, the sanity and ablation rows (the
+# loss's priors as a costmap) and oracles do not.
 BASELINE_KINDS = ("baseline", "external")
 
 

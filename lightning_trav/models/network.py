@@ -19,11 +19,12 @@ then learned an inverted T on synthetic crops: road 0.13 vs off-road 0.42.)
 LiDAR priors alone, and in the corridor-only ablation A it gets no gradient at all. Measured on
 a held-out synthetic world (benchmarks/ablation_corridors.sh, 12 epochs, 10 training seeds),
 the uncoupled full-loss T ranks the true cost of passable cells better (Spearman 0.72 vs 0.47,
-MAE 0.150 vs 0.215; route d_F 30.4 vs 31.6 m) but puts less cost on lethal cells (0.42 vs 0.60):
-the priors call a pond flat and level, only its dark returns lower them, and a third of its
-cells have no returns at all. On the demo world's test scene its routes were 41.8 m from the
-driven ones vs 35.8 m coupled (5 seeds; uniform costmap 36.9 m). The coupled network is the
-default for that reason: nobody drives into ponds, and the coupling tells T so.
+MAE 0.150 vs 0.215; route d_F 30.4 vs 31.6 m) but puts less cost on lethal cells (0.42 vs 0.60;
+on ponds 0.40, below the priors' own 0.65 and the coupled 0.74: the anchors, with 3x the
+priors' weight, lift T wherever the ground looks like a track or a trace, and nothing tells an
+uncoupled T where people do not drive). On the demo world's test scene its routes were 41.8 m
+from the driven ones vs 35.8 m coupled (5 seeds; uniform costmap 36.9 m). The coupled network
+is the default for that reason.
 With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
 """
 
@@ -68,6 +69,8 @@ class TravNet(nn.Module):
         trav_coupling: bool = True,
     ) -> None:
         super().__init__()
+        if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
+            raise ValueError(f"trav_coupling must be a bool, got {trav_coupling!r}")
         if lidar_width != feat_channels:
             raise ValueError(
                 "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"

@@ -65,20 +65,44 @@ def test_fill_nearest_and_features_have_no_nan(prepared_scenes):
     assert f[GEOMETRIC_FEATURES.index("water")][scene.rasters["osm_water"] > 0].min() == 1.0
 
 
+def _prior_scene(rasters: dict) -> SimpleNamespace:
+    return SimpleNamespace(rasters=rasters, meta=SimpleNamespace(height_offset=100.0), path="s")
+
+
+def _rasters(shape: tuple[int, int]) -> dict:
+    r = {name: np.zeros(shape, np.float32) for name in LIDAR_CHANNELS}
+    r["height"][:] = 102.0  # flat: height prior 1
+    r["inv_intensity"][:] = 0.4  # intensity prior 0.6
+    r["valid"][:] = 1.0
+    return r
+
+
 def test_priors_costmap_by_hand():
-    shape = (6, 8)
-    rasters = {name: np.zeros(shape, np.float32) for name in LIDAR_CHANNELS}
-    rasters["height"][:] = 102.0  # flat: height prior 1
-    rasters["inv_intensity"][:] = 0.4  # intensity prior 0.6
+    rasters = _rasters((6, 8))
     rasters["slope"][1, 2] = 0.445  # one sigma: slope prior exp(-1/2)
-    rasters["valid"][:] = 1.0
-    rasters["valid"][4, 7] = 0.0  # a hole takes its nearest valid neighbour's cost
-    scene = SimpleNamespace(rasters=rasters, meta=SimpleNamespace(height_offset=100.0), path="s")
-    c = priors_costmap(scene)
+    c = priors_costmap(_prior_scene(rasters))
     flat = 1.0 - (0.05 * 0.6 + 0.02 * 1.0 + 0.02 * 1.0) / 0.09
-    assert c.dtype == np.float32 and c.shape == shape
-    assert c[0, 0] == pytest.approx(flat, abs=1e-6) and c[4, 7] == pytest.approx(flat, abs=1e-6)
+    assert c.dtype == np.float32 and c.shape == (6, 8)
+    assert c[0, 0] == pytest.approx(flat, abs=1e-6)
     assert c[1, 2] == pytest.approx(1.0 - (0.05 * 0.6 + 0.02 * math.exp(-0.5) + 0.02) / 0.09, abs=1e-6)
+
+
+def test_priors_costmap_drops_the_height_prior_where_the_loss_masks_it():
+    rasters = _rasters((6, 8))
+    rasters["height"][:, ::2] += 1.0  # a washboard: every cell's gradient is at the 95th percentile
+    rasters["valid"][2:4, 4:6] = 0.0  # a 2 x 2 LiDAR hole
+    c = priors_costmap(_prior_scene(rasters))
+    g = math.exp(-1.0 / (2 * 0.5**2))  # height prior at the clamp, g = 1
+    rough = 1.0 - (0.05 * 0.6 + 0.02 + 0.02 * g) / 0.09
+    no_height = 1.0 - (0.05 * 0.6 + 0.02) / 0.07
+    assert c[0, 0] == pytest.approx(rough, abs=1e-6)
+    # left of and above the hole, and on the last row/column, a forward difference leaves the
+    # valid cells: no height term there, as in the loss
+    for rc in ((2, 3), (1, 4), (5, 0), (0, 7)):
+        assert c[rc] == pytest.approx(no_height, abs=1e-6), rc
+    # hole cells copy their nearest valid cell: (2, 4) one left of it, (3, 5) a rough neighbour
+    assert c[2, 4] == pytest.approx(no_height, abs=1e-6)
+    assert c[3, 5] == pytest.approx(rough, abs=1e-6)
 
 
 def test_simplex_grid():

@@ -68,3 +68,10 @@ def test_oracle_and_sanity_rows_are_never_the_reference():
     summary, best = summarize(rows, kinds)
     assert best == "geo"
     assert {s["method"]: s["n_paired"] for s in summary} == {"truth": 3, "uniform": 3, "geo": 0, "ext": 3}
+
+
+def test_ablation_and_oracle_rows_never_become_the_reference():
+    rows = _rows({"geometric": [5.0, 6.0], "height": [7.0, 8.0], "priors": [1.0, 1.0], "truth": [0.5, 0.5]})
+    kinds = {"geometric": "baseline", "height": "baseline", "priors": "ablation", "truth": "oracle"}
+    assert best_baseline(rows, kinds) == "geometric"
+    assert best_baseline(rows, {**kinds, "priors": "baseline"}) == "priors"

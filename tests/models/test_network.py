@@ -333,3 +333,8 @@ def test_uncoupled_path_logits_ignore_traversability():
         b = net(image, lidar, start, goal)
     assert torch.equal(a["path_logits"], b["path_logits"])
     assert not torch.equal(a["traversability"], b["traversability"])
+
+
+def test_trav_coupling_must_be_a_bool():
+    with pytest.raises(ValueError, match="trav_coupling must be a bool"):
+        build_network("small_cnn", trav_coupling="false")
