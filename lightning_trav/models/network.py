@@ -70,7 +70,7 @@ class TravNet(nn.Module):
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
-            raise ValueError(f"trav_coupling must be a bool, got {trav_coupling!r}")
+            raise TypeError(f"trav_coupling must be a bool, got {trav_coupling!r}")
         if lidar_width != feat_channels:
             raise ValueError(
                 "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"

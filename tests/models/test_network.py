@@ -336,5 +336,5 @@ def test_uncoupled_path_logits_ignore_traversability():
 
 
 def test_trav_coupling_must_be_a_bool():
-    with pytest.raises(ValueError, match="trav_coupling must be a bool"):
+    with pytest.raises(TypeError, match="trav_coupling must be a bool"):
         build_network("small_cnn", trav_coupling="false")
