@@ -87,7 +87,7 @@ class TravNet(nn.Module):
             if trav_coupling:
                 # softplus(0.5413) = 1: path logits start as head + T's logit (module docstring).
                 self.trav_to_path = nn.Parameter(torch.tensor(0.5413))
-        self.trav_coupling = bool(trav_coupling) and not single_head
+        self.trav_coupling = trav_coupling and not single_head
         self.fusion_stride = int(fusion_stride)
         self.image_scale = int(image_scale)
         self.fixed_tile = fixed_tile if fixed_tile is not None else image_encoder.fixed_tile
