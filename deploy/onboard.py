@@ -39,6 +39,7 @@ import numpy as np
 
 import lightning_trav
 from deploy.costmap_io import write_costmaps
+from deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
 from deploy.replan import Replanner, Route, position_to_cell, serve
 from deploy.session import ModelSession
 from deploy.waypoints import utm_crs_of, write_gpx, write_routes_geojson, write_waypoints_csv
@@ -209,13 +210,16 @@ def staged_outputs(out: Path) -> Iterator[Path]:
 
 
 def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: ModelSession, cost: np.ndarray,
-                  planner: Replanner, routes: list[Route], start_cell, goal_cell, t_inf: float, t_plan: float) -> None:
+                  planner: Replanner, routes: list[Route], start_cell, goal_cell, t_inf: float, t_plan: float,
+                  frame: MapFrame | None = None) -> None:
     """Every output file of one onboard run into ``stage``."""
     chosen = routes[0].waypoints
     unknown = ~scene.rasters["valid"].astype(bool)
     inscribed = args.inscribed_radius / planner.res_m
     write_costmaps(stage, cost, scene.grid, unknown=unknown, inscribed_cells=inscribed,
                    tags={"model": Path(args.model).name, "config_hash": session.meta.training_config_hash})
+    if frame is not None:
+        write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal, unknown=unknown)
     geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
     write_routes_geojson(stage / "route.geojson", geo_routes, chosen)
     write_gpx(stage / "route.gpx", chosen, name=f"{scene.scene_id} route 0")
@@ -228,6 +232,8 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
         "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
         "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
     }
+    if frame is not None:
+        summary["map_frame"] = {**frame.to_dict(), "nav2_map": "map.yaml"}
     (stage / "summary.json").write_text(json.dumps(summary, indent=2))
 
 
@@ -249,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--tile", type=int, default=None, help="inference tile in LiDAR cells (default: model's)")
     ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: tile/8)")
     ap.add_argument("--snap-radius", type=float, default=5.0, help="max snap of start/goal off lethal cells (m)")
+    ap.add_argument("--map-origin-utm", help="EASTING,NORTHING of the Nav2 map frame's origin (default: the "
+                    "costmap's lower-left corner)")
     ap.add_argument("--inscribed-radius", type=float, default=0.0, help="robot inscribed radius (m) for nav2 code 253")
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
     ap.add_argument("--allow-res-mismatch", action="store_true",
@@ -256,6 +264,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-png", action="store_true", help="skip the PNG")
     ap.add_argument("--jsonl", action="store_true", help="then serve replanning messages on stdin/stdout")
     return ap
+
+
+def nav2_frame(scene: Scene, origin_text: str | None) -> MapFrame | None:
+    """The Nav2 map frame of a UTM scene (None, with a warning, for another CRS unless an origin was asked for)."""
+    origin = parse_pair(origin_text, "--map-origin-utm") if origin_text else None
+    try:
+        return map_frame_for(scene.grid, origin)
+    except InputError as exc:
+        if origin is not None:
+            raise
+        print(f"warning: no Nav2 map.yaml: {exc}", file=sys.stderr)
+        return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -278,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
         start_cell = position_to_cell(scene.grid, utm, *start_xy, lonlat=bool(args.start), what="pose")
     elif start_cell is None:
         start_cell = (scene.grid.height // 2, scene.grid.width // 2)
+    frame = nav2_frame(scene, args.map_origin_utm)
 
     t0 = time.perf_counter()
     trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl,
@@ -298,7 +319,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with staged_outputs(out) as stage:
-        write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan)
+        write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan, frame)
     chosen = routes[0].waypoints
 
     print(f"scene {scene.scene_id}: {scene.grid.width}x{scene.grid.height} cells at {planner.res_m:.2f} m; "
@@ -307,7 +328,8 @@ def run(args: argparse.Namespace) -> int:
     for r in routes:
         print(f"{r.rank:>5} {r.length_m:>10.1f} {r.mean_cost:>10.4f} {r.cost_per_m:>11.4f} {len(r.waypoints):>9}", file=log)
     print(f"wrote {out}/route.geojson, route.gpx, route.csv (UTM {chosen.zone}, EPSG:{chosen.epsg}), costmap.tif, "
-          f"costmap_nav2.tif{'' if args.no_png else ', routes.png'}, summary.json", file=log)
+          f"costmap_nav2.tif{'' if frame is None else ', map.yaml + map.pgm (Nav2)'}"
+          f"{'' if args.no_png else ', routes.png'}, summary.json", file=log)
     if args.jsonl:
         return serve(planner, sys.stdin, sys.stdout)
     return 0

@@ -7,7 +7,7 @@ import csv
 import json
 import math
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -141,7 +141,7 @@ def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints
 
 def write_gpx(path: str | Path, wp: Waypoints, name: str = "route") -> Path:
     """GPX 1.1 with the chosen route as an <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm)."""
-    now = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         (f'<gpx version="1.1" creator="lightning_trav {lightning_trav.__version__}" '
