@@ -1,0 +1,367 @@
+"""ROS 2 node: the learned costmap as an OccupancyGrid and K routes as nav_msgs/Path, replanned on
+every goal, pose and obstacle message (no torch; needs the ``ros`` extra: rclpy, ROS 2 Jazzy).
+
+``python -m deploy.ros2 --model model.onnx --scene SCENES/<id> [--ros-args -p k:=4 ...]`` runs the
+network once over the scene (as ``deploy.onboard``); ``--costmap OUT/costmap.tif`` starts from a
+costmap ``deploy.onboard`` wrote. Every position is in the ``map`` frame of ``deploy.nav2_map``
+(UTM shifted by ``map_origin_easting``/``map_origin_northing``, default the costmap's lower-left
+corner, as in ``map.yaml``); NavSatFix goals are converted from WGS84. Topics and parameters: see
+``deploy/README.md``. A bad message is logged and dropped; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import array
+import functools
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import NavSatFix, NavSatStatus, PointCloud2, PointField
+from std_msgs.msg import ColorRGBA, Empty
+from visualization_msgs.msg import Marker, MarkerArray
+
+from deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
+from deploy.replan import Replanner, Route
+from lightning_trav import InputError
+from lightning_trav.geo.grid import SceneGrid
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+PARAMETERS: dict[str, Any] = {  # name -> default; read once at start-up
+    "frame_id": "map",
+    "k": 4,
+    "mode": "distinct",
+    "spacing": 10.0,  # waypoint spacing along each Path (m)
+    "lethal": 1.0,  # cost at or above which a cell is impassable (and 100 in the OccupancyGrid)
+    "obstacle_cost": float("nan"),  # cost burnt in for obstacles; NaN = lethal
+    "obstacle_radius": 1.0,  # (m) for PointCloud2 points without a 'radius' field
+    "snap_radius": 5.0,  # (m) max snap of pose/goal off lethal cells
+    "replan_distance": 1.0,  # (m) a new pose replans once the robot moved this far from the last plan's pose
+    "map_origin_easting": float("nan"),  # UTM origin of the map frame; NaN = costmap's lower-left corner
+    "map_origin_northing": float("nan"),
+}
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by ``yaw`` about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def headings(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Yaw of each waypoint toward the next (the last keeps the final segment's)."""
+    if len(x) < 2:
+        return np.zeros(len(x))
+    yaw = np.arctan2(np.diff(y), np.diff(x))
+    return np.append(yaw, yaw[-1])
+
+
+def cloud_points(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray | None]:
+    """(N, 2) x/y of a PointCloud2 and its per-point ``radius`` field (None when absent)."""
+    kinds = {PointField.FLOAT32: "f4", PointField.FLOAT64: "f8"}
+    fields = {f.name: f for f in msg.fields}
+    if "x" not in fields or "y" not in fields:
+        raise InputError("PointCloud2: needs float fields 'x' and 'y'")
+    n = int(msg.width) * int(msg.height)
+    step = int(msg.point_step)
+    if step <= 0 or len(msg.data) < n * step:
+        raise InputError(f"PointCloud2: {len(msg.data)} data bytes for {n} points of {step} bytes")
+    raw = np.frombuffer(bytes(msg.data), np.uint8, count=n * step).reshape(n, step)
+
+    def column(name: str) -> np.ndarray:
+        f = fields[name]
+        if f.datatype not in kinds:
+            raise InputError(f"PointCloud2: field '{name}' must be FLOAT32 or FLOAT64, got datatype {f.datatype}")
+        size = int(kinds[f.datatype][1])
+        dt = np.dtype(kinds[f.datatype]).newbyteorder(">" if msg.is_bigendian else "<")
+        if f.offset + size > step:
+            raise InputError(f"PointCloud2: field '{name}' lies outside the {step}-byte point")
+        return raw[:, f.offset:f.offset + size].copy().view(dt).ravel().astype(np.float64)
+
+    xy = np.stack([column("x"), column("y")], axis=1)
+    return xy, (column("radius") if "radius" in fields else None)
+
+
+def dropping_bad_messages(topic: str) -> Callable:
+    """Decorate a subscription callback: a message that fails is logged and dropped, never fatal."""
+
+    def wrap(fn: Callable) -> Callable:
+        @functools.wraps(fn)
+        def run(self: PlannerNode, msg: Any) -> None:
+            try:
+                fn(self, msg)
+            except InputError as exc:
+                self.get_logger().warning(f"dropped {topic} message: {exc}")
+            except Exception as exc:  # noqa: BLE001 - a malformed message must never stop the robot's planner
+                self.get_logger().error(f"dropped {topic} message: {type(exc).__name__}: {exc}")
+
+        return run
+
+    return wrap
+
+
+class PlannerNode(Node):
+    """Publishes the costmap (``map``) and routes (``~/path``, ``~/alternatives/path_<i>``, ``~/routes``)."""
+
+    def __init__(self, cost: np.ndarray, grid: SceneGrid, *, unknown: np.ndarray | None = None,
+                 name: str = "lightning_trav_planner", **node_kw: Any) -> None:
+        super().__init__(name, **node_kw)
+        p = {k: self.declare_parameter(k, v).value for k, v in PARAMETERS.items()}
+        self.frame_id = str(p["frame_id"])
+        if int(p["k"]) < 1 or float(p["spacing"]) <= 0 or not float(p["lethal"]) > 0:
+            raise InputError(f"parameters: k must be >= 1, spacing > 0, lethal > 0 (got {p['k']}, {p['spacing']}, {p['lethal']})")
+        origin = None
+        if math.isfinite(p["map_origin_easting"]) or math.isfinite(p["map_origin_northing"]):
+            origin = (p["map_origin_easting"], p["map_origin_northing"])
+        self.frame: MapFrame = map_frame_for(grid, origin)
+        self.planner = Replanner(cost, grid, utm_crs=self.frame.utm_crs, k=int(p["k"]), mode=str(p["mode"]),
+                                 lethal=float(p["lethal"]), spacing_m=float(p["spacing"]),
+                                 snap_radius_m=float(p["snap_radius"]))
+        self.unknown = None if unknown is None else np.asarray(unknown, bool)
+        self.obstacle_cost = None if math.isnan(p["obstacle_cost"]) else float(p["obstacle_cost"])
+        self.obstacle_radius = float(p["obstacle_radius"])
+        self.replan_distance = float(p["replan_distance"])
+        self._pose_xy: tuple[float, float] | None = None
+        self._planned_from: tuple[float, float] | None = None
+
+        self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
+        self.path_pub = self.create_publisher(Path, "~/path", LATCHED)
+        self.alt_pubs = [self.create_publisher(Path, f"~/alternatives/path_{i}", LATCHED) for i in range(1, self.planner.k)]
+        self.markers_pub = self.create_publisher(MarkerArray, "~/routes", LATCHED)
+        self.create_subscription(PoseStamped, "~/goal", self.on_goal, COMMANDS)
+        self.create_subscription(NavSatFix, "~/goal_fix", self.on_goal_fix, COMMANDS)
+        self.create_subscription(Odometry, "odom", self.on_odom, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, "~/pose", self.on_pose, qos_profile_sensor_data)
+        self.create_subscription(PointCloud2, "~/obstacles", self.on_obstacles, COMMANDS)
+        self.create_subscription(Empty, "~/clear_obstacles", self.on_clear, COMMANDS)
+        self.publish_map()
+        h, w = grid.shape
+        self.get_logger().info(
+            f"costmap {w}x{h} cells at {self.planner.res_m:.2f} m in frame '{self.frame_id}' = UTM EPSG:{self.frame.epsg} "
+            f"- ({self.frame.origin_e!r}, {self.frame.origin_n!r}); k={self.planner.k}, spacing {self.planner.spacing_m} m")
+
+    # -- frames ----------------------------------------------------------------------------
+    def _check_frame(self, frame_id: str, what: str) -> None:
+        if frame_id not in ("", self.frame_id):
+            raise InputError(f"{what}: frame '{frame_id}' is not '{self.frame_id}' (this node does no TF lookups)")
+
+    def _utm(self, x: float, y: float, what: str) -> tuple[float, float]:
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(f"{what}: non-finite position ({x}, {y})")
+        e, n = self.frame.to_utm(x, y)
+        return float(e), float(n)
+
+    # -- callbacks -------------------------------------------------------------------------
+    @dropping_bad_messages("goal")
+    def on_goal(self, msg: PoseStamped) -> None:
+        """A goal in the map frame."""
+        self._check_frame(msg.header.frame_id, "goal")
+        self.planner.set_goal(*self._utm(msg.pose.position.x, msg.pose.position.y, "goal"))
+        self.replan("goal")
+
+    @dropping_bad_messages("goal_fix")
+    def on_goal_fix(self, msg: NavSatFix) -> None:
+        """A goal as WGS84 latitude/longitude."""
+        if msg.status.status == NavSatStatus.STATUS_NO_FIX:  # unset (STATUS_UNKNOWN) is fine for a goal
+            raise InputError("goal_fix: status says no fix")
+        if not (math.isfinite(msg.latitude) and math.isfinite(msg.longitude)) or abs(msg.latitude) > 90:
+            raise InputError(f"goal_fix: invalid latitude/longitude ({msg.latitude}, {msg.longitude})")
+        self.planner.set_goal(msg.longitude, msg.latitude, lonlat=True)
+        self.replan("goal_fix")
+
+    @dropping_bad_messages("odom")
+    def on_odom(self, msg: Odometry) -> None:
+        """Robot pose from odometry whose frame is the map frame."""
+        self._check_frame(msg.header.frame_id, "odom")
+        self._set_pose(msg.pose.pose.position.x, msg.pose.pose.position.y, "odom")
+
+    @dropping_bad_messages("pose")
+    def on_pose(self, msg: PoseStamped) -> None:
+        """Robot pose in the map frame."""
+        self._check_frame(msg.header.frame_id, "pose")
+        self._set_pose(msg.pose.position.x, msg.pose.position.y, "pose")
+
+    def _set_pose(self, x: float, y: float, what: str) -> None:
+        self.planner.set_pose(*self._utm(x, y, what))
+        self._pose_xy = (float(x), float(y))
+        moved = math.inf if self._planned_from is None else math.dist(self._pose_xy, self._planned_from)
+        if moved >= self.replan_distance:
+            self.replan(what)
+
+    @dropping_bad_messages("obstacles")
+    def on_obstacles(self, msg: PointCloud2) -> None:
+        """Obstacle points (``radius`` field, else the ``obstacle_radius`` parameter) burnt into the costmap."""
+        self._check_frame(msg.header.frame_id, "obstacles")
+        xy, radius = cloud_points(msg)
+        r = np.full(len(xy), self.obstacle_radius) if radius is None else radius
+        burnt, skipped = 0, 0
+        for (x, y), rad in zip(xy, r):
+            try:
+                self.planner.add_obstacle(*self._utm(x, y, "obstacle"), float(rad), cost=self.obstacle_cost)
+                burnt += 1
+            except InputError:
+                skipped += 1  # one point off the map or with a bad radius must not drop the rest
+        if skipped:
+            self.get_logger().warning(f"obstacles: skipped {skipped} of {len(xy)} points (off the map or bad radius)")
+        if burnt:
+            self.replan("obstacles")
+            self.publish_map()
+
+    @dropping_bad_messages("clear_obstacles")
+    def on_clear(self, _msg: Empty) -> None:
+        """Back to the network's costmap."""
+        self.planner.clear_obstacles()
+        self.replan("clear_obstacles")
+        self.publish_map()
+
+    # -- planning and publishing -----------------------------------------------------------
+    def replan(self, reason: str) -> list[Route] | None:
+        """Plan once pose and goal are known and publish every route; None before that or when unreachable."""
+        if self.planner.pose is None or self.planner.goal is None:
+            self.get_logger().info(f"{reason}: waiting for a {'pose' if self.planner.pose is None else 'goal'}")
+            return None
+        t0 = time.perf_counter()
+        try:
+            routes = self.planner.plan()
+        except InputError as exc:
+            self.get_logger().warning(f"{reason}: no route ({exc}); publishing an empty path")
+            self.publish_routes([])
+            return None
+        dt = time.perf_counter() - t0
+        self._planned_from = self._pose_xy
+        self.publish_routes(routes)
+        best = routes[0]
+        self.get_logger().info(f"{reason}: {len(routes)} routes in {dt:.3f} s; best {best.length_m:.1f} m, "
+                               f"mean cost {best.mean_cost:.3f}, {len(best.waypoints)} poses")
+        return routes
+
+    def route_path(self, route: Route | None) -> Path:
+        """A route as a Path in the map frame, each pose heading to the next."""
+        msg = Path()
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        if route is None:
+            return msg
+        x, y = self.frame.to_map(route.waypoints.easting, route.waypoints.northing)
+        for xi, yi, yaw in zip(x.tolist(), y.tolist(), headings(x, y).tolist()):
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose.position.x, ps.pose.position.y = xi, yi
+            q = ps.pose.orientation
+            q.x, q.y, q.z, q.w = yaw_quaternion(yaw)
+            msg.poses.append(ps)
+        return msg
+
+    def publish_routes(self, routes: list[Route]) -> None:
+        """The best route on ``~/path``, the others on ``~/alternatives/path_<i>`` and all as markers."""
+        paths = [self.route_path(r) for r in routes]
+        self.path_pub.publish(paths[0] if paths else self.route_path(None))
+        for i, pub in enumerate(self.alt_pubs, start=1):
+            pub.publish(paths[i] if i < len(paths) else self.route_path(None))
+        markers = MarkerArray()
+        clear = Marker(action=Marker.DELETEALL)
+        clear.header.frame_id = self.frame_id
+        markers.markers.append(clear)
+        for rank, path in enumerate(paths):
+            m = Marker(ns="routes", id=rank, type=Marker.LINE_STRIP, action=Marker.ADD)
+            m.header = path.header
+            m.pose.orientation.w = 1.0
+            m.scale.x = 1.0 if rank == 0 else 0.5
+            m.color = ColorRGBA(r=0.0, g=0.9, b=1.0, a=1.0) if rank == 0 else ColorRGBA(r=1.0, g=0.8, b=0.0, a=0.8)
+            m.points = [Point(x=ps.pose.position.x, y=ps.pose.position.y, z=0.0) for ps in path.poses]
+            markers.markers.append(m)
+        self.markers_pub.publish(markers)
+
+    def occupancy_grid(self) -> OccupancyGrid:
+        """The current costmap (obstacles included) coded as map.pgm is, rows from the south."""
+        grid = self.planner.grid
+        occ = cost_to_occupancy(self.planner.cost, lethal=self.planner.lethal, unknown=self.unknown)
+        msg = OccupancyGrid()
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.info.map_load_time = msg.header.stamp
+        msg.info.resolution = float(grid.res)
+        msg.info.width, msg.info.height = grid.width, grid.height
+        ox, oy, _ = nav2_origin(grid, self.frame)
+        msg.info.origin.position.x, msg.info.origin.position.y = ox, oy
+        msg.info.origin.orientation.w = 1.0
+        msg.data = array.array("b", occ[::-1].tobytes())
+        return msg
+
+    def publish_map(self) -> None:
+        """Publish the OccupancyGrid (transient local, like map_server)."""
+        self.map_pub.publish(self.occupancy_grid())
+
+
+def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None]:
+    """(cost, grid, unknown) from ``--costmap`` or by running ``--model`` over ``--scene``."""
+    if args.costmap:
+        from deploy.costmap_io import read_costmap
+
+        cost, grid = read_costmap(args.costmap)
+        return cost.astype(np.float64), grid, None
+    from deploy.onboard import predict_scene
+    from deploy.session import ModelSession
+    from lightning_trav.data.scene import load_scene
+
+    session = ModelSession(args.model, intra_threads=args.threads)
+    scene = load_scene(args.scene)
+    trav = predict_scene(session, scene, args.tile, None, progress=False, allow_res_mismatch=args.allow_res_mismatch)
+    cost = np.clip(1.0 - trav.astype(np.float64), 0.0, 1.0)  # as deploy.onboard plans
+    return cost, scene.grid, ~scene.rasters["valid"].astype(bool)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Arguments before ``--ros-args`` (ROS parameters follow it: ``-p k:=4``)."""
+    ap = argparse.ArgumentParser(prog="python -m deploy.ros2", description="ROS 2 route planner on the learned costmap.")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--costmap", help="costmap.tif written by deploy.onboard")
+    src.add_argument("--model", help="ONNX model (with --scene): run the network once over the scene")
+    ap.add_argument("--scene", help="prepared scene folder (with --model)")
+    ap.add_argument("--tile", type=int, default=None, help="inference tile in cells (default: model's)")
+    ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
+    ap.add_argument("--allow-res-mismatch", action="store_true", help="run on a scene at another G_res than the model's")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; ``error: ...`` and exit 2 on bad input, before any ROS traffic."""
+    argv = sys.argv if argv is None else ["deploy.ros2", *argv]
+    args = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if args.model and not args.scene:
+        build_parser().error("--model needs --scene")
+    try:
+        cost, grid, unknown = load_costmap(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    try:
+        node = PlannerNode(cost, grid, unknown=unknown)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # Ctrl-C or a shutdown from outside: a normal stop
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

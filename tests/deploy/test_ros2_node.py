@@ -1,0 +1,247 @@
+"""The ROS 2 node against the real rclpy (Fast DDS over loopback, a domain id of this test run's own).
+
+Skipped only where the ``ros`` extra is absent and LIGHTNING_TRAV_REQUIRE_ROS is unset; ``make test``
+sets it, so there a missing rclpy fails instead of skipping.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rasterio.crs import CRS
+
+try:
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import OccupancyGrid, Odometry
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import NavSatFix, PointCloud2, PointField
+except ImportError:
+    if os.environ.get("LIGHTNING_TRAV_REQUIRE_ROS"):
+        raise
+    pytest.skip("rclpy not installed (the `ros` extra; `make test` installs it)", allow_module_level=True)
+
+from deploy.costmap_io import write_costmaps
+from deploy.nav2_map import cost_to_occupancy
+from deploy.ros2 import LATCHED, PlannerNode
+from lightning_trav.geo.crs import to_wgs84
+from lightning_trav.geo.grid import SceneGrid
+
+ROOT = Path(__file__).resolve().parents[2]
+# 1..100, from the pid: parallel runs (other checkouts, CI) rarely share a domain; discovery stays on loopback.
+DOMAIN_ID = 1 + os.getpid() % 100
+TIMEOUT_S = 20.0
+GRID = SceneGrid(CRS.from_epsg(32610), 500_000.0, 4_200_120.0, 1.0, 120, 120)
+NODE = "/lightning_trav_planner"
+
+
+def route_cost() -> np.ndarray:
+    """Uniform cost 0.3 with a lethal wall (rows 0-39 free of it) north of the straight route."""
+    c = np.full(GRID.shape, 0.3)
+    c[20:40, 40:80] = 1.0
+    return c
+
+
+class Probe(Node):
+    """The test's side of the wire: publishers of commands, subscribers of the node's outputs."""
+
+    def __init__(self, context: rclpy.context.Context) -> None:
+        super().__init__("probe", context=context)
+        self.paths: list[PathMsg] = []
+        self.alternatives: list[PathMsg] = []
+        self.maps: list[OccupancyGrid] = []
+        self.create_subscription(PathMsg, f"{NODE}/path", self.paths.append, LATCHED)
+        self.create_subscription(PathMsg, f"{NODE}/alternatives/path_1", self.alternatives.append, LATCHED)
+        self.create_subscription(OccupancyGrid, "/map", self.maps.append, LATCHED)
+        self.goal = self.create_publisher(PoseStamped, f"{NODE}/goal", 10)
+        self.pose = self.create_publisher(PoseStamped, f"{NODE}/pose", 10)
+        self.fix = self.create_publisher(NavSatFix, f"{NODE}/goal_fix", 10)
+        self.odom = self.create_publisher(Odometry, "/odom", 10)
+        self.obstacles = self.create_publisher(PointCloud2, f"{NODE}/obstacles", 10)
+
+
+def pose_msg(x: float, y: float, frame: str = "map") -> PoseStamped:
+    m = PoseStamped()
+    m.header.frame_id = frame
+    m.pose.position.x, m.pose.position.y = float(x), float(y)
+    m.pose.orientation.w = 1.0
+    return m
+
+
+def cloud_msg(points: list[tuple[float, float, float]]) -> PointCloud2:
+    """x, y, radius as FLOAT32 fields."""
+    m = PointCloud2()
+    m.header.frame_id = "map"
+    m.height, m.width = 1, len(points)
+    m.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(("x", "y", "radius"))]
+    m.point_step, m.row_step, m.is_dense = 12, 12 * len(points), True
+    m.data = np.asarray(points, np.float32).tobytes()
+    return m
+
+
+def xy_of(path: PathMsg) -> np.ndarray:
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
+
+
+@pytest.fixture(scope="module")
+def context():
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture()
+def wire(context):
+    """(node, probe, spin_until) with the node on the synthetic costmap, waypoints 1 m apart."""
+    node = PlannerNode(route_cost(), GRID, context=context,
+                       parameter_overrides=[Parameter("spacing", value=1.0), Parameter("k", value=2)])
+    probe = Probe(context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+    ex.add_node(probe)
+
+    def spin_until(done: Callable[[], bool], what: str) -> None:
+        end = time.monotonic() + TIMEOUT_S
+        while not done():
+            assert time.monotonic() < end, f"timed out waiting for {what}"
+            ex.spin_once(timeout_sec=0.05)
+
+    for pub in (probe.goal, probe.pose, probe.fix, probe.obstacles, probe.odom):
+        spin_until(lambda p=pub: p.get_subscription_count() > 0, f"{pub.topic_name} to match")
+    yield node, probe, spin_until
+    ex.shutdown()
+    probe.destroy_node()
+    node.destroy_node()
+
+
+def send(probe: Probe, spin_until: Callable, pub, msg, n_paths: int | None = None) -> PathMsg:
+    """Publish ``msg`` and wait for the next Path."""
+    want = len(probe.paths) + 1 if n_paths is None else n_paths
+    pub.publish(msg)
+    spin_until(lambda: len(probe.paths) >= want, f"a Path after {pub.topic_name}")
+    return probe.paths[-1]
+
+
+def test_goal_in_path_out_and_an_obstacle_moves_it(wire) -> None:
+    _, probe, spin_until = wire
+    probe.pose.publish(pose_msg(10.5, 60.5))
+    path = send(probe, spin_until, probe.goal, pose_msg(110.5, 60.5))
+    xy = xy_of(path)
+    assert path.header.frame_id == "map"
+    assert np.allclose(xy[0], [10.5, 60.5]) and np.allclose(xy[-1], [110.5, 60.5])
+    assert np.allclose(xy[:, 1], 60.5)  # uniform cost: the straight row
+    yaw = [2 * np.arctan2(p.pose.orientation.z, p.pose.orientation.w) for p in path.poses]
+    assert np.allclose(yaw, 0.0, atol=1e-9)  # heading east, along the route
+    spin_until(lambda: len(probe.alternatives) >= 1, "the alternative")
+    assert len(probe.alternatives[-1].poses) > 0
+    # an obstacle of radius 8 m on the route: the next Path goes round it
+    path2 = send(probe, spin_until, probe.obstacles, cloud_msg([(60.5, 60.5, 8.0)]))
+    xy2 = xy_of(path2)
+    assert np.hypot(xy2[:, 0] - 60.5, xy2[:, 1] - 60.5).min() > 8.0
+    assert np.allclose(xy2[-1], [110.5, 60.5]) and len(xy2) > len(xy)
+    # and the published map now holds the obstacle as occupied
+    spin_until(lambda: len(probe.maps) >= 2, "the updated map")
+    occ = np.frombuffer(bytes(probe.maps[-1].data), np.int8).reshape(GRID.shape)[::-1]
+    assert occ[59, 60] == 100 and occ[59, 10] == cost_to_occupancy(np.array([0.3]))[0]
+
+
+def test_navsatfix_goal_gives_the_same_route_as_the_map_goal(wire) -> None:
+    node, probe, spin_until = wire
+    odom = Odometry()  # the robot's pose from odometry in the map frame
+    odom.header.frame_id = "map"
+    odom.pose.pose.position.x, odom.pose.pose.position.y = 5.5, 5.5
+    probe.odom.publish(odom)
+    gx, gy = 100.5, 110.5
+    by_map = xy_of(send(probe, spin_until, probe.goal, pose_msg(gx, gy)))
+    probe.goal.publish(pose_msg(10.5, 10.5))  # somewhere else first, so the fix must move it back
+    spin_until(lambda: len(probe.paths) >= 2, "the intermediate Path")
+    e, n = node.frame.to_utm(gx, gy)
+    lon, lat = to_wgs84(GRID.crs, np.array([e]), np.array([n]))
+    fix = NavSatFix()
+    fix.header.frame_id = "gps"
+    fix.latitude, fix.longitude = float(lat[0]), float(lon[0])
+    by_fix = xy_of(send(probe, spin_until, probe.fix, fix))
+    assert by_fix.shape == by_map.shape and np.allclose(by_fix, by_map, atol=1e-6)
+
+
+def test_bad_messages_are_dropped(wire) -> None:
+    node, probe, spin_until = wire
+    probe.pose.publish(pose_msg(10.5, 60.5))
+    probe.goal.publish(pose_msg(50.0, 50.0, frame="odom"))  # wrong frame
+    probe.goal.publish(pose_msg(5000.0, 60.5))  # off the map
+    bad = cloud_msg([(60.5, 60.5, 8.0)])
+    bad.data = bad.data[:5]  # truncated
+    probe.obstacles.publish(bad)
+    fix = NavSatFix()
+    fix.latitude = float("nan")
+    probe.fix.publish(fix)
+    path = send(probe, spin_until, probe.goal, pose_msg(110.5, 60.5))
+    assert len(probe.paths) == 1 and np.allclose(xy_of(path)[-1], [110.5, 60.5])
+    assert not node.planner.obstacles
+
+
+def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
+    cost = route_cost()
+    cost[0:5, 0:5] = np.nan
+    f, _ = write_costmaps(tmp_path, cost.astype(np.float32), GRID)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "deploy.ros2", "--costmap", str(f), "--ros-args", "-p", "k:=2",
+           "-p", "map_origin_easting:=500010.0", "-p", "map_origin_northing:=4200000.0"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Probe(context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(probe)
+    try:
+        end = time.monotonic() + 60.0  # a cold start compiles the planner
+
+        def spin_until(done: Callable[[], bool], what: str) -> None:
+            while not done():
+                assert proc.poll() is None, f"node exited: {proc.communicate()[0]}"
+                assert time.monotonic() < end, f"timed out waiting for {what}"
+                ex.spin_once(timeout_sec=0.05)
+
+        spin_until(lambda: bool(probe.maps), "the latched map")
+        m = probe.maps[-1]
+        assert (m.info.width, m.info.height, m.info.resolution) == (120, 120, 1.0)
+        assert (m.info.origin.position.x, m.info.origin.position.y) == (-10.0, 0.0)
+        occ = np.frombuffer(bytes(m.data), np.int8).reshape(GRID.shape)[::-1]
+        assert np.array_equal(occ, cost_to_occupancy(cost.astype(np.float32).astype(np.float64)))
+        spin_until(lambda: probe.goal.get_subscription_count() > 0 and probe.pose.get_subscription_count() > 0,
+                   "the node's subscriptions")
+        probe.goal.publish(pose_msg(0.0, 0.0, frame="utm"))  # dropped: wrong frame
+        probe.pose.publish(pose_msg(0.5, 60.5))  # map frame x = easting - 500010 -> cell column 10
+        probe.goal.publish(pose_msg(90.5, 60.5))
+        spin_until(lambda: bool(probe.paths) and bool(probe.alternatives), "the routes")
+        xy = xy_of(probe.paths[-1])
+        assert np.allclose(xy[0], [0.5, 60.5]) and np.allclose(xy[-1], [90.5, 60.5])
+        assert len(probe.alternatives[-1].poses) > 0
+    finally:
+        ex.shutdown()
+        probe.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        try:
+            log = proc.communicate(timeout=15)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            log = proc.communicate()[0]
+    assert "dropped goal message" in log and "frame 'utm'" in log and proc.returncode == 0, log
+
+
+def test_cli_bad_costmap_is_an_error(tmp_path) -> None:
+    r = subprocess.run([sys.executable, "-m", "deploy.ros2", "--costmap", str(tmp_path / "none.tif")],
+                       capture_output=True, text=True, timeout=60, check=False, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "none.tif" in r.stderr
