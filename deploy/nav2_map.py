@@ -98,7 +98,7 @@ def cost_to_occupancy(cost: np.ndarray, *, lethal: float = 1.0, unknown: np.ndar
 
 def occupancy_to_pgm(occ: np.ndarray) -> np.ndarray:
     """uint8 raw-mode pixels: the occupancy itself, unknown -> 255."""
-    return np.where(occ < 0, PGM_UNKNOWN, occ).astype(np.uint8)
+    return np.where(occ < 0, PGM_UNKNOWN, occ.astype(np.int16)).astype(np.uint8)
 
 
 def write_pgm(path: str | Path, pixels: np.ndarray) -> Path:
