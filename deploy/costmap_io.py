@@ -53,7 +53,8 @@ def write_costmaps(
     unknown: np.ndarray | None = None, inscribed_cells: float = 0.0, stem: str = "costmap",
     tags: dict | None = None,
 ) -> tuple[Path, Path]:
-    """Write ``<stem>.tif`` (float32, NaN nodata) and ``<stem>_nav2.tif`` (uint8) atomically.
+    """Write ``<stem>.tif`` (float32, NaN nodata) and ``<stem>_nav2.tif`` (uint8) atomically, as
+    Cloud-Optimised GeoTIFFs (tiled, overviews).
 
     ``unknown`` (e.g. cells without LiDAR) is coded 255 in the nav2 map only: the float map keeps
     the model's cost there, which is what the planner uses.
@@ -61,10 +62,11 @@ def write_costmaps(
     out_dir = Path(out_dir)
     c = np.asarray(cost, np.float32)
     t = {"encoding": "cost in [0,1], C = 1 - traversability; NaN unknown", "lethal": lethal, **(tags or {})}
-    f = write_geotiff(out_dir / f"{stem}.tif", c, grid, nodata=np.nan, band_names=["cost"], tags=t)
+    f = write_geotiff(out_dir / f"{stem}.tif", c, grid, nodata=np.nan, band_names=["cost"], tags=t, cog=True)
     codes = cost_to_nav2(c, lethal=lethal, unknown=unknown, inscribed_cells=inscribed_cells)
     t8 = {"encoding": "nav2: 0 free, 1-252 scaled cost, 253 inscribed, 254 lethal, 255 unknown", **(tags or {})}
-    u = write_geotiff(out_dir / f"{stem}_nav2.tif", codes, grid, nodata=NAV2_UNKNOWN, band_names=["nav2_cost"], tags=t8)
+    u = write_geotiff(out_dir / f"{stem}_nav2.tif", codes, grid, nodata=NAV2_UNKNOWN, band_names=["nav2_cost"], tags=t8,
+                      cog=True)
     return f, u
 
 

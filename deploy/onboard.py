@@ -14,7 +14,8 @@
   ``--tile`` says otherwise; cost C = 1 - T; routes from the shared planner
   (``lightning_trav.planning.plan_routes``).
 * Writes into DIR (each file atomically, all only after planning succeeded): ``route.geojson``
-  (lon/lat: every alternative + the chosen route's waypoints), ``route.gpx``, ``route.csv`` (UTM
+  (lon/lat: every alternative + the chosen route's waypoints), ``route.gpx`` (every alternative as its
+  own route, elevation from the height raster), ``route.csv`` (UTM
   easting/northing at full precision, zone, EPSG), ``costmap.tif`` (float32) and
   ``costmap_nav2.tif`` (uint8 nav2 coding; 255 where the scene has no LiDAR), ``routes.png``,
   ``summary.json``.
@@ -42,7 +43,13 @@ from deploy.costmap_io import write_costmaps
 from deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
 from deploy.replan import Replanner, Route, position_to_cell, serve
 from deploy.session import ModelSession
-from deploy.waypoints import utm_crs_of, write_gpx, write_routes_geojson, write_waypoints_csv
+from deploy.waypoints import (
+    elevation_at,
+    utm_crs_of,
+    write_gpx,
+    write_routes_geojson,
+    write_waypoints_csv,
+)
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
 from lightning_trav.data.scene import Scene, load_scene
@@ -222,7 +229,10 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
         write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal, unknown=unknown)
     geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
     write_routes_geojson(stage / "route.geojson", geo_routes, chosen)
-    write_gpx(stage / "route.gpx", chosen, name=f"{scene.scene_id} route 0")
+    height = scene.rasters["height"]
+    write_gpx(stage / "route.gpx", [r.waypoints for r in routes], [f"{scene.scene_id} route {r.rank}" for r in routes],
+              descriptions=[f"length {r.length_m:.1f} m, mean cost {r.mean_cost:.4f}" for r in routes],
+              elevations=[elevation_at(r.waypoints, scene.grid, height) for r in routes])
     write_waypoints_csv(stage / "route.csv", chosen)
     if not args.no_png:
         render_png(stage / "routes.png", scene, cost, routes, start_cell, goal_cell)

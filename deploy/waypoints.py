@@ -139,19 +139,38 @@ def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints
     return Path(path)
 
 
-def write_gpx(path: str | Path, wp: Waypoints, name: str = "route") -> Path:
-    """GPX 1.1 with the chosen route as an <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm)."""
+def elevation_at(wp: Waypoints, grid: SceneGrid, height: np.ndarray) -> np.ndarray:
+    """Height (m, the LiDAR's vertical datum) of the cell under each waypoint; NaN off the grid or
+    where the scene has no LiDAR."""
+    x, y = transformer(wp.utm_crs, grid.crs).transform(wp.easting, wp.northing)
+    r, c = grid.world_to_cell(np.asarray(x), np.asarray(y))
+    inside = grid.contains_cell(r, c)
+    out = np.full(len(wp), np.nan)
+    out[inside] = np.asarray(height, np.float64)[r[inside], c[inside]]
+    return out
+
+
+def write_gpx(path: str | Path, routes: list[Waypoints], names: list[str], *, descriptions: list[str] | None = None,
+              elevations: list[np.ndarray | None] | None = None) -> Path:
+    """GPX 1.1 with every route as its own <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm), best
+    first, each point with <ele> where its elevation is known."""
     now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         (f'<gpx version="1.1" creator="lightning_trav {lightning_trav.__version__}" '
          'xmlns="http://www.topografix.com/GPX/1/1">'),
-        f"  <metadata><name>{escape(name)}</name><time>{now}</time></metadata>",
-        f"  <rte><name>{escape(name)}</name>",
+        f"  <metadata><name>{escape(names[0] if names else 'route')}</name><time>{now}</time></metadata>",
     ]
-    for i in range(len(wp)):
-        lines.append(f'    <rtept lat="{wp.lat[i]:.9f}" lon="{wp.lon[i]:.9f}"><name>WP{i:03d}</name></rtept>')
-    lines += ["  </rte>", "</gpx>", ""]
+    for k, wp in enumerate(routes):
+        lines.append(f"  <rte><name>{escape(names[k])}</name>")
+        if descriptions:
+            lines.append(f"    <desc>{escape(descriptions[k])}</desc>")
+        ele = None if elevations is None else elevations[k]
+        for i in range(len(wp)):
+            e = "" if ele is None or not np.isfinite(ele[i]) else f"<ele>{ele[i]:.3f}</ele>"
+            lines.append(f'    <rtept lat="{wp.lat[i]:.9f}" lon="{wp.lon[i]:.9f}">{e}<name>R{k}WP{i:03d}</name></rtept>')
+        lines.append("  </rte>")
+    lines += ["</gpx>", ""]
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines))
     return Path(path)

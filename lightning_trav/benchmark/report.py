@@ -9,7 +9,8 @@ Layout of ``RESULTS/``::
     corridors.csv                     dense vs sparse corridor traversability per method
     corridors.md                      its summary per method (paired against the first model)
     oracle_agreement.csv              with --oracle-costmap: MAE / Spearman vs the true cost per scene
-    routes/<scene>.geojson            driven paths and every candidate route, scene CRS
+    routes/<scene>.geojson            driven paths and every candidate route, lon/lat (RFC 7946);
+                                      routes/<scene>_utm.geojson the same in the scene CRS
     figures/<scene>.png               costmap per method with driven path and chosen routes
     figures/d_frechet.png             d_F distribution per method
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from lightning_trav.benchmark.protocol import ROW_COLUMNS, TrajectoryResult
 from lightning_trav.benchmark.stats import SUMMARY_COLUMNS
+from lightning_trav.geo.geojson import write_geojson_lonlat
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.planning import cells_to_world
@@ -170,8 +172,8 @@ def routes_geojson(scene_id: str, grid: SceneGrid, trajectories: list[dict], row
 
 
 def write_routes_geojson(path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]) -> Path:
-    """routes/<scene>.geojson."""
-    return write_text(path, json.dumps(routes_geojson(scene_id, grid, trajectories, rows)))
+    """routes/<scene>.geojson in lon/lat (RFC 7946) and routes/<scene>_utm.geojson in the scene CRS."""
+    return write_geojson_lonlat(path, routes_geojson(scene_id, grid, trajectories, rows), grid.crs)[0]
 
 
 def _plt():

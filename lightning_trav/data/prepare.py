@@ -251,8 +251,10 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
                   tags={"scene": scene_id, "img_res": img_res_eff})
     if trace_paths:
         from lightning_trav.data import traces
+        from lightning_trav.geo.geojson import write_geojson_lonlat
 
-        (out_dir / TRAJ_FILE).write_text(json.dumps(traces.trajectories_geojson(trajs, crs)))
+        # lon/lat for GIS tools, scene CRS in trajectories_utm.geojson for load_scene
+        write_geojson_lonlat(out_dir / TRAJ_FILE, traces.trajectories_geojson(trajs, crs), crs)
 
     missing = [m for m in MODALITIES if m not in sources]
     meta = SceneMeta(

@@ -10,8 +10,10 @@ Layout of ``SCENES/<scene_id>/``::
     valid.tif            uint8 1 where the cell holds enough LiDAR points
     osm_road.tif, osm_track.tif, osm_path.tif, osm_water.tif   uint8 masks
     traj_count.tif       uint16: number of kept trajectories through each cell
-    trajectories.geojson LineStrings in the scene CRS; properties: id, source, length_m,
-                         start [x, y], goal [x, y], n_points
+    trajectories.geojson LineStrings in WGS84 lon/lat (RFC 7946); properties: id, source,
+                         length_m, start [x, y], goal [x, y] (scene CRS), n_points
+    trajectories_utm.geojson  the same in the scene CRS (what ``load_trajectories`` reads;
+                         an older scene has only trajectories.geojson, in the scene CRS)
     meta.json            see ``SceneMeta``
 
 ``SCENES/index.json`` lists every scene: {"scenes": [{"id", "path", "bounds", "crs", "labeled"}]}.
@@ -28,6 +30,7 @@ import numpy as np
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
+from lightning_trav.geo.geojson import projected_sibling
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path, read_geotiff
 
@@ -102,8 +105,13 @@ class Scene:
 
 
 def load_trajectories(path: str | Path) -> list[dict]:
-    """Trajectories of a scene as dicts with an (N, 2) ``xy`` array and their properties."""
+    """Trajectories of a scene as dicts with an (N, 2) ``xy`` array (scene CRS) and their properties.
+
+    Reads the scene-CRS sibling ``<stem>_utm.geojson`` when present (``path`` is then lon/lat).
+    """
     path = Path(path)
+    projected = projected_sibling(path)
+    path = projected if projected.exists() else path
     if not path.exists():
         return []
     gj = json.loads(path.read_text())

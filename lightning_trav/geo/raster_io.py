@@ -43,8 +43,15 @@ def write_geotiff(
     nodata: float | None = None,
     band_names: list[str] | None = None,
     tags: dict | None = None,
+    cog: bool = False,
+    overview_resampling: str | None = None,
 ) -> Path:
-    """Write a (H, W) or (B, H, W) array on ``grid`` as a tiled, deflate-compressed GeoTIFF."""
+    """Write a (H, W) or (B, H, W) array on ``grid`` as a tiled, deflate-compressed GeoTIFF.
+
+    ``cog``: a Cloud-Optimised GeoTIFF (GDAL's COG driver: 256 x 256 tiles, internal overviews,
+    IFDs first, so GIS tools and HTTP range reads open a large map fast); overviews average float
+    bands and take the nearest value of integer (class / code) bands unless ``overview_resampling``.
+    """
     arr = data[None] if data.ndim == 2 else data
     if arr.shape[1:] != grid.shape:
         raise ValueError(f"{path}: array shape {arr.shape[1:]} does not match grid {grid.shape}")
@@ -59,9 +66,12 @@ def write_geotiff(
         "compress": "deflate",
         "nodata": nodata,
     }
-    if grid.width >= 256 and grid.height >= 256:
+    if cog:
+        profile.update(driver="COG", blocksize=256, predictor="yes",
+                       overview_resampling=overview_resampling or ("average" if arr.dtype.kind == "f" else "nearest"))
+    elif grid.width >= 256 and grid.height >= 256:
         profile.update(tiled=True, blockxsize=256, blockysize=256)
-    if arr.dtype.kind == "f":
+    if arr.dtype.kind == "f" and not cog:
         profile["predictor"] = 3
     path = Path(path)
     with atomic_path(path) as tmp, rasterio.open(tmp, "w", **profile) as dst:

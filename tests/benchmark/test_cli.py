@@ -60,8 +60,11 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
     assert all(r["status"] == "ok" for r in rows)
     # Anyone can recompute d_F from the GeoJSON: driven path vs the flagged candidate.
     sid = test_ids[0]
-    gj = json.loads((out / "routes" / f"{sid}.geojson").read_text())
-    assert gj["crs"]["properties"]["name"].endswith("26910")
+    lonlat = json.loads((out / "routes" / f"{sid}.geojson").read_text())  # RFC 7946 for GIS tools
+    lon, lat = lonlat["features"][0]["geometry"]["coordinates"][0]
+    assert "crs" not in lonlat and -124 < lon < -122 and 44 < lat < 45
+    gj = json.loads((out / "routes" / f"{sid}_utm.geojson").read_text())
+    assert gj["crs"]["properties"]["name"].endswith("26910") and len(gj["features"]) == len(lonlat["features"])
     driven = {f["properties"]["trajectory_id"]: np.array(f["geometry"]["coordinates"])
               for f in gj["features"] if f["properties"]["role"] == "driven"}
     chosen = [f for f in gj["features"] if f["properties"]["role"] == "candidate" and f["properties"]["chosen"]]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import rasterio
 from rasterio.crs import CRS
 
 from deploy.costmap_io import cost_to_nav2, read_costmap, write_costmaps
@@ -30,3 +31,16 @@ def test_write_read_round_trip(tmp_path) -> None:
     assert g == grid and np.array_equal(back, c)
     back8, _ = read_costmap(u)
     assert np.nanmax(np.abs(back8 - c)) <= 1 / 252 + 1e-6
+
+
+def test_costmaps_are_cloud_optimised(tmp_path) -> None:
+    grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, 1024, 600)
+    c = np.random.default_rng(1).random(grid.shape).astype(np.float32)
+    c[:50, :50] = np.nan
+    for path in write_costmaps(tmp_path, c, grid):
+        with rasterio.open(path) as src:
+            assert src.tags(ns="IMAGE_STRUCTURE")["LAYOUT"] == "COG"
+            assert src.block_shapes == [(256, 256)] and src.overviews(1) == [2, 4]
+            assert src.crs == grid.crs and src.profile["compress"] == "deflate"
+    back, g = read_costmap(tmp_path / "costmap.tif")
+    assert g == grid and np.array_equal(back, c, equal_nan=True)

@@ -17,7 +17,8 @@ from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
 from tests.deploy.onnx_models import make_tiny_onnx
 
-OUTPUTS = ("route.geojson", "route.gpx", "route.csv", "costmap.tif", "costmap_nav2.tif", "routes.png", "summary.json")
+OUTPUTS = ("route.geojson", "route.gpx", "route.csv", "costmap.tif", "costmap_nav2.tif", "map.yaml", "map.pgm",
+           "routes.png", "summary.json")
 
 
 def scene_dir(prepared_scenes: Path) -> Path:
@@ -56,6 +57,8 @@ def test_onboard_writes_every_output(tiny_model, prepared_scenes, tmp_path, caps
     assert f"{float(e[0])!r},{float(n[0])!r}" == utm_of(sc, 58, 4)  # the route starts at the start cell centre
     gj = json.loads((out / "route.geojson").read_text())
     assert sum(f["properties"]["kind"] == "route" for f in gj["features"]) == len(summary["routes"])
+    gpx = (out / "route.gpx").read_text()  # every alternative its own route, heights from height.tif
+    assert gpx.count("<rte>") == len(summary["routes"]) and gpx.count("<ele>") > 0
     cost, grid = read_costmap(out / "costmap.tif")
     assert grid == read_meta(sc).scene_grid and cost.dtype == np.float32 and 0 <= cost.min() and cost.max() <= 1
     codes, _ = read_geotiff(out / "costmap_nav2.tif")

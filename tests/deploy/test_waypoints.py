@@ -6,10 +6,12 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from lxml import etree
 from rasterio.crs import CRS
 
 from deploy.waypoints import (
+    elevation_at,
     resample_polyline,
     route_waypoints,
     utm_crs_of,
@@ -17,7 +19,7 @@ from deploy.waypoints import (
     write_routes_geojson,
     write_waypoints_csv,
 )
-from lightning_trav.geo.crs import from_wgs84, to_wgs84
+from lightning_trav.geo.crs import from_wgs84, to_wgs84, transformer
 from lightning_trav.geo.grid import SceneGrid
 
 
@@ -70,10 +72,22 @@ def test_writers(tmp_path) -> None:
     rows = list(csv.DictReader((tmp_path / "r.csv").read_text().splitlines()))
     assert len(rows) == len(wp) and rows[0]["epsg"] == "26910" and rows[0]["utm_zone"] == "10N"
     assert float(rows[1]["easting"]) == wp.easting[1]  # full precision: exact float round trip
-    write_gpx(tmp_path / "r.gpx", wp)
-    doc = etree.parse(str(tmp_path / "r.gpx"))
-    pts = doc.findall(".//{http://www.topografix.com/GPX/1/1}rtept")
-    assert len(pts) == len(wp) and abs(float(pts[0].get("lat")) - wp.lat[0]) < 1e-8
+    wp2 = route_waypoints(cells[::-1], grid, 5.0)
+    height = np.arange(64 * 64, dtype=np.float32).reshape(64, 64)
+    height[:, :12] = np.nan  # no LiDAR: no <ele>
+    ele = [elevation_at(w, grid, height) for w in (wp, wp2)]
+    write_gpx(tmp_path / "r.gpx", [wp, wp2], ["best", "alt"], elevations=ele)
+    ns = {"g": "http://www.topografix.com/GPX/1/1"}
+    rtes = etree.parse(str(tmp_path / "r.gpx")).findall(".//g:rte", ns)
+    assert [r.find("g:name", ns).text for r in rtes] == ["best", "alt"]
+    for rte, w, el in zip(rtes, (wp, wp2), ele):
+        pts = rte.findall("g:rtept", ns)
+        assert len(pts) == len(w) and abs(float(pts[0].get("lat")) - w.lat[0]) < 1e-8
+        got = [p.find("g:ele", ns) for p in pts]
+        assert [g is None for g in got] == list(np.isnan(el))
+        assert all(float(g.text) == pytest.approx(e, abs=1e-3) for g, e in zip(got, el) if g is not None)
+    r0, c0 = grid.world_to_cell(*transformer(wp.utm_crs, grid.crs).transform(wp.easting[3], wp.northing[3]))
+    assert ele[0][3] == height[r0, c0] and np.isnan(ele[0][0])  # cells[0] is in column 5: no LiDAR
     write_routes_geojson(tmp_path / "r.geojson", [{"rank": 0, "lonlat": np.stack([wp.lon, wp.lat], 1)}], wp)
     gj = json.loads((tmp_path / "r.geojson").read_text())
     assert gj["features"][0]["geometry"]["type"] == "LineString"
