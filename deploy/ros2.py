@@ -24,6 +24,8 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -36,6 +38,7 @@ from deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_ori
 from deploy.replan import Replanner, Route
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.planning import MODES
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -117,14 +120,19 @@ class PlannerNode(Node):
     def __init__(self, cost: np.ndarray, grid: SceneGrid, *, unknown: np.ndarray | None = None,
                  name: str = "lightning_trav_planner", **node_kw: Any) -> None:
         super().__init__(name, **node_kw)
-        p = {k: self.declare_parameter(k, v).value for k, v in PARAMETERS.items()}
-        self.frame_id = str(p["frame_id"])
-        if int(p["k"]) < 1 or float(p["spacing"]) <= 0 or not float(p["lethal"]) > 0:
-            raise InputError(f"parameters: k must be >= 1, spacing > 0, lethal > 0 (got {p['k']}, {p['spacing']}, {p['lethal']})")
-        origin = None
-        if math.isfinite(p["map_origin_easting"]) or math.isfinite(p["map_origin_northing"]):
-            origin = (p["map_origin_easting"], p["map_origin_northing"])
-        self.frame: MapFrame = map_frame_for(grid, origin)
+        try:
+            p = {k: self._parameter(k, v) for k, v in PARAMETERS.items()}
+            if p["k"] < 1 or not p["spacing"] > 0 or not p["lethal"] > 0 or p["mode"] not in MODES:
+                raise InputError(f"parameters: need k >= 1, spacing > 0, lethal > 0, mode in {MODES} "
+                                 f"(got {p['k']}, {p['spacing']}, {p['lethal']}, {p['mode']!r})")
+            origin = None
+            if math.isfinite(p["map_origin_easting"]) or math.isfinite(p["map_origin_northing"]):
+                origin = (p["map_origin_easting"], p["map_origin_northing"])
+            self.frame: MapFrame = map_frame_for(grid, origin)
+        except InputError:
+            self.destroy_node()
+            raise
+        self.frame_id = p["frame_id"]
         self.planner = Replanner(cost, grid, utm_crs=self.frame.utm_crs, k=int(p["k"]), mode=str(p["mode"]),
                                  lethal=float(p["lethal"]), spacing_m=float(p["spacing"]),
                                  snap_radius_m=float(p["snap_radius"]))
@@ -150,6 +158,16 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"costmap {w}x{h} cells at {self.planner.res_m:.2f} m in frame '{self.frame_id}' = UTM EPSG:{self.frame.epsg} "
             f"- ({self.frame.origin_e!r}, {self.frame.origin_n!r}); k={self.planner.k}, spacing {self.planner.spacing_m} m")
+
+    def _parameter(self, name: str, default: Any) -> Any:
+        """A start-up parameter cast to its default's type (``-p spacing:=2`` is fine for a float)."""
+        value = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+        try:
+            if isinstance(default, float) and isinstance(value, str):
+                raise TypeError(value)
+            return type(default)(value)
+        except (TypeError, ValueError):
+            raise InputError(f"parameters: '{name}' must be a {type(default).__name__}, got {value!r}") from None
 
     # -- frames ----------------------------------------------------------------------------
     def _check_frame(self, frame_id: str, what: str) -> None:
@@ -349,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=argv)
     try:
         node = PlannerNode(cost, grid, unknown=unknown)
-    except InputError as exc:
+    except (InputError, ParameterException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2

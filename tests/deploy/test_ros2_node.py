@@ -35,6 +35,7 @@ except ImportError:
 from deploy.costmap_io import write_costmaps
 from deploy.nav2_map import cost_to_occupancy
 from deploy.ros2 import LATCHED, PlannerNode
+from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.grid import SceneGrid
 
@@ -199,14 +200,14 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
     f, _ = write_costmaps(tmp_path, cost.astype(np.float32), GRID)
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "deploy.ros2", "--costmap", str(f), "--ros-args", "-p", "k:=2",
+    cmd = [sys.executable, "-m", "deploy.ros2", "--costmap", str(f), "--ros-args", "-p", "k:=2", "-p", "spacing:=5",
            "-p", "map_origin_easting:=500010.0", "-p", "map_origin_northing:=4200000.0"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     probe = Probe(context)
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(probe)
     try:
-        end = time.monotonic() + 60.0  # a cold start compiles the planner
+        end = time.monotonic() + 180.0  # a cold start compiles the planner (minutes on a loaded 2-core box)
 
         def spin_until(done: Callable[[], bool], what: str) -> None:
             while not done():
@@ -241,7 +242,20 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
     assert "dropped goal message" in log and "frame 'utm'" in log and proc.returncode == 0, log
 
 
-def test_cli_bad_costmap_is_an_error(tmp_path) -> None:
-    r = subprocess.run([sys.executable, "-m", "deploy.ros2", "--costmap", str(tmp_path / "none.tif")],
-                       capture_output=True, text=True, timeout=60, check=False, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "none.tif" in r.stderr
+NO_TORCH = (
+    "import runpy, sys; sys.modules['torch'] = None; sys.modules['lightning'] = None; "
+    "sys.argv[0] = 'deploy.ros2'; runpy.run_module('deploy.ros2', run_name='__main__')"
+)
+
+
+def test_cli_bad_input_is_an_error_without_torch(tmp_path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ROS_DOMAIN_ID": str(DOMAIN_ID)}
+    r = subprocess.run([sys.executable, "-c", NO_TORCH, "--costmap", str(tmp_path / "none.tif")],
+                       capture_output=True, text=True, timeout=180, check=False, env=env)
+    assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "none.tif" in r.stderr, r.stderr[-2000:]
+
+
+def test_bad_parameters_are_an_input_error(context) -> None:
+    for name, value in (("spacing", "far"), ("k", 0), ("lethal", -1.0), ("mode", "fast")):
+        with pytest.raises(InputError, match="parameters"):
+            PlannerNode(route_cost(), GRID, context=context, parameter_overrides=[Parameter(name, value=value)])
