@@ -30,12 +30,26 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path, read_geotiff
+from lightning_trav.output_dirs import safe_component
 
 META_FILE = "meta.json"
 INDEX_FILE = "index.json"
 TRAJ_FILE = "trajectories.geojson"
 TRAJ_COUNT_FILE = "traj_count"
 REQUIRED_RASTERS = (*LIDAR_RASTERS, VALID_FILE, *OSM_MASKS)
+SCENE_FILES = tuple(f"{n}.tif" for n in (*REQUIRED_RASTERS, TRAJ_COUNT_FILE, RGB_FILE))  # + meta.json
+RESERVED_IDS = {INDEX_FILE}  # names in a scenes root that are not scenes
+
+
+def check_scene_id(scene_id: object, source: str | Path) -> str:
+    """``scene_id`` if it can name a scene folder: one plain path component, not a reserved name."""
+    try:
+        sid = safe_component(scene_id, "scene id")
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    if sid.lower() in RESERVED_IDS:
+        raise InputError(f"{source}: scene id {sid!r} is reserved (the scenes root's own file); rename it")
+    return sid
 
 
 @dataclass
@@ -79,9 +93,23 @@ def read_meta(scene_dir: str | Path) -> SceneMeta:
     if not path.exists():
         raise InputError(f"{path}: missing; {scene_dir} is not a prepared scene (run `prepare`)")
     try:
-        return SceneMeta(**json.loads(path.read_text()))
-    except (json.JSONDecodeError, TypeError) as exc:
+        meta = SceneMeta(**json.loads(path.read_text()))
+    except (json.JSONDecodeError, TypeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: malformed scene metadata ({exc})") from None
+    # scene_id is joined into output paths (benchmark routes, predict maps): it must stay inside them
+    check_scene_id(meta.scene_id, path)
+    return meta
+
+
+def scene_complete(scene_dir: str | Path) -> bool:
+    """True when meta.json is readable and every file of a prepared scene exists."""
+    scene_dir = Path(scene_dir)
+    try:
+        meta = read_meta(scene_dir)
+    except InputError:
+        return False
+    files = [*SCENE_FILES, *([TRAJ_FILE] if meta.sources.get("traces") else [])]
+    return all((scene_dir / f).is_file() for f in files)
 
 
 @dataclass
@@ -106,13 +134,29 @@ def load_trajectories(path: str | Path) -> list[dict]:
     path = Path(path)
     if not path.exists():
         return []
-    gj = json.loads(path.read_text())
-    out = []
-    for feat in gj.get("features", []):
-        props = dict(feat.get("properties") or {})
-        props["xy"] = np.asarray(feat["geometry"]["coordinates"], dtype=np.float64)[:, :2]
-        out.append(props)
+    try:
+        gj = json.loads(path.read_text())
+        out = []
+        for feat in gj.get("features", []):
+            props = dict(feat.get("properties") or {})
+            props["xy"] = np.asarray(feat["geometry"]["coordinates"], dtype=np.float64)[:, :2]
+            out.append(props)
+    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError, KeyError, TypeError, ValueError,
+            IndexError) as exc:
+        raise InputError(f"{path}: malformed trajectories GeoJSON ({type(exc).__name__}: {exc}); "
+                         f"rerun `prepare` for this scene") from None
     return out
+
+
+def _read_raster(path: Path) -> tuple[np.ndarray, SceneGrid]:
+    """read_geotiff with a one-line error for a truncated or corrupt file."""
+    try:
+        return read_geotiff(path)
+    except Exception as exc:  # rasterio/GDAL raise RasterioIOError or CPLE_* types
+        if type(exc).__module__.split(".")[0] != "rasterio":
+            raise
+        raise InputError(f"{path}: unreadable GeoTIFF, truncated or corrupt ({str(exc).splitlines()[0]}); "
+                         f"rerun `prepare` for this scene") from None
 
 
 def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
@@ -128,7 +172,7 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
                 rasters[name] = np.zeros(grid.shape, np.uint16)
                 continue
             raise InputError(f"{p}: missing raster '{name}' in scene {meta.scene_id}")
-        arr, g = read_geotiff(p)
+        arr, g = _read_raster(p)
         if arr.shape != grid.shape:
             raise InputError(f"{p}: shape {arr.shape} does not match the scene grid {grid.shape}")
         tol = 1e-6 * grid.res
@@ -140,7 +184,7 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
         p = scene_dir / f"{RGB_FILE}.tif"
         if not p.exists():
             raise InputError(f"{p}: missing imagery raster in scene {meta.scene_id}")
-        rgb, _ = read_geotiff(p)
+        rgb, _ = _read_raster(p)
         want = (grid.height * meta.img_factor, grid.width * meta.img_factor)
         if rgb.ndim != 3 or rgb.shape[0] != 3 or rgb.shape[1:] != want:
             raise InputError(f"{p}: imagery shape {rgb.shape} does not match (3, {want[0]}, {want[1]})")
@@ -156,13 +200,34 @@ def write_index(scenes_root: str | Path, entries: list[dict]) -> Path:
     return path
 
 
+def read_index(scenes_root: str | Path) -> list[dict]:
+    """Entries of SCENES/index.json, each ``path`` resolved to a folder directly under the root.
+
+    A downloaded scenes folder must not make readers open files elsewhere: a path that is
+    absolute, holds '..' or a separator is an error.
+    """
+    root = Path(scenes_root)
+    idx = root / INDEX_FILE
+    try:
+        entries = json.loads(idx.read_text())["scenes"]
+        if not isinstance(entries, list):
+            raise TypeError("'scenes' is not a list")
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise InputError(f"{idx}: malformed scene index ({type(exc).__name__}: {exc})") from None
+    out = []
+    for i, e in enumerate(entries):
+        if not isinstance(e, dict) or "path" not in e:
+            raise InputError(f"{idx}: entry {i} has no 'path' (rerun `prepare` to rewrite the index)")
+        out.append({**e, "path": root / check_scene_id(e["path"], f"{idx}: entry {i} path")})
+    return out
+
+
 def list_scenes(scenes_root: str | Path) -> list[Path]:
     """Scene folders under a root: from index.json when present, else every folder with meta.json."""
     root = Path(scenes_root)
     idx = root / INDEX_FILE
     if idx.exists():
-        entries = json.loads(idx.read_text())["scenes"]
-        return [root / e["path"] for e in entries]
+        return [e["path"] for e in read_index(root)]
     if (root / META_FILE).exists():
         return [root]
     dirs = sorted(p.parent for p in root.glob(f"*/{META_FILE}"))

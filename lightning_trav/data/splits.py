@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from lightning_trav import InputError
-from lightning_trav.data.scene import INDEX_FILE, list_scenes, read_meta
+from lightning_trav.data.scene import INDEX_FILE, list_scenes, read_index, read_meta
 
 SPLITS = ("train", "val", "test")
 
@@ -102,16 +102,12 @@ def scene_entries(scenes_root: str | Path) -> list[dict]:
         raise InputError(f"{root}: scenes folder not found")
     idx = root / INDEX_FILE
     if idx.exists():
-        try:
-            entries = json.loads(idx.read_text())["scenes"]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise InputError(f"{idx}: malformed scene index ({exc})") from None
         out = []
-        for e in entries:
+        for e in read_index(root):  # paths validated: each a folder directly under the root
             out.append(
                 {
-                    "id": str(e["id"]),
-                    "path": root / e["path"],
+                    "id": str(e.get("id", e["path"].name)),
+                    "path": e["path"],
                     "bounds": tuple(e.get("bounds") or ()),
                     "crs": str(e.get("crs", "")),
                     "labeled": bool(e.get("labeled", True)),
