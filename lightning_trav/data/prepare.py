@@ -6,6 +6,12 @@ trajectories. Each scene is written into ``SCENES/.<id>.partial-<pid>`` and rena
 once complete, meta.json included, so an interrupted run leaves only finished scenes (and
 hidden partial folders it removes on the next run) and a rerun skips finished scenes.
 
+One run at a time writes a scenes root (``SCENES/.lightning_trav.lock``; a second run exits 2).
+A scene records a fingerprint of its inputs (file names, sizes, mtimes) and options; a rerun
+rebuilds a scene whose fingerprint changed or whose files are incomplete. A failing scene is
+reported and the others finish; index.json lists every complete scene on disk, so a failed run
+or a run over another raw folder never drops scenes prepared before.
+
 A scene needs a point cloud; the modalities in ``--require`` must exist for a stem to become a
 scene, the others are optional: missing imagery gives a zero RGB raster, missing OSM zero
 masks, missing traces no trajectories (``labeled=false``); ``meta.extra["missing"]`` says which.
@@ -14,15 +20,17 @@ masks, missing traces no trajectories (``labeled=false``); ``meta.extra["missing
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
+import math
 import multiprocessing
 import os
-import shutil
 import sys
+import traceback
 import warnings
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +39,7 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
 from lightning_trav.data.imagery import IMAGERY_SUFFIXES, coverage_mask, imagery_info, warp_imagery
 from lightning_trav.data.lidar import (
+    DENSITY_TILE_M,
     LIDAR_SUFFIXES,
     MIN_POINTS_PER_CELL,
     choose_g_res,
@@ -39,16 +48,24 @@ from lightning_trav.data.lidar import (
 )
 from lightning_trav.data.lidar_raster import MIN_CELL_POINTS, rasterize_points
 from lightning_trav.data.scene import (
-    META_FILE,
     TRAJ_COUNT_FILE,
     TRAJ_FILE,
     SceneMeta,
+    check_scene_id,
     read_meta,
+    scene_complete,
     write_index,
     write_meta,
 )
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
+from lightning_trav.output_dirs import (
+    LOCK_NAME,
+    folder_lock,
+    remove_stale_partials,
+    safe_join,
+    staged_dir,
+)
 
 MODALITIES = ("lidar", "imagery", "osm", "traces")
 FOLDERS = {"lidar": "pointcloud", "imagery": "geotiff", "osm": "OSM", "traces": "trajectories"}
@@ -56,6 +73,11 @@ OSM_SUFFIXES = (".gpkg", ".osm.gz", ".osm.bz2", ".osm.pbf", ".pbf", ".osm", ".ge
 TRACE_SUFFIXES = (".kml", ".kmz", ".gpx")
 SUFFIXES = {"lidar": LIDAR_SUFFIXES, "imagery": IMAGERY_SUFFIXES, "osm": OSM_SUFFIXES, "traces": TRACE_SUFFIXES}
 MIN_IMAGERY_COVER = 0.75  # share of the LiDAR extent the imagery must cover (the scene is cropped to it)
+# Largest raster (LiDAR cells, or imagery pixels) a scene may need: ~64 M cells is ~2 GB of
+# float rasters; beyond it a typo (--g-res 1e-3) or stray far-away points would allocate
+# hundreds of GB before failing.
+MAX_SCENE_CELLS = 64_000_000
+_NOT_IN_FINGERPRINT = ("require", "max_cells")  # options that do not change a scene's contents
 
 
 @dataclass
@@ -71,6 +93,68 @@ class PrepareConfig:
     min_imagery_cover: float = MIN_IMAGERY_COVER
     seed: int = 0
     trace_filter: dict = field(default_factory=dict)  # TraceFilterConfig overrides
+    max_cells: int = MAX_SCENE_CELLS  # largest scene raster (cells or imagery pixels)
+
+
+def _finite_positive(value: float | None, flag: str) -> None:
+    if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise InputError(f"{flag}: must be a positive finite number, got {value}")
+
+
+def _check_trace_filter(overrides: dict) -> None:
+    """InputError for an unknown TraceFilterConfig key or a value of the wrong type."""
+    from lightning_trav.data.traces import TraceFilterConfig
+
+    fields = {f.name: f for f in dataclasses.fields(TraceFilterConfig)}
+    for key, value in overrides.items():
+        if key not in fields:
+            raise InputError(f"--trace-filter: unknown key {key!r} (choose from {', '.join(fields)})")
+        default = fields[key].default
+        if isinstance(default, str):
+            ok = isinstance(value, str)
+        elif isinstance(default, int):
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        else:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok:
+            want = type(default).__name__ if not isinstance(default, float) else "finite number"
+            raise InputError(f"--trace-filter: {key}={value!r} is not a {want}")
+
+
+def validate_config(cfg: PrepareConfig) -> None:
+    """InputError naming the option for a value no scene could be built with."""
+    bad = [m for m in cfg.require if m not in MODALITIES]
+    if bad:
+        raise InputError(f"--require: unknown modality {bad[0]!r} (choose from {', '.join(MODALITIES)})")
+    _finite_positive(cfg.g_res, "--g-res")
+    _finite_positive(cfg.img_res, "--img-res")
+    for flag, v in (("--min-points", cfg.min_points), ("--min-cell-points", cfg.min_cell_points),
+                    ("--max-cells", cfg.max_cells)):
+        if v < 1:
+            raise InputError(f"{flag}: must be >= 1, got {v}")
+    if not (math.isfinite(cfg.min_imagery_cover) and 0.0 <= cfg.min_imagery_cover <= 1.0):
+        raise InputError(f"--min-imagery-cover: must be in [0, 1], got {cfg.min_imagery_cover}")
+    _check_trace_filter(cfg.trace_filter)
+
+
+def _check_size(path: Path, width: float, height: float, limit: int, what: str) -> None:
+    """InputError when a raster of ``width`` x ``height`` would exceed ``limit`` cells."""
+    if width * height > limit:
+        raise InputError(f"{path}: the scene needs {what} of {width:.0f} x {height:.0f} = {width * height:.3g} cells "
+                         f"(limit {limit:.3g}): stray far-away points or a too small --g-res? Crop the point "
+                         f"cloud, or raise --g-res or --max-cells")
+
+
+def scene_fingerprint(sources: dict[str, list[Path]], cfg: PrepareConfig) -> dict:
+    """What a scene was built from: each input file's name, size and mtime, and the options."""
+    inputs = {}
+    for mod, paths in sorted(sources.items()):
+        inputs[mod] = []
+        for q in sorted(paths):
+            st = Path(q).stat()
+            inputs[mod].append([Path(q).name, st.st_size, st.st_mtime_ns])
+    options = {k: v for k, v in asdict(cfg).items() if k not in _NOT_IN_FINGERPRINT}
+    return json.loads(json.dumps({"inputs": inputs, "options": options}, sort_keys=True))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,6 +247,9 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
     info = imagery_info(img_path) if img_path else None
     img_res = cfg.img_res or (info.res_m if info is not None else None)
 
+    # before any grid-sized allocation (the density tiles are the first)
+    _check_size(lidar_path, (ext[2] - ext[0]) / DENSITY_TILE_M + 1, (ext[3] - ext[1]) / DENSITY_TILE_M + 1,
+                cfg.max_cells, f"{DENSITY_TILE_M:g} m density tiles")
     density = point_density(pts.x, pts.y)
     if density <= 0:
         raise InputError(f"{lidar_path}: no points inside the scene footprint")
@@ -174,6 +261,9 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
     img_res_eff = g_res / factor
 
     grid = SceneGrid.from_bounds(crs, *ext, g_res)
+    _check_size(lidar_path, grid.width, grid.height, cfg.max_cells, f"LiDAR cells at G_res {g_res:.3g}")
+    _check_size(lidar_path, grid.width * factor, grid.height * factor, cfg.max_cells,
+                f"imagery pixels at x{factor} per cell")
     r = rasterize_points(pts.x, pts.y, pts.z, pts.intensity, grid, min_cell_points=cfg.min_cell_points)
     source_crs_name = pts.extra.get("source_crs_name")
     del pts
@@ -216,6 +306,9 @@ def build_scene(scene_id: str, sources: dict[str, list[Path]], out_dir: Path, cf
 
         features = osm.read_osm(osm_path, crs, grid.bounds)
         masks = osm.rasterize_osm(features, grid)
+        if not any(m.any() for m in masks.values()):
+            warn.append(f"{osm_path}: no road, track, path or water within the scene {scene_id} (an OSM file "
+                        f"for another area?); its OSM masks are empty")
     else:
         masks = {k: np.zeros(grid.shape, np.uint8) for k in OSM_MASKS}
 
@@ -298,29 +391,28 @@ def _worker_init(threads: int) -> None:
 
 
 def prepare_scene(scene_id: str, sources: dict[str, list[Path]], out_root: str | Path, cfg: PrepareConfig) -> SceneMeta:
-    """Build one scene into ``out_root/<scene_id>`` atomically (temp folder, then rename)."""
-    out_root = Path(out_root)
-    final = out_root / scene_id
-    tmp = out_root / f".{scene_id}.partial-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    try:
+    """Build one scene into ``out_root/<scene_id>`` as a whole (staging folder, then rename)."""
+    final = safe_join(out_root, scene_id)
+    with staged_dir(final, create=False) as tmp:
         meta = build_scene(scene_id, sources, tmp, cfg)
-        if final.exists():  # an incomplete folder (no meta.json) from elsewhere
-            shutil.rmtree(final)
-        os.replace(tmp, final)
-        return meta
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        meta.extra["fingerprint"] = scene_fingerprint(sources, cfg)
+        write_meta(tmp, meta)
+    return meta
 
 
-def _run_one(args: tuple) -> tuple[str, SceneMeta | None, str | None]:
-    scene_id, sources, out_root, cfg = args
-    try:
-        return scene_id, prepare_scene(scene_id, sources, out_root, cfg), None
-    except InputError as exc:
-        return scene_id, None, str(exc)
+def _serial_jobs(jobs: list[tuple[str, tuple]]):
+    """The in-process counterpart of ``prepare_workers.run_jobs``: one outcome per scene."""
+    from lightning_trav.cli_errors import user_error
+    from lightning_trav.data.prepare_workers import Outcome
+
+    for key, args in jobs:
+        try:
+            yield Outcome(key, value=prepare_scene(*args))
+        except InputError as exc:
+            yield Outcome(key, error=str(exc))
+        except Exception as exc:  # noqa: BLE001 - isolated per scene, reported with its traceback
+            msg = user_error(exc)
+            yield Outcome(key, error=msg) if msg is not None else Outcome(key, bug=traceback.format_exc())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -336,6 +428,8 @@ class PrepareResult:
     skipped_done: list[str]  # already finished before this run
     left_out: dict[str, list[str]]  # stems without every required modality
     totals: dict
+    bugs: dict[str, str] = field(default_factory=dict)  # scene -> traceback of an unexpected exception
+    index: list[dict] = field(default_factory=list)  # index.json entries written (every scene on disk)
 
 
 def dataset_totals(metas: list[SceneMeta]) -> dict:
@@ -355,19 +449,49 @@ def dataset_totals(metas: list[SceneMeta]) -> dict:
     }
 
 
-def _index_entry(out_root: Path, m: SceneMeta) -> dict:
+def _index_entry(folder: str, m: SceneMeta) -> dict:
     g = m.scene_grid
-    return {"id": m.scene_id, "path": m.scene_id, "bounds": list(g.bounds), "crs": g.crs.to_string(),
+    return {"id": m.scene_id, "path": folder, "bounds": list(g.bounds), "crs": g.crs.to_string(),
             "labeled": bool(m.labeled)}
+
+
+def disk_index(out: Path) -> list[dict]:
+    """index.json entries of every complete scene folder under ``out`` (earlier runs' included)."""
+    entries = []
+    for d in sorted(out.iterdir()):
+        if d.name.startswith(".") or not d.is_dir() or not scene_complete(d):
+            continue
+        entries.append(_index_entry(d.name, read_meta(d)))
+    return entries
+
+
+def _is_current(scene_dir: Path, sources: dict[str, list[Path]], cfg: PrepareConfig) -> SceneMeta | None:
+    """The scene's meta when it is complete and was built from these inputs and options."""
+    if not scene_complete(scene_dir):
+        return None
+    meta = read_meta(scene_dir)
+    return meta if meta.extra.get("fingerprint") == scene_fingerprint(sources, cfg) else None
+
+
+def _pool_context():
+    # not fork: numba's threading layer in this process is not fork-safe; a fork server that
+    # has imported this module once forks the workers cheaply (spawn where there is none)
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload([__name__])
+        return ctx
+    return multiprocessing.get_context("spawn")
 
 
 def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, workers: int = 1,
             progress: bool = True) -> PrepareResult:
-    """Prepare every scene of a raw folder into ``out`` (skipping finished ones) and write index.json."""
+    """Prepare every scene of a raw folder into ``out`` (skipping current ones) and write index.json."""
+    from lightning_trav.data.prepare_workers import run_jobs, terminate_on_sigterm
+
     cfg = cfg or PrepareConfig()
-    bad = [m for m in cfg.require if m not in MODALITIES]
-    if bad:
-        raise InputError(f"--require: unknown modality {bad[0]!r} (choose from {', '.join(MODALITIES)})")
+    validate_config(cfg)
+    if workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {workers}")
     raw, out = Path(raw), Path(out)
     scenes, left_out = find_scenes(raw, cfg.require)
     if not scenes:
@@ -375,50 +499,49 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
         raise InputError(f"{raw}: no scene has all of {', '.join(('lidar', *cfg.require))!s} "
                          f"(found modalities: {', '.join(have) or 'none'}; expected folders "
                          f"{', '.join(FOLDERS.values())})")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in out.glob(".*.partial-*"):  # left by an interrupted run
-        shutil.rmtree(stale, ignore_errors=True)
-    metas: dict[str, SceneMeta] = {}
-    done = []
-    todo = []
-    for sid, src in scenes.items():
-        if (out / sid / META_FILE).exists():
-            try:
-                metas[sid] = read_meta(out / sid)
-                done.append(sid)
-                continue
-            except InputError:
-                pass
-        todo.append((sid, src, out, cfg))
     errors: dict[str, str] = {}
-    from tqdm import tqdm
+    bugs: dict[str, str] = {}
+    metas: dict[str, SceneMeta] = {}
+    with folder_lock(out / LOCK_NAME, out, "prepare"), terminate_on_sigterm():
+        remove_stale_partials(out)  # left by interrupted runs (a live writer's are kept)
+        done, todo = [], []
+        for sid, src in scenes.items():
+            try:
+                check_scene_id(sid, src["lidar"][0])
+            except InputError as exc:
+                errors[sid] = str(exc)
+                continue
+            meta = _is_current(out / sid, src, cfg)
+            if meta is not None:
+                metas[sid] = meta
+                done.append(sid)
+            else:
+                todo.append((sid, (sid, src, out, cfg)))
+        from tqdm import tqdm
 
-    bar = tqdm(total=len(todo), desc="prepare", unit="scene", disable=not progress or not todo, file=sys.stderr)
-    if workers <= 1 or len(todo) <= 1:
-        for job in todo:
-            sid, meta, err = _run_one(job)
-            (errors.__setitem__(sid, err) if err else metas.__setitem__(sid, meta))
-            bar.update(1)
-    else:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        # not fork: numba's threading layer in this process is not fork-safe; a fork server that
-        # has imported this module once forks the workers cheaply (spawn where there is none)
-        if "forkserver" in multiprocessing.get_all_start_methods():
-            ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload([__name__])
+        bar = tqdm(total=len(todo), desc="prepare", unit="scene", disable=not progress or not todo, file=sys.stderr)
+        if workers <= 1 or len(todo) <= 1:
+            outcomes = _serial_jobs(todo)
         else:
-            ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(threads,)) as ex:
-            futs = [ex.submit(_run_one, job) for job in todo]
-            for f in as_completed(futs):
-                sid, meta, err = f.result()
-                (errors.__setitem__(sid, err) if err else metas.__setitem__(sid, meta))
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            outcomes = run_jobs(todo, prepare_scene, workers, _pool_context(), init=_worker_init, initargs=(threads,))
+        with contextlib.closing(outcomes):
+            for o in outcomes:
+                if o.value is not None:
+                    metas[o.key] = o.value
+                elif o.bug is not None:
+                    bugs[o.key] = o.bug
+                else:
+                    errors[o.key] = o.error
                 bar.update(1)
-    bar.close()
+        bar.close()
+        index = disk_index(out)
+        write_index(out, index)
     ordered = [metas[s] for s in sorted(metas)]
-    write_index(out, [_index_entry(out, m) for m in ordered])
-    return PrepareResult(ordered, errors, done, left_out, dataset_totals(ordered))
+    return PrepareResult(ordered, errors, done, left_out, dataset_totals(ordered), bugs, index)
 
 
 def _parse_require(text: str) -> tuple[str, ...]:
@@ -458,27 +581,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-imagery-cover", type=float, default=MIN_IMAGERY_COVER,
                    help="share of the LiDAR extent the imagery must cover (default 0.75)")
     p.add_argument("--seed", type=int, default=0, help="seed of the trajectory augmentation")
+    p.add_argument("--max-cells", type=int, default=MAX_SCENE_CELLS,
+                   help=f"largest scene raster in cells or imagery pixels (default {MAX_SCENE_CELLS:.0e})")
     p.add_argument("--trace-filter", action="append", default=[], metavar="KEY=VALUE",
                    help="override a TraceFilterConfig threshold, e.g. min_vehicle_speed=2.5 (repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
-def cli(argv: list[str] | None = None) -> int:
-    """`python -m lightning_trav prepare ...`; returns the exit code."""
-    args = build_parser().parse_args(argv)
-    try:
-        cfg = PrepareConfig(
-            require=_parse_require(args.require), lidar_crs=args.lidar_crs, g_res=args.g_res,
-            min_points=args.min_points, min_cell_points=args.min_cell_points, img_res=args.img_res,
-            min_imagery_cover=args.min_imagery_cover, seed=args.seed, trace_filter=_parse_kv(args.trace_filter),
-        )
-        if cfg.g_res is not None and cfg.g_res <= 0:
-            raise InputError(f"--g-res: must be positive, got {cfg.g_res}")
-        res = prepare(args.raw, args.out, cfg, workers=args.workers, progress=not args.no_progress)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+def _run(args: argparse.Namespace) -> int:
+    cfg = PrepareConfig(
+        require=_parse_require(args.require), lidar_crs=args.lidar_crs, g_res=args.g_res,
+        min_points=args.min_points, min_cell_points=args.min_cell_points, img_res=args.img_res,
+        min_imagery_cover=args.min_imagery_cover, seed=args.seed, trace_filter=_parse_kv(args.trace_filter),
+        max_cells=args.max_cells,
+    )
+    res = prepare(args.raw, args.out, cfg, workers=args.workers, progress=not args.no_progress)
     for m in res.metas:
         for w in m.extra.get("warnings", []):
             if m.scene_id not in res.skipped_done:
@@ -494,9 +612,21 @@ def cli(argv: list[str] | None = None) -> int:
         print(f"  {m.scene_id}: {m.grid['width']}x{m.grid['height']} cells at G_res {m.g_res:.4f} m, "
               f"imagery x{m.img_factor} ({m.img_res:.4f} m), {m.point_density:.2f} pts/m2, "
               f"{m.n_trajectories} trajectories")
+    if len(res.index) != len(res.metas):
+        print(f"index.json lists {len(res.index)} scenes in {args.out}", file=sys.stderr)
     for err in res.errors.values():
         print(f"error: {err}", file=sys.stderr)
-    return 2 if res.errors else 0
+    for sid, tb in res.bugs.items():
+        print(f"bug: scene {sid} failed with an unexpected exception (please report it):\n{tb}", file=sys.stderr)
+    return 1 if res.bugs else 2 if res.errors else 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """`python -m lightning_trav prepare ...`; returns the exit code (2 bad input, 1 a bug in a scene)."""
+    from lightning_trav.cli_errors import run_cli
+
+    args = build_parser().parse_args(argv)
+    return run_cli(lambda: _run(args))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,149 @@
+"""Child processes for `prepare --workers N`: one process per scene, at most N at once.
+
+A process per scene (rather than a pool) ties every failure to its scene: a worker killed by
+the out-of-memory killer is reported for the scene it was building while the other scenes go
+on, where a ``ProcessPoolExecutor`` breaks as a whole (``BrokenProcessPool`` for every pending
+scene). Workers die with the run: ``PR_SET_PDEATHSIG`` (Linux) kills a worker when its parent
+exits, and an interrupted or terminated run terminates its workers before it returns, so no
+orphan keeps writing scenes after ``kill`` of the main process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import sys
+import traceback
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from typing import Any
+
+from lightning_trav import InputError
+from lightning_trav.cli_errors import user_error
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+@dataclass
+class Outcome:
+    """How one job ended: a value, a user error (one line), or a bug (traceback text)."""
+
+    key: str
+    value: Any = None
+    error: str | None = None
+    bug: str | None = None
+
+
+def die_with_parent(main_pid: int) -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies; exit now if the run is gone.
+
+    Under the forkserver the parent is the fork server, which exits when the main process
+    does, so the signal follows the main process either way.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    try:
+        os.kill(main_pid, 0)  # the run died before the death signal was armed
+    except ProcessLookupError:
+        os._exit(1)
+    except PermissionError:
+        pass
+
+
+def _child(conn, fn: Callable, args: tuple, main_pid: int, init: Callable | None, initargs: tuple) -> None:
+    die_with_parent(main_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent terminates its workers
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        if init is not None:
+            init(*initargs)
+        reply = ("ok", fn(*args))
+    except InputError as exc:
+        reply = ("error", str(exc))
+    except Exception as exc:  # noqa: BLE001 - isolated per scene, reported with its traceback
+        msg = user_error(exc)
+        reply = ("error", msg) if msg is not None else ("bug", traceback.format_exc())
+    conn.send(reply)
+    conn.close()
+
+
+def _death(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        hint = " (e.g. by the out-of-memory killer)" if -exitcode == signal.SIGKILL else ""
+        return f"worker process killed by {name}{hint}"
+    return f"worker process exited with status {exitcode} without a result"
+
+
+def _stop(procs: list) -> None:
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(5)
+        if p.is_alive():
+            p.kill()
+            p.join()
+
+
+def run_jobs(jobs: list[tuple[str, tuple]], fn: Callable, workers: int, ctx, *, init: Callable | None = None,
+             initargs: tuple = ()) -> Iterator[Outcome]:
+    """Run ``fn(*args)`` for each ``(key, args)`` in its own process, ``workers`` at a time; yields outcomes."""
+    pending = list(reversed(jobs))
+    running: dict[Any, tuple[str, Any]] = {}  # read end of the result pipe -> (key, process)
+    try:
+        while pending or running:
+            while pending and len(running) < max(1, workers):
+                key, args = pending.pop()
+                r, w = ctx.Pipe(duplex=False)
+                p = ctx.Process(target=_child, args=(w, fn, args, os.getpid(), init, initargs), daemon=True,
+                                name=f"prepare-{key}")
+                p.start()
+                w.close()
+                running[r] = (key, p)
+            for conn in wait(list(running)):
+                key, p = running.pop(conn)
+                try:
+                    status, payload = conn.recv()
+                except (EOFError, OSError):
+                    status, payload = "died", None
+                conn.close()
+                p.join()
+                if status == "ok":
+                    yield Outcome(key, value=payload)
+                elif status == "error":
+                    yield Outcome(key, error=payload)
+                elif status == "bug":
+                    yield Outcome(key, bug=payload)
+                else:
+                    yield Outcome(key, error=f"{key}: {_death(p.exitcode)}; rerun to retry this scene")
+    finally:
+        _stop([p for _, p in running.values()])
+        for conn in running:
+            conn.close()
+
+
+@contextlib.contextmanager
+def terminate_on_sigterm() -> Iterator[None]:
+    """SIGTERM raises SystemExit(143) in the main thread, so cleanup (workers, staging) runs."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
