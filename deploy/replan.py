@@ -10,17 +10,25 @@ on stdin) and gets a ``route`` reply (or an ``error`` reply; the loop keeps runn
 
 Each pose/goal/obstacle message replans once both pose and goal are known (else ``ack``).
 Fallbacks: a pose or goal on lethal terrain is snapped to the nearest traversable cell within
-``snap_radius_m`` (reported as ``snapped``); beyond it, an error. Run standalone on the costmap
-GeoTIFF written by ``deploy.onboard``: ``python -m deploy.replan --costmap OUT/costmap.tif``.
+``snap_radius_m`` (reported in the reply's ``snapped``: ``{"pose": null | {"utm": [E, N],
+"distance_m": d}, "goal": ...}``); beyond it, an error. Run standalone on the costmap GeoTIFF
+written by ``deploy.onboard``: ``python -m deploy.replan --costmap OUT/costmap.tif``.
+
+The loop survives any line: a line over ``MAX_LINE_BYTES``, invalid UTF-8 (read as bytes,
+whatever the locale), JSON nested too deeply, or a value of the wrong type each get an
+``error`` reply and the next line is read; a closed stdout ends the loop quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import sys
 import time
+import traceback
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import IO
 
@@ -29,10 +37,22 @@ from rasterio.crs import CRS
 
 from deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import plan_routes, snap_to_traversable
 from lightning_trav.planning.metrics import path_length
+
+MAX_LINE_BYTES = 1 << 20  # one message; a longer line is answered with an error and skipped
+
+
+def check_projected(grid: SceneGrid, source: str) -> None:
+    """InputError for a costmap in a geographic CRS: cells in degrees make metres meaningless."""
+    if grid.crs is None:
+        raise InputError(f"{source}: costmap has no CRS")
+    if grid.crs.is_geographic:
+        raise InputError(f"{source}: costmap CRS {grid.crs.to_string()} is geographic (degrees); planning "
+                         f"needs a projected CRS in metres (reproject it, e.g. to UTM)")
 
 
 @dataclass
@@ -92,6 +112,8 @@ class Replanner:
         cost = np.asarray(costmap, dtype=np.float64)
         if cost.shape != grid.shape:
             raise InputError(f"costmap: shape {cost.shape} does not match its grid {grid.shape}")
+        check_projected(grid, "costmap")
+        check_plan_args(k, spacing_m, snap_radius_m)
         self.base = cost.copy()
         self.cost = cost.copy()  # base with the obstacles burnt in; what the planner sees
         self.grid = grid
@@ -105,6 +127,7 @@ class Replanner:
         self.pose: tuple[int, int] | None = None
         self.goal: tuple[int, int] | None = None
         self.obstacles: list[dict] = []
+        self.snapped: dict[str, tuple[int, int] | None] = {"pose": None, "goal": None}  # cells of the last plan
 
     # -- positions -------------------------------------------------------------------------
     def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
@@ -166,6 +189,7 @@ class Replanner:
             raise InputError(f"replan: {'pose' if self.pose is None else 'goal'} not set")
         start = self._snap(self.pose, "pose")
         goal = self._snap(self.goal, "goal")
+        self.snapped = {"pose": start if start != self.pose else None, "goal": goal if goal != self.goal else None}
         paths = plan_routes(self.cost, start, goal, k=self.k, mode=self.mode, length_weight=self.length_weight,
                             lethal=self.lethal, **self.planner_kw)
         if not paths:
@@ -187,12 +211,46 @@ class Replanner:
 
 
 # -- JSON lines ------------------------------------------------------------------------------
+def check_plan_args(k: int, spacing_m: float, snap_radius_m: float) -> None:
+    """InputError for planner settings that cannot work (no route, no waypoints, a negative radius)."""
+    if not (isinstance(k, int) and k >= 1):
+        raise InputError(f"--k: need at least one route, got {k}")
+    if not (math.isfinite(spacing_m) and spacing_m > 0):
+        raise InputError(f"--spacing: must be a positive number of metres, got {spacing_m}")
+    if not (math.isfinite(snap_radius_m) and snap_radius_m >= 0):
+        raise InputError(f"--snap-radius: must be a number of metres >= 0, got {snap_radius_m}")
+
+
+def _number(msg: dict, key: str) -> float:
+    v = msg[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise InputError(f"{msg.get('type')}: '{key}' must be a number, got {type(v).__name__}")
+    try:
+        return float(v)
+    except ValueError:
+        raise InputError(f"{msg.get('type')}: '{key}' must be a number, got {v!r}") from None
+
+
 def _xy(msg: dict) -> tuple[float, float, bool]:
     if "lat" in msg and "lon" in msg:
-        return float(msg["lon"]), float(msg["lat"]), True
+        return _number(msg, "lon"), _number(msg, "lat"), True
     if "x" in msg and "y" in msg:
-        return float(msg["x"]), float(msg["y"]), False
+        return _number(msg, "x"), _number(msg, "y"), False
     raise InputError(f"{msg.get('type')}: needs 'x','y' (UTM) or 'lat','lon'")
+
+
+def _snapped_reply(planner: Replanner) -> dict:
+    out = {}
+    for what, cell in planner.snapped.items():
+        if cell is None:
+            out[what] = None
+            continue
+        orig = planner.pose if what == "pose" else planner.goal
+        x, y = planner.grid.cell_to_world(cell[0], cell[1])
+        e, n = transformer(planner.grid.crs, planner.utm_crs).transform(x, y)
+        dist = math.hypot(cell[0] - orig[0], cell[1] - orig[1]) * planner.res_m
+        out[what] = {"utm": [round(float(e), 4), round(float(n), 4)], "distance_m": round(dist, 3)}
+    return out
 
 
 def route_reply(routes: list[Route], planner: Replanner, seconds: float) -> dict:
@@ -203,7 +261,7 @@ def route_reply(routes: list[Route], planner: Replanner, seconds: float) -> dict
         out.append({**r.summary(), "utm": np.stack([wp.easting, wp.northing], 1).round(4).tolist(),
                     "lonlat": np.stack([wp.lon, wp.lat], 1).round(9).tolist()})
     return {"type": "route", "utm_epsg": planner.utm_crs.to_epsg(), "plan_s": round(seconds, 4),
-            "obstacles": len(planner.obstacles), "routes": out}
+            "obstacles": len(planner.obstacles), "snapped": _snapped_reply(planner), "routes": out}
 
 
 def handle(planner: Replanner, msg: dict) -> dict | None:
@@ -219,7 +277,8 @@ def handle(planner: Replanner, msg: dict) -> dict | None:
         x, y, ll = _xy(msg)
         if "radius" not in msg:
             raise InputError("obstacle: needs 'radius' (metres)")
-        planner.add_obstacle(x, y, float(msg["radius"]), lonlat=ll, cost=msg.get("cost"))
+        cost = None if msg.get("cost") is None else _number(msg, "cost")
+        planner.add_obstacle(x, y, _number(msg, "radius"), lonlat=ll, cost=cost)
     elif kind == "clear_obstacles":
         planner.clear_obstacles()
     elif kind != "plan":
@@ -231,27 +290,78 @@ def handle(planner: Replanner, msg: dict) -> dict | None:
     return route_reply(routes, planner, time.perf_counter() - t0)
 
 
-def serve(planner: Replanner, stdin: IO[str], stdout: IO[str]) -> int:
-    """Read messages line by line until EOF or ``quit``; every line gets exactly one reply line."""
-    errors = 0
-    for line in stdin:
-        line = line.strip()
+def _lines(stdin: IO) -> Iterator[bytes | None]:
+    """Raw lines of at most MAX_LINE_BYTES (None for a longer one, whose rest is skipped)."""
+    src = getattr(stdin, "buffer", stdin)  # bytes whatever the locale: one bad byte spoils one line
+    while True:
+        line = src.readline(MAX_LINE_BYTES + 1)
         if not line:
+            return
+        if isinstance(line, str):
+            line = line.encode("utf-8", "surrogateescape")
+        if len(line) > MAX_LINE_BYTES and not line.endswith(b"\n"):
+            while True:  # skip to the end of the over-long line
+                rest = src.readline(MAX_LINE_BYTES)
+                if not rest or (rest.endswith(b"\n") if isinstance(rest, bytes) else rest.endswith("\n")):
+                    break
+            yield None
             continue
-        try:
-            msg = json.loads(line)
-            if not isinstance(msg, dict):
-                raise InputError("message: expected a JSON object")
-            reply = handle(planner, msg)
-        except json.JSONDecodeError as exc:
-            reply, errors = {"type": "error", "message": f"message: invalid JSON ({exc.msg})"}, errors + 1
-        except (InputError, ValueError, TypeError) as exc:
-            reply, errors = {"type": "error", "message": str(exc)}, errors + 1
+        yield line
+
+
+def _reply_to(planner: Replanner, raw: bytes | None) -> tuple[dict | None, bool]:
+    """(reply, is_error) for one raw line; reply None means ``quit``."""
+    if raw is None:
+        return {"type": "error", "message": f"message: line longer than {MAX_LINE_BYTES} bytes, skipped"}, True
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return {"type": "error", "message": f"message: invalid UTF-8 at byte {exc.start}"}, True
+    try:
+        msg = json.loads(text)
+        if not isinstance(msg, dict):
+            raise InputError("message: expected a JSON object")
+        return handle(planner, msg), False
+    except json.JSONDecodeError as exc:
+        return {"type": "error", "message": f"message: invalid JSON ({exc.msg})"}, True
+    except RecursionError:
+        return {"type": "error", "message": "message: JSON nested too deeply"}, True
+    except (InputError, ValueError, TypeError, KeyError, OverflowError) as exc:
+        return {"type": "error", "message": str(exc)}, True
+    except Exception as exc:  # noqa: BLE001 - a bug must not stop the robot's planner; it is logged
+        traceback.print_exc(file=sys.stderr)
+        return {"type": "error", "message": f"internal error: {type(exc).__name__}: {exc}"}, True
+
+
+def serve(planner: Replanner, stdin: IO, stdout: IO[str]) -> int:
+    """Read messages line by line until EOF, ``quit`` or a closed stdout; one reply line per message."""
+    for raw in _lines(stdin):
+        if raw is not None and not raw.strip():
+            continue
+        reply, _ = _reply_to(planner, raw)
         if reply is None:
             break
-        stdout.write(json.dumps(reply) + "\n")
-        stdout.flush()
+        try:
+            stdout.write(json.dumps(reply) + "\n")
+            stdout.flush()
+        except BrokenPipeError:
+            _quiet(stdout)
+            print("replan: stdout closed, stopping", file=sys.stderr)
+            return 0
     return 0
+
+
+def _quiet(stdout: IO) -> None:
+    """Point a closed stdout at /dev/null so the interpreter's final flush does not raise."""
+    import os
+
+    try:
+        fd = stdout.fileno()
+    except (OSError, ValueError, io.UnsupportedOperation):
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 def cli(argv: list[str] | None = None) -> int:
@@ -260,18 +370,36 @@ def cli(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m deploy.replan", description=cli.__doc__)
     ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by deploy.onboard")
-    ap.add_argument("--k", type=int, default=4)
+    ap.add_argument("--k", type=arg_type(int, 1, "at least 1 route"), default=4)
     ap.add_argument("--mode", choices=("distinct", "exact"), default="distinct")
-    ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m)")
-    ap.add_argument("--snap-radius", type=float, default=3.0, help="max snap of pose/goal off lethal cells (m)")
+    ap.add_argument("--spacing", type=arg_type(float, 0, "> 0 m", strict=True), default=10.0,
+                    help="waypoint spacing (m)")
+    ap.add_argument("--snap-radius", type=arg_type(float, 0, ">= 0 m"), default=3.0,
+                    help="max snap of pose/goal off lethal cells (m)")
     args = ap.parse_args(argv)
-    try:
+
+    def run() -> int:
         cost, grid = read_costmap(args.costmap)
+        check_projected(grid, args.costmap)
         planner = Replanner(cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return serve(planner, sys.stdin, sys.stdout)
+        return serve(planner, sys.stdin, sys.stdout)
+
+    return run_cli(run)
+
+
+def arg_type(kind: type, low: float, text: str, strict: bool = False):
+    """argparse ``type=``: a finite ``kind`` >= ``low`` (> with ``strict``), else a usage error."""
+
+    def parse(value: str):
+        try:
+            v = kind(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {value!r}") from None
+        if not math.isfinite(v) or v < low or (strict and v == low):
+            raise argparse.ArgumentTypeError(f"must be {text}, got {value}")
+        return v
+
+    return parse
 
 
 if __name__ == "__main__":

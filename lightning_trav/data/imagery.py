@@ -138,7 +138,7 @@ def _to_uint8(arr: np.ndarray, valid: np.ndarray) -> np.ndarray:
         if v.size == 0:
             continue
         lo, hi = np.percentile(v, [0.5, 99.5])
-        out[i] = np.clip((arr[i] - lo) / max(hi - lo, 1e-12) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        out[i] = np.where(valid, np.clip((arr[i] - lo) / max(hi - lo, 1e-12) * 255.0 + 0.5, 0, 255), 0).astype(np.uint8)
     return out
 
 
@@ -158,13 +158,19 @@ def warp_imagery(path: str | Path, grid: SceneGrid, extent: tuple[float, float, 
     with _open(path) as src:
         bands = _rgb_bands(src)
         dtype = np.uint8 if src.dtypes[0] == "uint8" else np.float32
-        dst = np.zeros((3, grid.height, grid.width), dtype)
+        # float imagery: NaN pixels are nodata even when the file declares none (else one NaN
+        # poisons the bilinear neighbours and the percentile stretch, and the RGB comes out 0)
+        fill = 0 if dtype is np.uint8 else np.nan
+        src_float = np.dtype(src.dtypes[0]).kind == "f"
+        src_nodata = np.nan if src.nodata is None and src_float else src.nodata
+        dst = np.full((3, grid.height, grid.width), fill, dtype)
         try:
             for k, b in enumerate(bands):
                 reproject(rasterio.band(src, b), dst[k], dst_transform=grid.transform, dst_crs=grid.crs,
-                          resampling=resampling, src_nodata=src.nodata, dst_nodata=0)
+                          resampling=resampling, src_nodata=src_nodata, dst_nodata=fill)
         except Exception as exc:  # noqa: BLE001 - GDAL raises RasterioIOError or CPLE_* on damaged data
             raise InputError(f"{path}: truncated or corrupt raster data ({str(exc).splitlines()[0]})") from None
     if dtype is np.uint8:
         return dst
-    return _to_uint8(dst, np.any(dst != 0, axis=0))
+    valid = np.isfinite(dst).all(axis=0) & np.any(dst != 0, axis=0)
+    return _to_uint8(np.nan_to_num(dst, nan=0.0, posinf=0.0, neginf=0.0), valid)
