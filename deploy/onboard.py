@@ -39,10 +39,11 @@ import numpy as np
 
 import lightning_trav
 from deploy.costmap_io import write_costmaps
-from deploy.replan import Replanner, Route, position_to_cell, serve
+from deploy.replan import Replanner, Route, check_projected, position_to_cell, serve
 from deploy.session import ModelSession
 from deploy.waypoints import utm_crs_of, write_gpx, write_routes_geojson, write_waypoints_csv
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
@@ -263,8 +264,12 @@ def run(args: argparse.Namespace) -> int:
     log = sys.stderr if args.jsonl else sys.stdout
     if args.k < 1 or args.spacing <= 0:
         raise InputError(f"arguments: --k must be >= 1 and --spacing > 0 (got {args.k}, {args.spacing})")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():  # found now, not after the (long) inference
+        raise InputError(f"{out}: --out exists and is not a folder")
     session = ModelSession(args.model, intra_threads=args.threads)
     scene = load_scene(args.scene)
+    check_projected(scene.grid, str(args.scene))
     # Positions are checked before the (long) inference: a goal off the map fails at once.
     utm = utm_crs_of(scene.grid)
     start_cell = None
@@ -295,7 +300,6 @@ def run(args: argparse.Namespace) -> int:
     t_plan = time.perf_counter() - t1
     start_cell, goal_cell = tuple(routes[0].cells[0]), tuple(routes[0].cells[-1])
 
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with staged_outputs(out) as stage:
         write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan)
@@ -316,11 +320,7 @@ def run(args: argparse.Namespace) -> int:
 def cli(argv: list[str] | None = None) -> int:
     """Entry point: plan on a scene; ``error: ...`` and exit 2 on bad input."""
     args = build_parser().parse_args(argv)
-    try:
-        return run(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_cli(lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,21 +28,17 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def cli(argv: list[str] | None = None) -> int:
-    """Entry point: 0 on success, 2 on bad input, 1 when the exported graph fails its checks."""
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     from export.onnx_export import ExportError, export_checkpoint
 
     if not args.out.endswith(".onnx"):
-        print(f"error: {args.out}: output must end with .onnx", file=sys.stderr)
-        return 2
+        raise InputError(f"{args.out}: output must end with .onnx")
+    if Path(args.out).is_dir():
+        raise InputError(f"{args.out}: --out names a folder; give the .onnx file to write")
     precision = "fp16" if args.fp16 else "int8" if args.int8 else None
     try:
         res = export_checkpoint(args.ckpt, args.out, trusted=args.trusted, opset=args.opset, tile=args.tile,
                                 exporter=args.exporter, g_res=args.g_res, precision=precision)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except ExportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -50,6 +48,12 @@ def cli(argv: list[str] | None = None) -> int:
     if res.variant_path:
         print(f"wrote {res.variant_path} (max|diff| vs fp32 {res.variant_max_abs_diff:.2e})")
     return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Entry point: 0 on success, 2 on bad input, 1 when the exported graph fails its checks."""
+    args = build_parser().parse_args(argv)
+    return run_cli(lambda: _run(args))
 
 
 if __name__ == "__main__":

@@ -3,16 +3,23 @@
 ``python -m lightning_trav fit|validate|test|predict --config configs/default.yaml`` trains
 and evaluates (LightningCLI: every constructor argument of TravTask, TravDataModule and the
 Trainer is a config key); the data and benchmark subcommands have their own argparse CLIs.
+
+Every command goes through one error boundary (``lightning_trav.cli_errors``): bad input prints
+``error: <file>: <problem>`` and exits 2, a bug prints its traceback and exits 1. ``fit`` holds
+an exclusive lock on its run folder (``trainer.default_root_dir``) while it runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 
 # Subcommands that are not Lightning's, dispatched before LightningCLI (module, function).
 SUBCOMMANDS = {
@@ -53,11 +60,23 @@ def _lightning_cli(args: list[str] | None) -> Any:
     # main(args) from Python (tests, scripts) under another program's sys.argv is intended.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     class TravCLI(LightningCLI):
-        """LightningCLI with run folders derived from default_root_dir."""
+        """LightningCLI with run folders derived from default_root_dir, a locked fit folder and a
+        checked ``--ckpt_path``."""
 
         def before_instantiate_classes(self) -> None:
             cfg = self.config[self.subcommand] if self.subcommand else self.config
             _fill_run_dirs(cfg)
+
+        def _run_subcommand(self, subcommand: str) -> None:
+            kwargs = self._prepare_subcommand_kwargs(subcommand)
+            check_ckpt_path(kwargs.get("ckpt_path"), trusted=kwargs.get("weights_only") is False)
+            with contextlib.ExitStack() as stack:
+                if subcommand == "fit":
+                    from lightning_trav.output_dirs import LOCK_NAME, folder_lock
+
+                    root = Path(self.trainer.default_root_dir)
+                    stack.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
+                super()._run_subcommand(subcommand)
 
     return TravCLI(
         model_class=TravTask,
@@ -70,31 +89,34 @@ def _lightning_cli(args: list[str] | None) -> Any:
     )
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run one subcommand; bad input prints ``error: <message>`` and returns 2."""
-    argv = list(sys.argv[1:] if args is None else args)
-    try:
-        if argv and argv[0] in SUBCOMMANDS:
-            mod, fn = SUBCOMMANDS[argv[0]]
-            return int(getattr(importlib.import_module(mod), fn)(argv[1:]) or 0)
-        # args=None lets LightningCLI read sys.argv itself (it warns when given both).
-        _lightning_cli(None if args is None else argv)
-    except Exception as exc:
-        cause = _input_error(exc)
-        if cause is None:
-            raise
-        print(f"error: {cause}", file=sys.stderr)
-        return 2
+# Values of ``ckpt_path`` that Lightning resolves itself (not file paths).
+_CKPT_KEYWORDS = {"best", "last", "hpc", "registry"}
+
+
+def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
+    """InputError unless ``--ckpt_path`` is a readable checkpoint (missing, truncated, pickled)."""
+    if ckpt_path is None or str(ckpt_path) in _CKPT_KEYWORDS or str(ckpt_path).startswith("registry:"):
+        return
+    path = Path(ckpt_path)
+    if path.is_dir():
+        raise InputError(f"{path}: --ckpt_path names a folder, not a checkpoint file")
+    from lightning_trav.models.network import _load_checkpoint  # the one checkpoint reader
+
+    # the same loader semantics as the run (weights only unless --weights_only false), so a file
+    # it would refuse fails here with one line instead of a traceback from inside Lightning
+    _load_checkpoint(path, trusted)
+
+
+def _run(argv: list[str], from_sys_argv: bool) -> int:
+    if argv and argv[0] in SUBCOMMANDS:
+        mod, fn = SUBCOMMANDS[argv[0]]
+        return int(getattr(importlib.import_module(mod), fn)(argv[1:]) or 0)
+    # args=None lets LightningCLI read sys.argv itself (it warns when given both).
+    _lightning_cli(None if from_sys_argv else argv)
     return 0
 
 
-def _input_error(exc: BaseException) -> InputError | None:
-    """The InputError behind ``exc``: jsonargparse wraps errors raised while it instantiates
-    the model or data module (e.g. a missing weights file) in its own ValueError."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, InputError):
-            return exc
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return None
+def main(args: list[str] | None = None) -> int:
+    """Run one subcommand; bad input prints ``error: <message>`` and returns 2, a bug raises."""
+    argv = list(sys.argv[1:] if args is None else args)
+    return run_cli(lambda: _run(argv, args is None))

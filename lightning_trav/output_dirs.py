@@ -129,11 +129,28 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
         os.close(fd)
 
 
-def remove_stale_partials(root: str | Path) -> list[Path]:
-    """Remove staging leftovers (``.*.partial-*``) in ``root`` whose owner is gone; the removed paths."""
+def check_replaceable(folder: str | Path, marker: str) -> None:
+    """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``):
+    a staged result replaces the folder as a whole, which must never delete unrelated files."""
+    folder = Path(folder)
+    if not folder.exists():
+        return
+    if not folder.is_dir():
+        raise InputError(f"{folder}: exists and is not a folder")
+    names = sorted(p.name for p in folder.iterdir())
+    if names and marker not in names:
+        shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+        raise InputError(f"{folder}: not empty and not a previous result (no {marker}; holds {shown}); "
+                         f"choose a new or empty output folder")
+
+
+def remove_stale_partials(root: str | Path, name: str | None = None) -> list[Path]:
+    """Remove staging leftovers (``.*.partial-*``, of ``name`` only if given) in ``root`` whose
+    owner is gone; the removed paths."""
     root = Path(root)
     removed = []
-    entries = sorted((p for p in root.iterdir() if p.name.startswith(".") and PARTIAL in p.name),
+    prefix = f".{name}{PARTIAL}" if name is not None else "."
+    entries = sorted((p for p in root.iterdir() if p.name.startswith(prefix) and PARTIAL in p.name),
                      key=lambda p: p.name.endswith(".lock"))  # lock files last: they guard the folders
     for p in entries:
         base = p.name.removesuffix(".lock").removesuffix(".old")

@@ -11,6 +11,7 @@ from lightning.pytorch.callbacks import BasePredictionWriter
 
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.raster_io import atomic_path, write_geotiff
+from lightning_trav.output_dirs import safe_join
 
 T_FILE = "traversability.tif"
 COST_FILE = "cost.tif"
@@ -39,7 +40,7 @@ def write_scene_maps(out_dir: str | Path, scene_dir: str | Path, traversability:
     if t.shape != grid.shape:
         raise ValueError(f"{scene_dir}: prediction shape {t.shape} != scene grid {grid.shape}")
     cost = (1.0 - t).astype(np.float32)
-    d = Path(out_dir) / meta.scene_id
+    d = safe_join(out_dir, meta.scene_id)  # inside out_dir whatever the scene's meta.json says
     tags = {"scene_id": meta.scene_id, "source": "lightning_trav predict"}
     out = {
         "traversability": write_geotiff(d / T_FILE, t, grid, nodata=np.nan, band_names=["traversability"],

@@ -10,6 +10,14 @@ from lightning_trav import InputError
 from lightning_trav.benchmark.external import parse_costmap_spec
 from lightning_trav.benchmark.protocol import PlanSettings
 from lightning_trav.benchmark.runner import BUILTIN_METHODS, RunConfig, run_benchmark
+from lightning_trav.cli_errors import run_cli
+from lightning_trav.output_dirs import (
+    LOCK_NAME,
+    check_replaceable,
+    folder_lock,
+    remove_stale_partials,
+    staged_dir,
+)
 from lightning_trav.planning import MODES
 
 
@@ -111,10 +119,16 @@ def main(args: argparse.Namespace) -> int:
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
                 "models": list(args.model), "costmaps": list(args.costmap),
                 "oracle_costmaps": list(args.oracle_costmap)}
-    result = run_benchmark(
-        scene_dirs, args.out, builtins=tuple(m for m in methods if m != "learned"), learned=learned,
-        externals=externals, oracles=oracles, tune_dirs=tune_dirs, config=config, run_info=run_info,
-    )
+    # one run per results folder; written into a staging folder that replaces it only when complete
+    out = args.out.resolve()
+    with folder_lock(out.parent / f".{out.name}{LOCK_NAME}", args.out, "benchmark"):
+        check_replaceable(out, "table.json")
+        remove_stale_partials(out.parent, out.name)
+        with staged_dir(out) as stage:
+            result = run_benchmark(
+                scene_dirs, stage, builtins=tuple(m for m in methods if m != "learned"), learned=learned,
+                externals=externals, oracles=oracles, tune_dirs=tune_dirs, config=config, run_info=run_info,
+            )
     from lightning_trav.benchmark.agreement import agreement_markdown
     from lightning_trav.benchmark.corridors import corridor_markdown
     from lightning_trav.benchmark.report import summary_markdown
@@ -130,11 +144,7 @@ def main(args: argparse.Namespace) -> int:
 def cli(argv: list[str] | None = None) -> int:
     """Entry point: returns the exit status (2 with ``error: ...`` on bad input)."""
     args = build_parser().parse_args(argv)
-    try:
-        return main(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_cli(lambda: main(args))
 
 
 if __name__ == "__main__":

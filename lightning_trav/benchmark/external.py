@@ -22,6 +22,7 @@ from rasterio.warp import Resampling, reproject, transform_bounds
 from deploy.costmap_io import NAV2_UNKNOWN, nav2_to_cost
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.output_dirs import safe_component
 
 
 @dataclass(frozen=True)
@@ -33,7 +34,8 @@ class ExternalSpec:
 
     def path_for(self, scene_id: str) -> Path:
         """The file holding this costmap for one scene."""
-        return Path(self.pattern.replace("{scene}", scene_id))
+        # a scene id read from a downloaded meta.json must not point the pattern elsewhere
+        return Path(self.pattern.replace("{scene}", safe_component(scene_id)))
 
 
 def parse_costmap_spec(spec: str) -> ExternalSpec:

@@ -36,6 +36,7 @@ from lightning_trav.benchmark.protocol import (
 from lightning_trav.benchmark.stats import summarize
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.data.traces import directness
+from lightning_trav.output_dirs import safe_join
 
 BUILTIN_METHODS = ("learned", "geometric", "height", "uniform", "priors")
 
@@ -233,10 +234,10 @@ def run_benchmark(
         for name, c in costmaps.items():
             c_rows += corr.corridor_rows(pairs, name, c, scene.grid)
         a_rows += agree.agreement_rows(scene.scene_id, costmaps, oracle_names)
-        report.write_routes_geojson(out / "routes" / f"{scene.scene_id}.geojson", scene.scene_id, scene.grid,
+        report.write_routes_geojson(safe_join(out / "routes", f"{scene.scene_id}.geojson"), scene.scene_id, scene.grid,
                                     per_scene[scene.scene_id], scene_rows)
         if config.figures:
-            report.plot_scene(out / "figures" / f"{scene.scene_id}.png", scene.scene_id, scene.grid, costmaps,
+            report.plot_scene(safe_join(out / "figures", f"{scene.scene_id}.png"), scene.scene_id, scene.grid, costmaps,
                               per_scene[scene.scene_id], scene_rows)
         rows += scene_rows
     if bar is not None:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.synth.config import SynthConfig
 
 
@@ -33,17 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
 def cli(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 on bad input)."""
     args = build_parser().parse_args(argv)
+    return run_cli(lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
     from lightning_trav.data.synth.world import generate_world  # heavy imports after --help
 
-    try:
-        if args.workers < 1:
-            raise InputError(f"--workers: must be >= 1, got {args.workers}")
-        cfg = SynthConfig(n_scenes=args.scenes, seed=args.seed, size_m=args.size_m, density=args.density,
-                          img_res=args.img_res).check()
-        world = generate_world(cfg, args.out, workers=args.workers, progress=not args.quiet)
-    except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    if args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    cfg = SynthConfig(n_scenes=args.scenes, seed=args.seed, size_m=args.size_m, density=args.density,
+                      img_res=args.img_res).check()
+    world = generate_world(cfg, args.out, workers=args.workers, progress=not args.quiet)
     t = world["totals"]
     print(f"synth: {t['scenes']} scenes ({t['area_km2']:.3f} km^2, {world['crs']}), seed {cfg.seed}, "
           f"{world['seconds']:.1f} s on {world['workers']} workers -> {args.out}")
