@@ -59,6 +59,8 @@ def _lightning_cli(args: list[str] | None) -> Any:
 
     # main(args) from Python (tests, scripts) under another program's sys.argv is intended.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+    from lightning_trav.output_dirs import LOCK_NAME, folder_lock
+
     class TravCLI(LightningCLI):
         """LightningCLI with run folders derived from default_root_dir, a locked fit folder and a
         checked ``--ckpt_path``."""
@@ -66,27 +68,26 @@ def _lightning_cli(args: list[str] | None) -> Any:
         def before_instantiate_classes(self) -> None:
             cfg = self.config[self.subcommand] if self.subcommand else self.config
             _fill_run_dirs(cfg)
+            if self.subcommand == "fit":  # before building anything: a busy folder fails at once
+                trainer = cfg.get("trainer")
+                root = Path((trainer.get("default_root_dir") if trainer is not None else None) or ".")
+                held.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
 
         def _run_subcommand(self, subcommand: str) -> None:
             kwargs = self._prepare_subcommand_kwargs(subcommand)
             check_ckpt_path(kwargs.get("ckpt_path"), trusted=kwargs.get("weights_only") is False)
-            with contextlib.ExitStack() as stack:
-                if subcommand == "fit":
-                    from lightning_trav.output_dirs import LOCK_NAME, folder_lock
+            super()._run_subcommand(subcommand)
 
-                    root = Path(self.trainer.default_root_dir)
-                    stack.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
-                super()._run_subcommand(subcommand)
-
-    return TravCLI(
-        model_class=TravTask,
-        datamodule_class=TravDataModule,
-        subclass_mode_model=True,
-        subclass_mode_data=True,
-        seed_everything_default=0,
-        save_config_kwargs={"overwrite": True},
-        args=args,
-    )
+    with contextlib.ExitStack() as held:  # the fit folder's lock, for the whole run
+        return TravCLI(
+            model_class=TravTask,
+            datamodule_class=TravDataModule,
+            subclass_mode_model=True,
+            subclass_mode_data=True,
+            seed_everything_default=0,
+            save_config_kwargs={"overwrite": True},
+            args=args,
+        )
 
 
 # Values of ``ckpt_path`` that Lightning resolves itself (not file paths).
