@@ -478,7 +478,7 @@ def _pool_context():
     # has imported this module once forks the workers cheaply (spawn where there is none)
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([__name__])
+        ctx.set_forkserver_preload(["lightning_trav.data.forkserver_tether", __name__])
         return ctx
     return multiprocessing.get_context("spawn")
 

@@ -3,18 +3,20 @@
 A process per scene (rather than a pool) ties every failure to its scene: a worker killed by
 the out-of-memory killer is reported for the scene it was building while the other scenes go
 on, where a ``ProcessPoolExecutor`` breaks as a whole (``BrokenProcessPool`` for every pending
-scene). Workers die with the run: ``PR_SET_PDEATHSIG`` (Linux) kills a worker when its parent
-exits, and an interrupted or terminated run terminates its workers before it returns, so no
-orphan keeps writing scenes after ``kill`` of the main process.
+scene). Workers die with the run: each watches the run's sentinel pipe (and asks for
+``PR_SET_PDEATHSIG``), and an interrupted or terminated run terminates its workers before it
+returns, so no orphan keeps writing scenes after ``kill`` of the main process.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import multiprocessing
 import os
 import signal
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -37,25 +39,35 @@ class Outcome:
     bug: str | None = None
 
 
-def die_with_parent(main_pid: int) -> None:
-    """Ask the kernel to SIGKILL this process when its parent dies; exit now if the run is gone.
-
-    Under the forkserver the parent is the fork server, which exits when the main process
-    does, so the signal follows the main process either way.
-    """
+def arm_parent_death_signal() -> None:
+    """Linux: the kernel sends this process SIGKILL when its parent dies (no-op elsewhere)."""
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    try:
-        os.kill(main_pid, 0)  # the run died before the death signal was armed
-    except ProcessLookupError:
-        os._exit(1)
-    except PermissionError:
-        pass
 
 
-def _child(conn, fn: Callable, args: tuple, main_pid: int, init: Callable | None, initargs: tuple) -> None:
-    die_with_parent(main_pid)
+def die_with_parent() -> None:
+    """Kill this worker as soon as the run that started it dies.
+
+    Under the forkserver a worker's parent is the fork server, which would outlive the run while
+    any worker holds its "alive" pipe; so the server itself is tethered to the run (it imports
+    ``lightning_trav.data.forkserver_tether``) and dies with it, and the kernel then kills the
+    worker. A daemon thread waiting on the run's sentinel covers systems without the signal.
+    """
+    arm_parent_death_signal()
+    parent = multiprocessing.parent_process()
+    if parent is None or parent.sentinel is None:
+        return
+
+    def watch() -> None:
+        wait([parent.sentinel])
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="watch-run", daemon=True).start()
+
+
+def _child(conn, fn: Callable, args: tuple, init: Callable | None, initargs: tuple) -> None:
+    die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent terminates its workers
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
@@ -103,7 +115,7 @@ def run_jobs(jobs: list[tuple[str, tuple]], fn: Callable, workers: int, ctx, *, 
             while pending and len(running) < max(1, workers):
                 key, args = pending.pop()
                 r, w = ctx.Pipe(duplex=False)
-                p = ctx.Process(target=_child, args=(w, fn, args, os.getpid(), init, initargs), daemon=True,
+                p = ctx.Process(target=_child, args=(w, fn, args, init, initargs), daemon=True,
                                 name=f"prepare-{key}")
                 p.start()
                 w.close()
@@ -133,8 +145,6 @@ def run_jobs(jobs: list[tuple[str, tuple]], fn: Callable, workers: int, ctx, *, 
 @contextlib.contextmanager
 def terminate_on_sigterm() -> Iterator[None]:
     """SIGTERM raises SystemExit(143) in the main thread, so cleanup (workers, staging) runs."""
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -53,9 +53,9 @@ def test_second_prepare_into_the_same_out_exits_2_and_keeps_the_first_intact(tmp
         second = start_cli(["prepare", *prepare_args(raw2, out)])
         _, err = second.communicate(timeout=60)
         assert second.returncode == 2
-        assert err.strip().splitlines() == [
-            f"error: {out}: another prepare run (pid {first.pid}) is writing into this folder; wait for it to "
-            f"finish or choose another output folder"]
+        want = (f"error: {out}: another prepare run (pid {first.pid}) is writing into this folder; wait for it "
+                f"to finish or choose another output folder")
+        assert err.strip().splitlines() == [want]
         # a cleaner (as the next run would be) leaves the stopped owner's staging alone
         dead = out / ".zz.partial-1-dead"
         dead.mkdir()
