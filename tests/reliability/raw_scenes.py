@@ -28,14 +28,16 @@ def origin(k: int) -> tuple[float, float]:
 
 def write_raw_scene(raw: Path, sid: str, k: int, size: float = 80.0, osm: bool = True, traces: bool = True,
                     stray: int = 0, seed: int = 0, imagery: np.ndarray | None = None) -> None:
-    """One ``size`` m square scene, 5 pts/m2; ``stray`` points 3,000 km east (a far-away blunder)."""
+    """One ``size`` m square scene, 5 pts/m2; ``stray`` points 300 km north-east (a far-away
+    blunder; farther moves the header centre out of the UTM zone, a check of its own)."""
     rng = np.random.default_rng(seed + k)
     x0, y0 = origin(k)
     n = int(5 * size * size)
     x = x0 + rng.uniform(0, size, n)
     y = y0 + rng.uniform(0, size, n)
     if stray:
-        x[:stray] = x0 + 3_000_000.0
+        x[:stray] += 300_000.0
+        y[:stray] += 300_000.0
     z = 100.0 + 0.1 * (x - x0)
     (raw / "pointcloud").mkdir(parents=True, exist_ok=True)
     write_las(raw / "pointcloud" / f"{sid}.laz", x, y, z, intensity=rng.integers(100, 4000, n))
