@@ -73,10 +73,12 @@ def _lightning_cli(args: list[str] | None) -> Any:
                 root = Path((trainer.get("default_root_dir") if trainer is not None else None) or ".")
                 held.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
 
-        def _run_subcommand(self, subcommand: str) -> None:
-            kwargs = self._prepare_subcommand_kwargs(subcommand)
-            check_ckpt_path(kwargs.get("ckpt_path"), trusted=kwargs.get("weights_only") is False)
-            super()._run_subcommand(subcommand)
+        def _parse_ckpt_path(self) -> None:
+            # LightningCLI reads the checkpoint's hyperparameters (weights only) right after parsing
+            sub = self.config.get("subcommand")
+            if sub:
+                check_ckpt_path(self.config[sub].get("ckpt_path"))
+            super()._parse_ckpt_path()
 
     with contextlib.ExitStack() as held:  # the fit folder's lock, for the whole run
         return TravCLI(
@@ -95,7 +97,10 @@ _CKPT_KEYWORDS = {"best", "last", "hpc", "registry"}
 
 
 def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
-    """InputError unless ``--ckpt_path`` is a readable checkpoint (missing, truncated, pickled)."""
+    """InputError unless ``--ckpt_path`` is a readable checkpoint (missing, truncated, pickled).
+
+    Weights only, as LightningCLI and the Trainer load it, so a file they would refuse fails
+    here with one line instead of a traceback from inside Lightning."""
     if ckpt_path is None or str(ckpt_path) in _CKPT_KEYWORDS or str(ckpt_path).startswith("registry:"):
         return
     path = Path(ckpt_path)
@@ -103,8 +108,6 @@ def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
         raise InputError(f"{path}: --ckpt_path names a folder, not a checkpoint file")
     from lightning_trav.models.network import _load_checkpoint  # the one checkpoint reader
 
-    # the same loader semantics as the run (weights only unless --weights_only false), so a file
-    # it would refuse fails here with one line instead of a traceback from inside Lightning
     _load_checkpoint(path, trusted)
 
 
