@@ -12,6 +12,8 @@ from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.raster_io import write_geotiff
 from tests.helpers.scenes import make_prepared_scenes
 
+pytestmark = pytest.mark.timeout(120)
+
 
 def _tree(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}

@@ -14,6 +14,9 @@ from lightning_trav.data.splits import scene_entries
 from lightning_trav.output_dirs import safe_join
 from tests.helpers.scenes import make_prepared_scenes
 
+pytestmark = pytest.mark.timeout(120)
+
+
 BAD_IDS = ["../../evil", "/tmp/evil_abs", "..", "a/b", ".hidden", "index.json"]
 
 
