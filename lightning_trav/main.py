@@ -68,7 +68,7 @@ def _lightning_cli(args: list[str] | None) -> Any:
         def before_instantiate_classes(self) -> None:
             cfg = self.config[self.subcommand] if self.subcommand else self.config
             _fill_run_dirs(cfg)
-            if self.subcommand == "fit":  # before building anything: a busy folder fails at once
+            if self.subcommand == "fit" and not _secondary_rank():  # before building: a busy folder fails at once
                 trainer = cfg.get("trainer")
                 root = Path((trainer.get("default_root_dir") if trainer is not None else None) or ".")
                 held.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
@@ -90,6 +90,16 @@ def _lightning_cli(args: list[str] | None) -> Any:
             save_config_kwargs={"overwrite": True},
             args=args,
         )
+
+
+# Rank variables of the launchers (Lightning's DDP subprocess launcher, torchrun, SLURM).
+_RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
+
+
+def _secondary_rank() -> bool:
+    """True in a process a distributed launcher started besides rank 0: rank 0 holds the fit
+    folder's lock for the whole run, the other ranks must not contend for it."""
+    return any(os.environ.get(v, "0") not in ("", "0") for v in _RANK_VARS)
 
 
 # Values of ``ckpt_path`` that Lightning resolves itself (not file paths).
