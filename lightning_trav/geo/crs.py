@@ -16,11 +16,22 @@ def utm_zone_for(lon: float, lat: float) -> tuple[int, bool]:
     return zone, lat >= 0
 
 
+@lru_cache(maxsize=32)
+def _area_of_use(epsg: int) -> tuple[float, float, float, float] | None:
+    aou = PCRS.from_epsg(epsg).area_of_use
+    return None if aou is None else (aou.west, aou.south, aou.east, aou.north)
+
+
 def utm_crs_for(lon: float, lat: float, datum: str = "NAD83") -> CRS:
-    """The UTM CRS holding (lon, lat): NAD83 (EPSG:269xx) in its North-American range, else WGS84."""
+    """The UTM CRS holding (lon, lat): NAD83 (EPSG:269xx) inside that zone's EPSG area of use
+    (Canada, USA, Puerto Rico), else WGS84 (EPSG:326xx north / 327xx south of the equator)."""
     zone, north = utm_zone_for(lon, lat)
-    if datum == "NAD83" and north and 1 <= zone <= 23 and -172 <= lon <= -47:
-        return CRS.from_epsg(26900 + zone)
+    if datum == "NAD83" and north and 1 <= zone <= 23:
+        # By longitude alone, Mexico, Central America, Colombia and Venezuela got NAD83 zones
+        # whose area of use excludes them; their national datums follow ITRF / WGS84.
+        box = _area_of_use(26900 + zone)
+        if box is not None and box[0] <= lon <= box[2] and box[1] <= lat <= box[3]:
+            return CRS.from_epsg(26900 + zone)
     return CRS.from_epsg((32600 if north else 32700) + zone)
 
 

@@ -260,3 +260,27 @@ def test_g_res_override_and_min_points(tmp_path):
                 "--min-points", "30"]) == 0
     m = load_scene(out / "s").meta
     assert m.g_res == pytest.approx(2.5) and m.img_factor == 5
+
+
+def test_southern_hemisphere_scene_end_to_end(tmp_path, capsys):
+    # A LiDAR scene near Santiago de Chile: raw files in WGS84 / UTM 19S, prepared end to end.
+    from lightning_trav.data.synth.config import SynthConfig
+    from lightning_trav.data.synth.world import generate_world
+    from lightning_trav.geo.crs import to_wgs84
+
+    cfg = SynthConfig(n_scenes=1, seed=5, size_m=90.0, density=4.0, lon0=-70.65, lat0=-33.45)
+    generate_world(cfg, tmp_path / "raw", workers=1, progress=False)
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(tmp_path / "raw"), "--out", str(out), "--no-progress"]) == 0
+    sc = load_scene(list_scenes(out)[0])
+    g = sc.grid
+    assert g.crs.to_epsg() == 32719  # WGS 84 / UTM 19S: false northing 10 000 km
+    left, bottom, right, top = g.bounds
+    lon, lat = to_wgs84(g.crs, np.array([left, right]), np.array([bottom, top]))
+    assert -70.66 < lon[0] < lon[1] < -70.63 and -33.46 < lat[0] < lat[1] < -33.43
+    assert sc.rasters["valid"].mean() > 0.9 and sc.meta.labeled and sc.meta.n_trajectories > 0
+    for t in sc.trajectories:  # the driven traces land inside the scene, not 10 000 km away
+        x, y = t["xy"][:, 0], t["xy"][:, 1]
+        assert left <= x.min() and x.max() <= right and bottom <= y.min() and y.max() <= top
+    # OSM (lon/lat) lands on the LiDAR grid: the mapped ways are rasterised inside the scene
+    assert sum(int(sc.rasters[k].sum()) for k in ("osm_road", "osm_track", "osm_path")) > 0

@@ -1,4 +1,4 @@
-"""Fixtures of the export tests: real TravTask checkpoints (small CNN, tiny DINOv3) and their exports."""
+"""Fixtures of the export tests: real TravTask checkpoints (small CNN, tiny DINOv3) with trained-like weights, and their exports."""
 
 from __future__ import annotations
 
@@ -15,19 +15,14 @@ TINY_DINO_NET = {
 
 
 def save_task_checkpoint(path: Path, network: dict, seed: int = 0) -> Path:
-    """A real Lightning checkpoint of an untrained TravTask (Trainer.save_checkpoint, no fit)."""
-    import lightning as L
-    import torch
+    """A real Lightning checkpoint of a TravTask with the spread of a trained model (no fit).
 
-    from lightning_trav.module import TravTask
+    Untrained, imagery has no effect and T is flat (tests/helpers/trained_like.py): parity and
+    reduced-precision checks would then pass for an export that ignored its imagery.
+    """
+    from tests.helpers.trained_like import save_trained_like_checkpoint
 
-    torch.manual_seed(seed)
-    task = TravTask(network=network)
-    trainer = L.Trainer(accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                        enable_model_summary=False)
-    trainer.strategy.connect(task)
-    trainer.save_checkpoint(path)
-    return path
+    return save_trained_like_checkpoint(path, network, seed)
 
 
 @pytest.fixture(scope="session")

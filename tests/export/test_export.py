@@ -11,7 +11,7 @@ from deploy.session import ModelSession
 from export.__main__ import cli
 from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from export.onnx_export import example_inputs, export_checkpoint
-from export.onnx_validate import reduced_precision_error, reduced_precision_model
+from export.onnx_validate import parity_check, reduced_precision_error, reduced_precision_model
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.inference import tiled_predict
@@ -25,6 +25,32 @@ def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[
     out = sess.run(image.numpy(), lidar.numpy(), start.numpy(), goal.numpy())
     return (float(np.abs(out["traversability"] - ref["traversability"].numpy()).max()),
             float(np.abs(out["path_logits"] - ref["path_logits"].numpy()).max()))
+
+
+def _variant_errors(fp32, variant, h: int, w: int, seed: int) -> tuple[float, float, float]:
+    """(max, mean) |variant - fp32| on traversability and the fp32 map's range, one example batch."""
+    import onnxruntime as ort
+
+    from deploy.session import session_options
+
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, 2, seed=seed))
+    ref = ModelSession(fp32).run(image, lidar, start, goal)["traversability"]
+    sess = ort.InferenceSession(str(variant), sess_options=session_options(), providers=["CPUExecutionProvider"])
+    out = sess.run(["traversability"], {"image": image, "lidar": lidar, "start": start, "goal": goal})[0]
+    err = np.abs(out.astype(np.float32) - ref)
+    return float(err.max()), float(err.mean()), float(np.ptp(ref))
+
+
+class _ImageFedAs(torch.nn.Module):
+    """The network fed transformed imagery: what an export with an imagery bug computes."""
+
+    def __init__(self, net, how) -> None:
+        super().__init__()
+        self.net, self.how = net, how
+        self.image_scale = net.image_scale
+
+    def forward(self, image, lidar, start=None, goal=None):
+        return self.net(self.how(image), lidar, start, goal)
 
 
 def test_checker_names_and_dynamic_axes(small_onnx) -> None:
@@ -47,6 +73,22 @@ def test_parity_at_shapes_other_than_export(small_ckpt, small_onnx) -> None:
         d_t, d_p = _torch_vs_onnx(net, sess, h, w, seed)
         assert d_t <= 1e-4, (h, w, d_t)
         assert d_p <= 1e-3, (h, w, d_p)
+    # ... on a map worth comparing: T spans most of [0, 1] and the exported graph uses its imagery
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(48, 112, 2, seed=3))
+    t = sess.run(image, lidar, start, goal)["traversability"]
+    assert np.ptp(t) > 0.5 and t.std() > 0.1
+    for other in (image[:, ::-1].copy(), np.zeros_like(image)):  # BGR, no imagery
+        assert np.abs(sess.run(other, lidar, start, goal)["traversability"] - t).mean() > 0.02
+
+
+def test_parity_check_sees_imagery_bugs(small_ckpt, small_onnx) -> None:
+    # The export's own parity check must fail an ONNX that computes T from BGR or from no imagery:
+    # here the (correct) ONNX against torch fed that way, which differs the same way.
+    net, _ = network_from_checkpoint(small_ckpt)
+    for how in (lambda im: im.flip(1), torch.zeros_like, lambda im: im.flip(2)):
+        d_t, _ = parity_check(_ImageFedAs(net, how), small_onnx, 48, 64)
+        assert d_t > 0.05, d_t
+    assert parity_check(_ImageFedAs(net, lambda im: im), small_onnx, 48, 64)[0] <= 1e-4
 
 
 def test_metadata_round_trip(small_ckpt, small_onnx) -> None:
@@ -68,14 +110,20 @@ def test_metadata_round_trip(small_ckpt, small_onnx) -> None:
 
 
 def test_fp16_variant_and_int8(small_onnx, tmp_path) -> None:
+    # Bounds relative to T's range on the batch: a flat or constant map cannot pass them.
     half = small_onnx.with_name("model.fp16.onnx")
     m = ModelSession(half).meta
     assert m.precision == "fp16" and m.reduced_precision_max_abs_diff is not None
-    assert 0 < m.reduced_precision_max_abs_diff < 1e-2
+    e_max, e_mean, rng = _variant_errors(small_onnx, half, 48, 64, seed=2)
+    assert rng > 0.5
+    assert 0 < m.reduced_precision_max_abs_diff < 0.02 * rng
+    assert 0 < e_max < 0.02 * rng and e_mean < 2e-3 * rng
     q = tmp_path / "model.int8.onnx"
     reduced_precision_model(small_onnx, q, "int8")
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
-    assert 0 < err < 0.05
+    e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
+    # Dynamic int8 on a trained-like map: ~2 % of the range on average, up to ~20 % on a few cells.
+    assert err == pytest.approx(e_max) and 0 < e_max < 0.35 * rng and e_mean < 0.05 * rng
 
 
 def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
@@ -89,6 +137,9 @@ def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
     net, _ = network_from_checkpoint(dino_ckpt)
     sess = ModelSession(out)
     assert _torch_vs_onnx(net, sess, 32, 32, seed=5)[0] <= 1e-4
+    image, lidar, _, _ = (t.numpy() for t in example_inputs(32, 32, 2, seed=5))
+    t = sess.traversability(image, lidar)
+    assert np.ptp(t) > 0.5 and np.abs(sess.traversability(image[:, ::-1].copy(), lidar) - t).mean() > 0.02
     with pytest.raises(InputError, match="32x32"):
         sess.run(np.zeros((1, 3, 128, 128), np.float32), np.zeros((1, 8, 64, 64), np.float32))
     # Tiling does the rest: any area through the fixed tile, same stitched map as with torch.
@@ -102,7 +153,7 @@ def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
     kw = {"image_scale": 2, "tile": 32, "overlap": 8, "fixed_tile": True, "multiple": res.meta.multiple}
     a = tiled_predict(sess.traversability, image, lidar, **kw)
     b = tiled_predict(torch_run, image, lidar, **kw)
-    assert a.shape == (70, 45) and np.abs(a - b).max() <= 1e-4
+    assert a.shape == (70, 45) and np.abs(a - b).max() <= 1e-4 and np.ptp(a) > 0.3
     assert cli(["--ckpt", str(dino_ckpt), "--out", str(tmp_path / "bad.onnx"), "--tile", "64"]) == 2
     assert not (tmp_path / "bad.onnx").exists()
 
