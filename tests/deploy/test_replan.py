@@ -134,3 +134,81 @@ def test_route_mean_cost_equals_shared_metric() -> None:
     rp.set_goal(*world(8, 57))
     for r in rp.plan():
         assert r.mean_cost == pytest.approx(path_mean_cost(cost, r.cells), rel=1e-9, abs=1e-9)
+
+
+# -- metres, not cells: the same 60 m x 40 m ground at 0.5 m, 1 m and 2 m cells -------------------
+RESOLUTIONS = [0.5, 1.0, 2.0]
+WALL_M = 4.0  # lethal band along the top edge
+
+
+def ground(res: float) -> tuple[SceneGrid, np.ndarray]:
+    """60 m x 40 m at ``res``: a cheap 5 m wide corridor along y = 20 m, a 4 m lethal wall at the top."""
+    grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_040.0, res, round(60 / res), round(40 / res))
+    _, y = grid.cell_to_world(np.arange(grid.height), 0)
+    depth = grid.y0 - y  # metres below the top edge, per row (cell centres)
+    c = np.full(grid.shape, 0.5)
+    c[np.abs(depth - 20.0) < 2.5, :] = 0.05
+    c[depth < WALL_M, :] = 1.0
+    return grid, c
+
+
+def metres_to(grid: SceneGrid, cells: np.ndarray, x: float, y: float) -> np.ndarray:
+    """Distance (m) from each cell centre to the point (x, y)."""
+    cx, cy = grid.cell_to_world(cells[:, 0], cells[:, 1])
+    return np.hypot(np.asarray(cx) - x, np.asarray(cy) - y)
+
+
+@pytest.mark.parametrize("res", RESOLUTIONS)
+def test_obstacle_radius_is_metres(res: float) -> None:
+    grid, cost = ground(res)
+    rp = Replanner(cost, grid, k=1, spacing_m=5.0)
+    x0, y_mid = grid.x0, grid.y0 - 20.0
+    rp.set_pose(x0 + 1.0, y_mid)
+    rp.set_goal(x0 + 57.0, y_mid)
+    before = rp.plan()[0]
+    assert before.length_m == pytest.approx(56.0, abs=res)  # straight along the corridor, in metres
+    ox, oy = x0 + 30.0, y_mid
+    rp.add_obstacle(ox, oy, radius=4.0)
+    rr, cc = np.mgrid[: grid.height, : grid.width]
+    d = metres_to(grid, np.stack([rr.ravel(), cc.ravel()], 1), ox, oy).reshape(grid.shape)
+    hit = rp.cost >= 1.0
+    inside = d <= 4.0
+    assert hit[inside].all()  # every cell centre within 4 m is lethal ...
+    # ... and none further than the radius plus a cell diagonal (the disk is centred on the
+    # obstacle's cell, which holds any cell it touches)
+    assert not (hit & ~(rp.base >= 1.0))[d > 4.0 + res * np.sqrt(2.0) + 1e-9].any()
+    after = rp.plan()[0]
+    assert metres_to(grid, after.cells, ox, oy).min() > 4.0  # the route keeps 4 m off the centre
+    assert after.length_m > before.length_m
+    assert tuple(after.cells[0]) == tuple(before.cells[0]) and tuple(after.cells[-1]) == tuple(before.cells[-1])
+
+
+@pytest.mark.parametrize("res", RESOLUTIONS)
+def test_snap_radius_is_metres(res: float) -> None:
+    grid, cost = ground(res)
+    rp = Replanner(cost, grid, k=1, snap_radius_m=2.5)
+    rp.set_goal(grid.x0 + 50.0, grid.y0 - 20.0)
+    n_wall = round(WALL_M / res)
+    col = round(10.0 / res)
+    for row in range(n_wall):  # every wall row: snapped to the first free row iff it lies within 2.5 m
+        rp.set_pose_cell((row, col))
+        if (n_wall - row) * res <= 2.5:
+            assert tuple(rp.plan()[0].cells[0]) == (n_wall, col), (res, row)
+        else:
+            with pytest.raises(InputError, match="pose on lethal terrain"):
+                rp.plan()
+
+
+@pytest.mark.parametrize("res", RESOLUTIONS)
+def test_waypoint_spacing_is_metres(res: float) -> None:
+    grid, cost = ground(res)
+    rp = Replanner(cost, grid, k=2, spacing_m=5.0)
+    rp.set_pose(grid.x0 + 2.0, grid.y0 - 30.0)
+    rp.set_goal(grid.x0 + 55.0, grid.y0 - 8.0)
+    for r in rp.plan():
+        wp = r.waypoints
+        gaps = np.hypot(np.diff(wp.easting), np.diff(wp.northing))
+        assert np.allclose(gaps[:-1], 5.0, atol=1e-6) and 0 < gaps[-1] <= 5.0 + 1e-6
+        assert gaps.sum() == pytest.approx(r.length_m, rel=0.1)  # chords of the same route, in metres
+        x, y = grid.cell_to_world(*r.cells[0])
+        assert (wp.easting[0], wp.northing[0]) == pytest.approx((float(x), float(y)))
