@@ -62,7 +62,7 @@ MUTATIONS = [
              "route_waypoints(p.cells, self.grid, self.spacing_m * self.res_m, self.utm_crs)",
              ("tests/deploy/test_replan.py",), "waypoint spacing taken as cells instead of metres"),
     Mutation("traces-standing-in-median", "lightning_trav/data/traces.py",
-             "moving = ~still", "moving = np.ones_like(still)",
+             "moving = ~(still | drop)", "moving = np.ones_like(still)",
              ("tests/data/test_traces.py",), "standing time counted in the moving median speed"),
     Mutation("traces-too-fast-unchecked", "lightning_trav/data/traces.py",
              "if med > cfg.max_vehicle_speed:", "if med > 10 * cfg.max_vehicle_speed:",

@@ -25,7 +25,7 @@ Filtering (``filter_traces``; thresholds in ``TraceFilterConfig``, defaults give
 2. stops cut out: at least 20 s within 10 m of one place (slower than 0.5 m/s; stay-point
    detection, robust to GPS jitter), keeping the points where the vehicle arrived and left;
 3. each *activity* classified as a whole by its time-weighted median moving speed (speed over a
-   10 s window): below 2.0 m/s (7.2 km/h) it is walking, above 40 m/s not a ground vehicle. An
+   10 s window; stops and points slower than 0.5 m/s left out, so standing is never walking): below 2.0 m/s (7.2 km/h) it is walking, above 40 m/s not a ground vehicle. An
    activity is the traces of one file that follow each other with gaps under 30 min -- one outing
    that a logger split into tracks (Garmin "ACTIVE LOG #2", ...); traces that overlap in time or
    lie hours apart (other drivers, other days) are separate. So a walk's short fast stretch (a
@@ -534,7 +534,9 @@ def _split_and_cut(trace: Trace, cfg: TraceFilterConfig) -> tuple[list[Trace], n
         dti = np.diff(p.t)
         dur[:-1] += dti / 2
         dur[1:] += dti / 2
-        moving = ~still
+        # Stops are standing time however much the GPS drifts (3 m jitter reads as ~0.5-1 m/s):
+        # left out of the median, or a car standing most of its time is taken for a walker.
+        moving = ~(still | drop)
         speeds.append(v[moving])
         weights.append(dur[moving])
         pieces.append(_subset(p, np.flatnonzero(~drop)))

@@ -280,6 +280,52 @@ def test_stationary_stop_is_cut_out() -> None:
     assert len(filter_traces([tr2], GRID)[0][0]) == len(tr2)
 
 
+def _stops_drive(waypoints: list[tuple[float, float]], speed: float, stops_at: list[float], stop_s: float,
+                 noise: float = 1.5, seed: int = 0) -> Trace:
+    """Like ``_drive``, with a stop of ``stop_s`` seconds at each distance in ``stops_at``."""
+    rng = np.random.default_rng(seed)
+    wp = np.asarray(waypoints, dtype=float)
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(wp, axis=0).T))]
+    dists, d, todo = [], 0.0, sorted(stops_at)
+    while d <= s[-1]:
+        dists.append(d)
+        if todo and d >= todo[0]:
+            dists.extend([d] * int(stop_s))
+            todo.pop(0)
+        d += speed
+    dists = np.array(dists)
+    x = np.interp(dists, s, wp[:, 0]) + rng.normal(0, noise, len(dists))
+    y = np.interp(dists, s, wp[:, 1]) + rng.normal(0, noise, len(dists))
+    lon, lat = to_wgs84(CRS, x, y)
+    return Trace("van.gpx", "van", np.asarray(lon), np.asarray(lat), T0 + np.arange(len(dists), dtype=float))
+
+
+def test_car_standing_most_of_its_time_is_kept() -> None:
+    # A delivery van: 1.6 km at 8 m/s (200 s moving) and three stops of 150 s (450 s standing,
+    # 69 % of its time). Standing is not walking: the median speed is over moving time only.
+    van = _stops_drive([(X0 + 100, Y0 + 100), (X0 + 1700, Y0 + 100)], 8.0, [400.0, 900.0, 1300.0], 150.0)
+    assert 3 * 150 / (van.t[-1] - van.t[0]) > 0.6
+    kept, dropped = filter_traces([van], GRID)
+    assert not dropped and len(kept) == 1
+    assert 3 * 145 <= len(van) - len(kept[0]) <= 3 * 151  # the stops are cut out, the driving kept
+    # the same van logged with GPS drift while standing (a few m/s jitter steps) is still a car
+    drift = _stops_drive([(X0 + 100, Y0 + 100), (X0 + 1700, Y0 + 100)], 8.0, [400.0, 900.0, 1300.0], 150.0,
+                         noise=3.0, seed=1)
+    assert [k.name for k in filter_traces([drift], GRID)[0]] == ["van"]
+
+
+def test_too_fast_for_a_ground_vehicle_is_dropped() -> None:
+    plane = _drive([(X0 + 100, Y0 + 100), (X0 + 1900, Y0 + 1900)], 55.0, name="plane", noise=2.0)
+    car = _drive([(X0 + 100, Y0 + 300), (X0 + 1900, Y0 + 300)], 30.0, name="fast car", noise=2.0)
+    kept, dropped = filter_traces([plane, car], GRID)
+    assert [k.name for k in kept] == ["fast car"]
+    (d,) = dropped
+    assert d["name"] == "plane" and d["reason"].startswith("too fast for a ground vehicle")
+    assert "55." in d["reason"] or "54." in d["reason"]  # the measured median is reported
+    kept, _ = filter_traces([plane], GRID, TraceFilterConfig(max_vehicle_speed=60.0))
+    assert [k.name for k in kept] == ["plane"]
+
+
 def test_scene_clipping_gaps_and_jumps() -> None:
     outside = _drive([(X0 - 5000, Y0 - 5000), (X0 - 3000, Y0 - 5000)], 8.0, name="far")
     crossing = _drive([(X0 - 800, Y0 + 1000), (X0 + 1000, Y0 + 1000)], 8.0, name="cross", noise=0.0)
