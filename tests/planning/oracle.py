@@ -26,4 +26,17 @@ def grid_graph(cost: np.ndarray, length_weight: float = 0.05, lethal: float = 1.
     return g
 
 
-from lightning_trav.planning.frechet_distance import frechet_reference as frechet_dp  # noqa: F401
+def frechet_dp(p: np.ndarray, q: np.ndarray) -> float:
+    """Discrete Frechet distance by the memoised recursion of Eiter and Mannila (1994), written
+    here from the definition (not the module under test): c(i, j) = max(d(p_i, q_j),
+    min(c(i-1, j), c(i-1, j-1), c(i, j-1))), c(0, 0) = d(p_0, q_0), out-of-table entries +inf."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    d = np.sqrt(((p[:, None, :] - q[None, :, :]) ** 2).sum(axis=2))  # all pair distances
+    n, m = d.shape
+    c = np.full((n + 1, m + 1), np.inf)  # c[i + 1, j + 1] holds c(i, j); row/col 0 are the +inf border
+    for i in range(n):
+        for j in range(m):
+            prev = 0.0 if i == j == 0 else min(c[i, j + 1], c[i, j], c[i + 1, j])
+            c[i + 1, j + 1] = max(d[i, j], prev)
+    return float(c[n, m])

@@ -1,4 +1,4 @@
-"""Discrete Frechet distance: equal to the plain DP, and hand-made cases."""
+"""Discrete Frechet distance: equal to an independent DP (tests/planning/oracle.py), and hand-made cases."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lightning_trav.planning import frechet
+from lightning_trav.planning.frechet_distance import frechet_reference
 
 from .oracle import frechet_dp
 
@@ -18,6 +19,7 @@ def test_equals_dp_on_random_curves():
         q = rng.normal(size=(m, 2)) * rng.uniform(0.1, 100)
         assert frechet(p, q) == frechet_dp(p, q)
         assert frechet(q, p) == frechet(p, q)
+        assert frechet_reference(p, q) == frechet_dp(p, q)  # the benchmark's reference, too
 
 
 def test_equals_dp_on_longer_random_walks():
@@ -25,6 +27,17 @@ def test_equals_dp_on_longer_random_walks():
     p = np.cumsum(rng.normal(size=(120, 2)), axis=0)
     q = np.cumsum(rng.normal(size=(95, 2)), axis=0)
     assert frechet(p, q) == frechet_dp(p, q)
+
+
+def test_oracle_hand_cases():
+    # The oracle itself on cases worked by hand, so a wrong oracle cannot pass the comparisons.
+    assert frechet_dp(np.array([[0.0, 0.0]]), np.array([[3.0, 4.0]])) == 5.0
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert frechet_dp(p, np.array([[0.0, 1.0], [2.0, 1.0]])) == pytest.approx(np.sqrt(2.0))
+    assert frechet_dp(p, p[::-1]) == 2.0  # reversed: the ends must meet
+    # a detour: q goes up 3 and back; the best coupling holds p's middle point against it
+    q = np.array([[0.0, 0.0], [1.0, 3.0], [2.0, 0.0]])
+    assert frechet_dp(p, q) == 3.0 and frechet_dp(q, p) == 3.0
 
 
 def test_hand_cases():
