@@ -11,13 +11,14 @@ from lightning_trav.benchmark.learned import LearnedCostmap, parse_model_spec
 from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
 from lightning_trav.data.scene import load_scene
 from lightning_trav.models.network import HPARAMS_KEY, STATE_PREFIX, build_network
+from tests.helpers.trained_like import spread_weights
 
 
 def _checkpoint(path, image_scale: int):
     cfg = {"image_encoder": "small_cnn", "image_scale": image_scale, "feat_channels": 8, "goal_channels": 4,
            "n_refine": 1}
     torch.manual_seed(0)
-    net = build_network(**cfg).eval()
+    net = spread_weights(build_network(**cfg), seed=1)  # trained-like: the imagery moves T
     state = {f"{STATE_PREFIX}{k}": v for k, v in net.state_dict().items()}
     torch.save({"state_dict": state, "hyper_parameters": {HPARAMS_KEY: cfg}}, path)
     return net
@@ -44,3 +45,7 @@ def test_checkpoint_costmap_matches_the_network(tmp_path, prepared_scenes, image
     with torch.inference_mode():
         t = net(torch.from_numpy(img)[None], torch.from_numpy(lidar)[None])["traversability"][0, 0].numpy()
     np.testing.assert_allclose(cost, 1.0 - t, atol=1e-5)
+    assert np.ptp(t) > 0.3  # a map worth comparing: T varies over the scene ...
+    with torch.inference_mode():  # ... and the imagery's orientation matters to it
+        t_ns = net(torch.from_numpy(img[:, ::-1].copy())[None], torch.from_numpy(lidar)[None])["traversability"]
+    assert np.abs(t_ns[0, 0].numpy() - t).mean() > 0.01

@@ -19,21 +19,49 @@ def _latlon(grid, row: int, col: int) -> str:
     return f"{float(lat[0])!r},{float(lon[0])!r}"
 
 
-def test_exported_model_plans_on_held_out_scene(small_onnx, prepared_scenes, tmp_path) -> None:
-    sc = prepared_scenes / "s03"  # never seen by the (untrained) checkpoint; G_res 1 m as exported
-    g = load_scene(sc, with_rgb=False).grid
+def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared_scenes, tmp_path) -> None:
+    import torch
+
+    from deploy.costmap_io import read_costmap
+    from lightning_trav.data.channels import build_lidar_stack
+    from lightning_trav.inference import tiled_predict
+    from lightning_trav.models.network import network_from_checkpoint
+    from lightning_trav.planning import astar
+    from lightning_trav.planning.metrics import path_length, path_mean_cost
+
+    sc = prepared_scenes / "s03"  # never seen by the (trained-like) checkpoint; G_res 1 m as exported
+    scene = load_scene(sc)
+    g = scene.grid
     out = tmp_path / "out"
     assert onboard(["--model", str(small_onnx), "--scene", str(sc), "--goal", _latlon(g, 4, 60),
-                    "--start", _latlon(g, 60, 3), "--out", str(out), "--k", "4", "--tile", "32"]) == 0
+                    "--start", _latlon(g, 60, 3), "--out", str(out), "--k", "4", "--tile", "32", "--overlap", "8"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["start_cell"] == [60, 3] and summary["goal_cell"] == [4, 60]
     assert summary["config_hash"] and 1 <= len(summary["routes"]) <= 4
-    lengths = [r["length_m"] for r in summary["routes"]]
-    assert lengths[0] >= np.hypot(56, 57) - 1e-6  # no shorter than the straight line
+    # The written costmap is 1 - T of the checkpoint's network on this scene's imagery and LiDAR
+    # (same tiling, torch instead of onnxruntime): channel order, imagery scaling and orientation,
+    # and the LiDAR stack all reach the robot as in training.
+    net, _ = network_from_checkpoint(small_ckpt)
+
+    def torch_run(image, lidar):
+        with torch.no_grad():
+            return net(torch.from_numpy(image), torch.from_numpy(lidar))["traversability"].numpy()
+
+    t = tiled_predict(torch_run, scene.rgb, build_lidar_stack(scene.rasters, scene.meta.height_offset), 2, tile=32,
+                      overlap=8, multiple=net.size_multiple)
+    cost, _ = read_costmap(out / "costmap.tif")
+    assert np.ptp(t) > 0.3 and np.abs(cost - (1.0 - t)).max() < 1e-4
+    # The chosen route is the cheapest route on that costmap (A* on it, independently)
+    best = astar(np.clip(1.0 - t.astype(np.float64), 0.0, 1.0), (60, 3), (4, 60))
+    r0 = summary["routes"][0]
+    assert r0["length_m"] == pytest.approx(path_length(best.cells, 1.0), abs=1e-3)
+    assert r0["mean_cost"] == pytest.approx(path_mean_cost(1.0 - t, best.cells), abs=1e-4)
     assert (out / "routes.png").stat().st_size > 10_000
-    # the fp16 variant plans too
+    # the fp16 variant plans too, on nearly the same costmap
     assert onboard(["--model", str(small_onnx.with_name("model.fp16.onnx")), "--scene", str(sc), "--goal",
-                    _latlon(g, 4, 60), "--out", str(tmp_path / "fp16"), "--no-png"]) == 0
+                    _latlon(g, 4, 60), "--out", str(tmp_path / "fp16"), "--no-png", "--tile", "32", "--overlap", "8"]) == 0
+    half, _ = read_costmap(tmp_path / "fp16" / "costmap.tif")
+    assert np.abs(half - cost).max() < 0.02 * np.ptp(t)
 
 
 @pytest.mark.real

@@ -86,7 +86,7 @@ def _calibrate_batchnorm(net, side: int, seed: int) -> None:
         m.momentum = None  # cumulative average over the calibration batches
     net.train()
     with torch.no_grad():
-        for k in range(4):
+        for k in range(2):
             image, lidar = probe_inputs(side, side, int(net.image_scale), seed=seed + 100 + k)
             net(image, lidar)
     for m in bns:

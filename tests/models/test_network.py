@@ -31,6 +31,15 @@ def net():
     return build_network("small_cnn").eval()
 
 
+@pytest.fixture(scope="module")
+def trained_like_net():
+    """The small CNN with trained-like weights: imagery and LiDAR both move T (untrained, FiLM is 0)."""
+    from tests.helpers.trained_like import spread_weights
+
+    torch.manual_seed(0)
+    return spread_weights(build_network("small_cnn"), seed=3)
+
+
 @pytest.mark.parametrize("h,w,scale", [(32, 32, 1), (36, 52, 1), (20, 44, 2), (28, 12, 3)])
 def test_output_shapes(h, w, scale):
     torch.manual_seed(0)
@@ -54,15 +63,20 @@ def test_small_cnn_size_and_attributes(net):
     assert net.encoder_id.startswith("small_cnn")
 
 
-def test_traversability_is_goal_agnostic(net):
+def test_traversability_is_goal_agnostic(trained_like_net):
+    # On a network whose imagery branch is live: a leak of start/goal into T through FiLM or the
+    # imagery features would show here (on an untrained one FiLM's output is 0 and hides it).
+    net = trained_like_net
     image, lidar = _inputs(1, 32, 48)
     with torch.no_grad():
         a = net(image, lidar, _heat(1, 32, 48, (2, 2)), _heat(1, 32, 48, (30, 45)))
         b = net(image, lidar, _heat(1, 32, 48, (16, 30)), _heat(1, 32, 48, (5, 7)))
         c = net(image, lidar, None, None)
+        other_image = net(image.flip(1), lidar)["traversability"]
     assert torch.equal(a["traversability"], b["traversability"])
     assert torch.equal(a["traversability"], c["traversability"])
     assert not torch.allclose(a["path_logits"], b["path_logits"])
+    assert float((other_image - c["traversability"]).abs().mean()) > 0.02  # the imagery does reach T
 
 
 def test_none_and_empty_heatmaps_are_the_same(net):
