@@ -13,7 +13,7 @@ import numpy as np
 from deploy.costmap_io import read_costmap
 from deploy.onboard import cli
 from lightning_trav.data.scene import read_meta
-from lightning_trav.geo.crs import to_wgs84
+from lightning_trav.geo.crs import from_wgs84, to_wgs84
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
 from tests.deploy.onnx_models import make_tiny_onnx
 
@@ -119,6 +119,24 @@ def test_lethal_pose_and_unreachable_goal(prepared_scenes, tmp_path, capsys) -> 
                 "--goal-utm", utm_of(sc, 5, 5), "--out", str(out), "--no-png", "--k", "1"]) == 0
     cost, _ = read_costmap(out / "costmap.tif")
     assert cost[46, 42] == 1.0  # the lake itself is lethal in the written costmap
+    # Across the lake: every alternative goes around it (dense waypoints follow the grid route)
+    across = tmp_path / "across"
+    assert cli(["--model", str(model), "--scene", str(sc), "--start-utm", utm_of(sc, 46, 30), "--goal-utm",
+                utm_of(sc, 46, 60), "--out", str(across), "--no-png", "--k", "3", "--spacing", "0.5"]) == 0
+    cost, grid = read_costmap(across / "costmap.tif")
+    lethal = cost >= 1.0
+    assert lethal[40:52, 40:52].sum() > 100 and not lethal[:, :38].any()  # the pond with its rim, and only it
+    gj = json.loads((across / "route.geojson").read_text())
+    routes = [f for f in gj["features"] if f["properties"]["kind"] == "route"]
+    assert routes
+    for f in routes:
+        lon, lat = np.array(f["geometry"]["coordinates"]).T
+        x, y = from_wgs84(grid.crs, lon, lat)
+        r, c = (np.asarray(v, dtype=int) for v in grid.world_to_cell(x, y))
+        assert not lethal[r, c].any(), f["properties"]
+        over = (c >= 40) & (c < 52)
+        assert np.all((r[over] < 40) | (r[over] >= 52))  # passes north or south of the pond
+        assert f["properties"]["length_m"] > 30.0 + 4.0  # a detour: longer than the 30 m straight line
 
 
 NO_TORCH = r"""
