@@ -1,6 +1,6 @@
 """Mutation check: plant plausible bugs one at a time in a temporary copy and see which tests catch them.
 
-    python benchmarks/mutations.py [--only NAME ...] [--python PATH] [--list] [--keep]
+    python benchmarks/mutations.py [--only NAME ...] [--python PATH] [--threads N] [--list] [--keep]
 
 The project is copied once to a temporary folder (the real tree is never edited); for each
 mutation one exact piece of source text is replaced, the test files named for it run there
@@ -95,8 +95,12 @@ MUTATIONS = [
     Mutation("route-cost-diagonal", "lightning_trav/planning/path.py",
              "step = np.where(d.sum(axis=1) == 2, SQRT2, 1.0)", "step = np.where(d.sum(axis=1) == 2, 1.0, 1.0)",
              ("tests/planning/test_grid_search.py",), "route objective counts diagonal steps as 1"),
+    Mutation("planner-lethal-passable", "lightning_trav/planning/path.py",
+             "w[~(w < lethal)] = np.inf", "w[np.isnan(w)] = np.inf",
+             ("tests/deploy/test_onboard.py",), "lethal cells (cost 1) treated as passable by every planner"),
     Mutation("anchor-pulls-tracks-down", "lightning_trav/losses.py",
-             "TRACK_ANCHOR_PLACEHOLDER", "TRACK_ANCHOR_PLACEHOLDER",
+             "masked_mse(trav, torch.full_like(trav, TRACK_TARGET), track)",
+             "masked_mse(trav, torch.full_like(trav, 1.0 - TRACK_TARGET), track)",
              ("tests/trainers/test_learning.py",), "OSM-track anchor pulls T towards 0 instead of 1"),
 ]
 
@@ -107,9 +111,11 @@ def default_python() -> str:
     return str(venv) if venv.exists() else sys.executable
 
 
-def run_tests(python: str, copy: Path, tests: list[str]) -> tuple[int, float, str]:
+def run_tests(python: str, copy: Path, tests: list[str], threads: int = 0) -> tuple[int, float, str]:
     """pytest -x on ``tests`` inside ``copy``; (exit code, seconds, first failing test or last line)."""
     env = {**os.environ, "PYTHONPATH": str(copy), "PYTHONDONTWRITEBYTECODE": "1"}
+    if threads > 0:  # speed only: OpenMP spin-waits make torch ~10x slower on a shared, busy CPU
+        env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = str(threads)
     cmd = [python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--no-header", *tests]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, check=False)
@@ -126,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--list", action="store_true", help="list the mutations and exit")
     ap.add_argument("--keep", action="store_true", help="keep the temporary copy")
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run")
+    ap.add_argument("--threads", type=int, default=1, help="OMP/MKL threads of each test run (0: library default)")
     args = ap.parse_args(argv)
     muts = [m for m in MUTATIONS if not args.only or m.name in args.only]
     if args.list:
@@ -146,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not args.no_baseline:
             files = sorted({t for m in muts for t in m.tests})
-            rc, sec, last = run_tests(args.python, copy, files)
+            rc, sec, last = run_tests(args.python, copy, files, args.threads)
             print(f"baseline (unmutated, {len(files)} files): {'pass' if rc == 0 else 'FAIL'} in {sec:.0f} s: {last}",
                   flush=True)
             if rc != 0:
@@ -162,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             target.write_text(original.replace(m.old, m.new))
             try:
-                rc, sec, first = run_tests(args.python, copy, list(m.tests))
+                rc, sec, first = run_tests(args.python, copy, list(m.tests), args.threads)
             finally:
                 target.write_text(original)
             result = "survived" if rc == 0 else "caught" if rc == 1 else f"caught (pytest exit {rc})"

@@ -6,9 +6,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from lightning_trav.models.network import build_network  # noqa: E402
-from tests.export.conftest import SMALL_NET, TINY_DINO_NET  # noqa: E402
-from tests.helpers.trained_like import spread_stats, spread_weights  # noqa: E402
+from lightning_trav.models.network import build_network
+from tests.export.conftest import SMALL_NET, TINY_DINO_NET
+from tests.helpers.trained_like import spread_stats, spread_weights
 
 
 @pytest.mark.parametrize("cfg", [SMALL_NET, TINY_DINO_NET], ids=["small_cnn", "tiny_dinov3"])
