@@ -17,8 +17,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the benchmark subcommand."""
     p = argparse.ArgumentParser(
         prog="lightning_trav benchmark",
-        description="Plan K candidate routes per held-out human trajectory on each costmap, keep the one "
-        "closest (discrete Frechet) to the driven path, and report d_F, r_c, r_d per method.",
+        description="Plan K candidate routes per held-out human trajectory on each costmap and report per "
+        "method d_F@1 (the cheapest route, what the robot drives) and d_F@K (the closest of K), r_c, r_d.",
     )
     p.add_argument("--scenes", required=True, type=Path, help="prepared scenes folder (index.json)")
     p.add_argument("--split", default="test", help="train | val | test | all (default test)")
@@ -41,8 +41,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--snap-radius", type=float, default=5.0,
                    help="metres an endpoint may move to the nearest traversable cell (default 5)")
     p.add_argument("--tune-split", default="train",
-                   help="split whose trajectories tune the geometric weights per site (default train; "
-                   "sites absent from it are tuned in-sample)")
+                   help="split whose trajectories tune the geometric weights: each site on its own scenes there, "
+                   "a site without any on all of them ('global'); evaluated scenes are never read (default train)")
+    p.add_argument("--tune-scenes", type=Path, default=None,
+                   help="scenes folder the tuning split comes from (default --scenes; e.g. the training world "
+                   "when benchmarking an unseen one)")
+    p.add_argument("--tune-split-file", type=Path, default=None,
+                   help="split file of --tune-scenes (default --split-file when --tune-scenes is not given)")
+    p.add_argument("--tune-in-sample", action="store_true",
+                   help="also score 'geometric_insample': weights tuned on the evaluated trajectories "
+                   "(the paper's per-site tuning; optimistic, never the reference)")
     p.add_argument("--sweep-step", type=float, default=0.25, help="weight grid step of the sweep (1/m)")
     p.add_argument("--tune-k", type=int, default=1, help="routes per trajectory during the sweep (default 1)")
     p.add_argument("--tune-max-trajectories", type=int, default=30,
@@ -80,6 +88,8 @@ def main(args: argparse.Namespace) -> int:
     methods = args.methods
     if methods is None:
         methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform"]
+    if args.tune_in_sample and "geometric_insample" not in methods:
+        methods = [*methods, "geometric_insample"]
     if args.model and "learned" not in methods:
         methods = ["learned", *methods]  # a model given is a model to score
     if not methods and not args.costmap and not args.oracle_costmap:
@@ -98,8 +108,10 @@ def main(args: argparse.Namespace) -> int:
     if not scene_dirs:
         raise InputError(f"{args.scenes}: split '{args.split}' holds no scenes (try --split all or a --split-file)")
     tune_dirs = []
-    if "geometric" in methods and args.tune_split != args.split:
-        tune_dirs = _scene_dirs(args.scenes, args.tune_split, args.split_file, args.seed)
+    if "geometric" in methods:  # evaluated scenes among these are skipped by the tuning
+        tune_root = args.tune_scenes or args.scenes
+        tune_file = args.tune_split_file or (args.split_file if args.tune_scenes is None else None)
+        tune_dirs = _scene_dirs(tune_root, args.tune_split, tune_file, args.seed)
     settings = PlanSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
                             snap_radius_m=args.snap_radius)
     config = RunConfig(settings=settings, sweep_step=args.sweep_step, tune_k=args.tune_k,
@@ -108,6 +120,7 @@ def main(args: argparse.Namespace) -> int:
                        corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m, min_directness=args.min_directness,
                        tune_max_trajectories=args.tune_max_trajectories)
     run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
+                "tune_scenes": str(args.tune_scenes or args.scenes), "tune_in_sample": bool(args.tune_in_sample),
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
                 "models": list(args.model), "costmaps": list(args.costmap),
                 "oracle_costmaps": list(args.oracle_costmap)}
@@ -117,9 +130,11 @@ def main(args: argparse.Namespace) -> int:
     )
     from lightning_trav.benchmark.agreement import agreement_markdown
     from lightning_trav.benchmark.corridors import corridor_markdown
-    from lightning_trav.benchmark.report import summary_markdown
+    from lightning_trav.benchmark.report import summary_markdown, weights_markdown
 
-    print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)"))
+    print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)",
+                           best_1=result.best_baseline_1))
+    print(weights_markdown({"geometric": result.weights, "geometric_insample": result.weights_in_sample}))
     for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
         if extra:
             print(extra)

@@ -3,9 +3,13 @@
 For each driven trajectory the endpoints become start and goal (snapped to the nearest
 traversable cell within a stated radius), the planner returns K candidate routes on a costmap,
 and the candidate with the smallest discrete Frechet distance d_F to the driven path is kept.
-Per trajectory and costmap the protocol reports
+Every method gets exactly K candidates: when the distinct planner finds fewer routes that meet
+its criterion, the list is filled with the next-cheapest exact (Yen) routes not already in it,
+so min-over-K never favours a method whose alternatives were not pruned (``n_distinct`` says how
+many came from the distinct planner). Per trajectory and costmap the protocol reports
 
-* ``d_frechet_m``: d_F between the chosen route and the driven path, in metres;
+* ``d_frechet_m`` (d_F@K): d_F between the chosen route and the driven path, in metres;
+* ``d_frechet_1_m`` (d_F@1): d_F of candidate 0, the cheapest route: the one the robot drives;
 * ``r_cost``: mean cost along the chosen route / mean cost along the driven path (same costmap);
 * ``r_dist``: chosen route length / driven length.
 
@@ -31,6 +35,7 @@ from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import (
+    Path,
     cells_to_world,
     frechet,
     path_length,
@@ -38,6 +43,7 @@ from lightning_trav.planning import (
     plan_routes,
     snap_to_traversable,
     world_to_cells,
+    yen_k_shortest,
 )
 
 STATUS_OK = "ok"
@@ -70,6 +76,8 @@ class TrajectoryResult:
     r_dist: float = math.nan
     chosen_index: int = -1
     n_candidates: int = 0
+    n_distinct: int = 0  # candidates from the distinct planner; the rest filled by exact next-cheapest
+    d_frechet_1_m: float = math.nan  # d_F of candidate 0, the cheapest (what the robot drives)
     planning_time_s: float = math.nan
     driven_length_m: float = math.nan
     planned_length_m: float = math.nan
@@ -90,8 +98,8 @@ class TrajectoryResult:
 
 # Column order of the per-row CSV (README documents each one).
 ROW_COLUMNS = (
-    "scene", "trajectory_id", "method", "status", "d_frechet_m", "r_cost", "r_dist",
-    "chosen_index", "n_candidates", "planning_time_s", "driven_length_m", "planned_length_m",
+    "scene", "trajectory_id", "method", "status", "d_frechet_m", "d_frechet_1_m", "r_cost", "r_dist",
+    "chosen_index", "n_candidates", "n_distinct", "planning_time_s", "driven_length_m", "planned_length_m",
     "driven_mean_cost", "planned_mean_cost", "start_snap_m", "goal_snap_m", "error",
 )
 
@@ -208,6 +216,30 @@ def endpoint_cell(
     return (sr, sc), moved
 
 
+def fill_candidates(
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], routes: list[Path], settings: PlanSettings
+) -> list[Path]:
+    """``routes`` followed by the next-cheapest exact routes not already among them, up to K.
+
+    The exact routes are Yen's loopless K shortest (usually the optimum shifted by a cell or
+    two): what a method's costmap offers next when it has no further distinct route. Fewer
+    than K only where fewer loopless routes exist.
+    """
+    if len(routes) >= settings.k or not routes or settings.mode == "exact":  # exact: Yen found all there are
+        return list(routes)
+    have = {np.asarray(p.cells, np.int64).tobytes() for p in routes}
+    out = list(routes)
+    for p in yen_k_shortest(cost, start, goal, settings.k + len(routes), length_weight=settings.length_weight,
+                            lethal=settings.lethal):
+        if len(out) >= settings.k:
+            break
+        key = np.asarray(p.cells, np.int64).tobytes()
+        if key not in have:
+            have.add(key)
+            out.append(p)
+    return out
+
+
 def route_metrics(
     cost: np.ndarray, grid: SceneGrid, route_cells: np.ndarray, driven_xy: np.ndarray,
     d_frechet_m: float | None = None,
@@ -239,7 +271,8 @@ def evaluate_trajectory(
     method: str = "",
     metrics: bool = True,
 ) -> TrajectoryResult:
-    """Plan K candidates between a trajectory's endpoints, keep the one closest to the drive.
+    """Plan exactly K candidates between a trajectory's endpoints (cheapest first, filled by
+    :func:`fill_candidates`), keep the one closest to the drive; d_F@1 is candidate 0's.
 
     ``metrics=False`` stops after d_F (the weight sweep needs nothing else).
     """
@@ -266,16 +299,20 @@ def evaluate_trajectory(
         cost, start, goal, k=settings.k, mode=settings.mode,
         length_weight=settings.length_weight, lethal=settings.lethal,
     )
-    res.planning_time_s = time.perf_counter() - t0
     if not routes:
+        res.planning_time_s = time.perf_counter() - t0
         res.status, res.error = STATUS_UNREACHABLE, f"no route from {start} to {goal} (row, col)"
         return res
+    res.n_distinct = len(routes)
+    routes = fill_candidates(cost, start, goal, routes, settings)
+    res.planning_time_s = time.perf_counter() - t0
     res.candidates = [np.asarray(p.cells, dtype=np.int64) for p in routes]
     res.candidate_plan_cost = [float(p.cost) for p in routes]
     res.n_candidates = len(routes)
     res.candidate_d_frechet_m = [route_frechet_m(grid, c, xy, mpu) for c in res.candidates]
     res.chosen_index = int(np.argmin(res.candidate_d_frechet_m))  # first on ties: the cheapest
     best = res.candidate_d_frechet_m[res.chosen_index]
+    res.d_frechet_1_m = res.candidate_d_frechet_m[0]
     res.status = STATUS_OK
     if not metrics:
         res.d_frechet_m = best

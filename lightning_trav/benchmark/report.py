@@ -2,9 +2,10 @@
 
 Layout of ``RESULTS/``::
 
-    table.md, table.csv, table.json   one row per method (stats.SUMMARY_COLUMNS); table.json also
-                                      holds the run settings, the best baseline, the tuned
-                                      geometric weights per site and the corridor ablation
+    table.md, table.csv, table.json   one row per method (stats.SUMMARY_COLUMNS); table.md and
+                                      table.json also say per site what the geometric weights
+                                      were tuned on; table.json holds the run settings, the best
+                                      baselines, the weights and the corridor ablation
     rows.csv                          one row per trajectory and method (protocol.ROW_COLUMNS)
     corridors.csv                     dense vs sparse corridor traversability per method
     corridors.md                      its summary per method (paired against the first model)
@@ -88,30 +89,60 @@ def _fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
-def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark") -> str:
-    """The table as Markdown: mean +- std per metric, win rate, Wilcoxon p vs the best baseline."""
+def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None) -> str:
+    """The table as Markdown: d_F@1 and d_F@K (mean +- std), each with its win rate and Wilcoxon p
+    against its best baseline, the candidates per query, r_c and r_d."""
     lines = [
         f"# {title}",
         "",
-        f"Best baseline (reference of the Wilcoxon test): {best or '-'}",
+        (f"d_F@1: the cheapest candidate (the route the robot drives); d_F@K: the closest of the K candidates. "
+        f"Reference baseline (Wilcoxon): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
         "",
-        "| method | kind | n ok / n | d_F (m) | median d_F (m) | r_c | r_d | win rate | p (Wilcoxon) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | d_F@K (m) | win@K | p@K | r_c | r_d |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
-        pm = {m: f"{_fmt(s[f'{m}_mean'])} ± {_fmt(s[f'{m}_std'])}" for m in ("d_frechet_m", "r_cost", "r_dist")}
-        p = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
+        pm = {m: f"{_fmt(s[f'{m}_mean'], 3)} ± {_fmt(s[f'{m}_std'], 3)}"
+              for m in ("d_frechet_1_m", "d_frechet_m", "r_cost", "r_dist")}
+        p1 = "ref" if s["method"] == best_1 else _fmt(s["wilcoxon_p_1_vs_best_baseline"], 3)
+        pk = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
+        name = f"{s['method']} (optimistic)" if s["kind"] == "optimistic" else s["method"]
         lines.append(
-            f"| {s['method']} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | {pm['d_frechet_m']} | "
-            f"{_fmt(s['d_frechet_m_median'])} | "
-            f"{pm['r_cost']} | {pm['r_dist']} | {_fmt(s['win_rate'])} | {p} |"
+            f"| {name} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | "
+            f"{_fmt(s['n_candidates_mean'], 2)} ({_fmt(s['n_distinct_mean'], 2)}) | {pm['d_frechet_1_m']} | "
+            f"{_fmt(s['win_rate_1'])} | {p1} | {pm['d_frechet_m']} | {_fmt(s['win_rate'])} | {pk} | "
+            f"{pm['r_cost']} | {pm['r_dist']} |"
         )
+    if any(s["kind"] == "optimistic" for s in summary):
+        lines += ["", ("optimistic: geometric weights tuned on the evaluated trajectories themselves (in-sample); "
+                      "it fits the test drives and is never the reference.")]
     return "\n".join(lines) + "\n"
 
 
-def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict) -> None:
+def weights_markdown(weights: dict[str, dict[str, dict]]) -> str:
+    """Per method and site: what the geometric weights were tuned on, and the weights."""
+    rows = [(m, site, w) for m, by_site in weights.items() for site, w in sorted(by_site.items())]
+    if not rows:
+        return ""
+    lines = ["## Geometric weights per site", "",
+             "| method | site | tuned on | trajectories | scenes | mean d_F in tuning (m) | weights |",
+             "|---|---|---|---|---|---|---|"]
+    for m, site, w in rows:
+        ws = ", ".join(f"{k} {v:.2f}" for k, v in w["weights"].items() if v > 0)
+        scenes = w["tuned_on"]
+        shown = ", ".join(scenes[:4]) + (f" +{len(scenes) - 4}" if len(scenes) > 4 else "")
+        lines.append(f"| {m} | {site} | {w.get('tuned_on_kind', '')} | {w['n_trajectories']} | {shown} | "
+                     f"{_fmt(w['mean_d_frechet_m'])} | {ws} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict, best_1: str | None = None) -> None:
     """table.md, table.csv and (last) table.json."""
-    write_text(out / "table.md", summary_markdown(summary, best))
+    weights = {"geometric": extra.get("geometric_weights") or {},
+               "geometric_insample": extra.get("geometric_insample_weights") or {}}
+    md = summary_markdown(summary, best, best_1=best_1)
+    w_md = weights_markdown({k: v for k, v in weights.items() if v})
+    write_text(out / "table.md", md + ("\n" + w_md if w_md else ""))
     write_text(out / "table.csv", csv_text(SUMMARY_COLUMNS, summary))
     doc = {"best_baseline": best, "methods": [{k: _clean(v) for k, v in s.items()} for s in summary]}
     doc.update(extra)

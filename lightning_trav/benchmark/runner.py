@@ -33,11 +33,11 @@ from lightning_trav.benchmark.protocol import (
     evaluate_trajectory,
     split_legs,
 )
-from lightning_trav.benchmark.stats import summarize
+from lightning_trav.benchmark.stats import best_baseline, summarize
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.data.traces import directness
 
-BUILTIN_METHODS = ("learned", "geometric", "height", "uniform", "priors")
+BUILTIN_METHODS = ("learned", "geometric", "geometric_insample", "height", "uniform", "priors")
 
 
 @dataclass
@@ -45,7 +45,7 @@ class Method:
     """A named costmap source: ``costmap(scene) -> (H, W)`` cost on the scene grid."""
 
     name: str
-    kind: str  # learned | baseline | external | sanity | ablation | oracle
+    kind: str  # learned | baseline | external | sanity | ablation | optimistic | oracle
     costmap: Callable[[Scene], np.ndarray]
 
 
@@ -79,6 +79,8 @@ class BenchmarkResult:
     corridor_rows: list[dict]
     corridor_summary: list[dict]
     agreement_summary: list[dict]
+    best_baseline_1: str | None = None  # reference of the d_F@1 columns
+    weights_in_sample: dict[str, dict] = field(default_factory=dict)
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
@@ -103,40 +105,66 @@ def cap_trajectories(data: list[SiteTrajectories], n_max: int, seed: int = 0) ->
     return out
 
 
-def tune_geometric(
-    eval_scenes: list[Scene], tune_dirs: list[Path], config: RunConfig
-) -> tuple[dict[str, SweepResult], dict[str, str]]:
-    """Per-site weights of the geometric costmap and where each was tuned ('train split' or 'in-sample').
+TUNED_SITE = "train split of the site"
+TUNED_GLOBAL = "global: train split of every site"
+TUNED_IN_SAMPLE = "in-sample: the evaluated trajectories (optimistic)"
 
-    A site is tuned on its scenes in the tuning split; a site with none there (each scene its
-    own site, say) is tuned on the evaluated trajectories themselves, as the paper tunes per
-    site: an optimistic baseline, flagged in table.json.
+
+def _tuning_data(scene: Scene, config: RunConfig) -> SiteTrajectories:
+    return SiteTrajectories(scene.scene_id, geometric_features(scene), scene.grid, queries(scene, config))
+
+
+def _sweep(site: str, data: list[SiteTrajectories], config: RunConfig) -> SweepResult:
+    data = cap_trajectories(data, config.tune_max_trajectories)
+    return sweep_weights(site, data, config.settings, config.sweep_step, config.tune_k, config.progress)
+
+
+def tune_geometric(
+    eval_scenes: list[Scene], tune_dirs: list[Path], config: RunConfig, in_sample: bool = False
+) -> tuple[dict[str, SweepResult], dict[str, str]]:
+    """Weights of the geometric costmap per evaluated site, and what each was tuned on.
+
+    Out of sample (the default) a site is tuned on its own scenes among ``tune_dirs`` (the
+    training split), a site without any there on every tuning scene ("global"); an evaluated
+    scene is never read for tuning, even when it is in ``tune_dirs``. ``in_sample`` tunes each
+    site on the evaluated trajectories themselves (the paper's per-site tuning): an optimistic
+    baseline that fits the test drives, reported as its own row.
     """
-    eval_ids = {s.scene_id for s in eval_scenes}
     sites = sorted({site_of(s) for s in eval_scenes})
-    tune_by_site: dict[str, list[SiteTrajectories]] = defaultdict(list)
+    if in_sample:
+        out = {}
+        for site in sites:
+            data = [_tuning_data(s, config) for s in eval_scenes if site_of(s) == site and s.trajectories]
+            if sum(len(d.trajectories) for d in data):
+                out[site] = _sweep(site, data, config)
+        return out, dict.fromkeys(out, TUNED_IN_SAMPLE)
+    evaluated = {Path(s.path).resolve() for s in eval_scenes}
+    by_site: dict[str, list[SiteTrajectories]] = defaultdict(list)
     for d in tune_dirs:
+        if Path(d).resolve() in evaluated:
+            continue
         sc = load_scene(d, with_rgb=False)
-        if sc.scene_id in eval_ids or site_of(sc) not in sites or not sc.trajectories:
-            continue
-        tune_by_site[site_of(sc)].append(
-            SiteTrajectories(sc.scene_id, geometric_features(sc), sc.grid, queries(sc, config)))
+        data = _tuning_data(sc, config)
+        if data.trajectories:
+            by_site[site_of(sc)].append(data)
+    if not by_site:
+        raise InputError(
+            f"{(list(tune_dirs) or [Path(eval_scenes[0].path).parent])[0]}: no training-split trajectories outside "
+            "the evaluated scenes to tune the geometric baseline on (see --tune-split, --tune-scenes; "
+            "--tune-in-sample adds the optimistic in-sample row)")
     out, how = {}, {}
+    global_sweep = None
     for site in sites:
-        data = tune_by_site.get(site, [])
-        how[site] = "tuning split"
-        if not sum(len(d.trajectories) for d in data):
-            data = [SiteTrajectories(s.scene_id, geometric_features(s), s.grid, queries(s, config))
-                    for s in eval_scenes if site_of(s) == site and s.trajectories]
-            how[site] = "in-sample"
-        if not data:
+        if by_site.get(site):
+            out[site], how[site] = _sweep(site, by_site[site], config), TUNED_SITE
             continue
-        data = cap_trajectories(data, config.tune_max_trajectories)
-        out[site] = sweep_weights(site, data, config.settings, config.sweep_step, config.tune_k, config.progress)
+        if global_sweep is None:
+            global_sweep = _sweep("global", [d for s in sorted(by_site) for d in by_site[s]], config)
+        out[site], how[site] = global_sweep, TUNED_GLOBAL
     return out, how
 
 
-def builtin_method(name: str, weights: dict[str, SweepResult]) -> Method:
+def builtin_method(name: str, weights: dict[str, SweepResult], weights_in_sample: dict | None = None) -> Method:
     """The Method object of a built-in baseline."""
     if name == "height":
         return Method("height", "baseline", height_costmap)
@@ -144,14 +172,17 @@ def builtin_method(name: str, weights: dict[str, SweepResult]) -> Method:
         return Method("uniform", "sanity", uniform_costmap)
     if name == "priors":  # the training targets, not a baseline of the paper: never the reference
         return Method("priors", "ablation", priors_costmap)
-    if name == "geometric":
+    if name in ("geometric", "geometric_insample"):
+        table = weights if name == "geometric" else (weights_in_sample or {})
+
         def geo(scene: Scene) -> np.ndarray:
-            sw = weights.get(site_of(scene))
+            sw = table.get(site_of(scene))
             if sw is None:
                 raise InputError(f"{scene.path}: no tuned geometric weights for site {site_of(scene)}")
             return blend(geometric_features(scene), sw.weights)
 
-        return Method("geometric", "baseline", geo)
+        # In-sample weights fit the test drives: kind 'optimistic', never the reference baseline.
+        return Method(name, "baseline" if name == "geometric" else "optimistic", geo)
     raise InputError(f"--methods: unknown method '{name}'")
 
 
@@ -183,13 +214,15 @@ def run_benchmark(
     if not any(s.trajectories for s in scenes):
         raise InputError(f"{scene_dirs[0].parent}: the selected scenes hold no trajectories to benchmark against")
     t0 = time.perf_counter()
-    weights, tuned_how = ({}, {})
+    weights, tuned_how, w_in, how_in = {}, {}, {}, {}
     if "geometric" in builtins:
         weights, tuned_how = tune_geometric(scenes, list(tune_dirs), config)
+    if "geometric_insample" in builtins:
+        w_in, how_in = tune_geometric(scenes, [], config, in_sample=True)
     tune_s = time.perf_counter() - t0
 
     methods: list[Method] = [Method(m.name, m.kind, m.costmap) for m in learned]
-    methods += [builtin_method(b, weights) for b in builtins if b != "learned"]
+    methods += [builtin_method(b, weights, w_in) for b in builtins if b != "learned"]
     methods += [external_method(e) for e in externals]
     methods += [external_method(e, "oracle") for e in oracles]
     names = [m.name for m in methods]
@@ -243,6 +276,7 @@ def run_benchmark(
         bar.close()
 
     summary, best = summarize(rows, kinds)
+    best_1 = best_baseline(rows, kinds, "d_frechet_1_m")
     # Paired corridor comparison against the first learned model (e.g. ablation A vs D).
     c_summary = corr.corridor_summary(c_rows, reference=learned[0].name if learned else None)
     report.write_rows_csv(out / "rows.csv", rows)
@@ -255,12 +289,15 @@ def run_benchmark(
     if config.figures:
         report.plot_d_frechet(out / "figures" / "d_frechet.png", rows, list(kinds))
     w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}
+    w_in_doc = {site: {**sw.to_dict(), "tuned_on_kind": how_in.get(site, "")} for site, sw in w_in.items()}
     extra = {
+        "best_baseline_1": best_1,
         "settings": asdict(config.settings),
         "sweep": {"step": config.sweep_step, "tune_k": config.tune_k, "features": list(GEOMETRIC_FEATURES),
                   "max_trajectories_per_site": config.tune_max_trajectories, "seconds": tune_s},
         "leg_m": config.leg_m,
         "geometric_weights": w_doc,
+        "geometric_insample_weights": w_in_doc,
         "scenes": [s.scene_id for s in scenes],
         "n_trajectories": total,
         "corridors": {"endpoint_radius_m": config.endpoint_radius_m, "frechet_threshold_m": config.corridor_frechet_m,
@@ -269,8 +306,8 @@ def run_benchmark(
         "run": run_info or {},
         "status_counts": _status_counts(rows),
     }
-    report.write_summary(out, summary, best, extra)
-    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary)
+    report.write_summary(out, summary, best, extra, best_1)
+    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary, best_1, w_in_doc)
 
 
 def _status_counts(rows: list[TrajectoryResult]) -> dict[str, dict[str, int]]:

@@ -1,11 +1,15 @@
 """Summary statistics of benchmark rows: mean +- std, win rate, paired Wilcoxon vs the best baseline.
 
-* mean and population std (ddof=0) over trajectories per metric, NaN values ignored;
+Two route figures per method: d_F@K (``d_frechet_m``, the closest of the K candidates: the
+paper's protocol) and d_F@1 (``d_frechet_1_m``, the cheapest candidate: the route the robot
+drives). For each of the two:
+
+* mean and population std (ddof=0) over trajectories, NaN values ignored;
 * win rate: over trajectories every method planned (status ok for all), the share where the
   method's d_F is the smallest (ties split evenly between the tied methods);
 * Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of paired d_F against the best
-  baseline = the baseline or external method with the smallest mean d_F, over trajectories
-  both methods planned.
+  baseline of that figure = the baseline or external method with the smallest mean, over
+  trajectories both methods planned.
 """
 
 from __future__ import annotations
@@ -19,12 +23,14 @@ from scipy.stats import wilcoxon
 
 from lightning_trav.benchmark.protocol import TrajectoryResult
 
-METRICS = ("d_frechet_m", "r_cost", "r_dist")
-# Summary table columns, in order (README documents each one).
+METRICS = ("d_frechet_m", "d_frechet_1_m", "r_cost", "r_dist")
+# Summary table columns, in order (README documents each one). Suffix _1: of d_F@1.
 SUMMARY_COLUMNS = (
-    "method", "kind", "n_trajectories", "n_ok", "n_unreachable", "n_snap_failed",
-    "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
-    "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline",
+    "method", "kind", "n_trajectories", "n_ok", "n_unreachable", "n_snap_failed", "n_candidates_mean",
+    "n_distinct_mean", "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "d_frechet_1_m_mean",
+    "d_frechet_1_m_std", "d_frechet_1_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
+    "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline", "win_rate_1", "n_paired_1",
+    "wilcoxon_p_1_vs_best_baseline",
 )
 # Kinds that compete for "best baseline"; learned models, the sanity and ablation rows (the
 # loss's priors as a costmap) and oracles do not.
@@ -51,18 +57,19 @@ def paired_wilcoxon(a: np.ndarray, b: np.ndarray) -> float:
         return float(wilcoxon(a, b, zero_method="wilcox", alternative="two-sided").pvalue)
 
 
-def d_frechet_table(rows: list[TrajectoryResult]) -> dict[tuple[str, str], dict[str, float]]:
-    """(scene, trajectory id) -> {method: d_F} over rows with status ok."""
+def d_frechet_table(rows: list[TrajectoryResult], metric: str = "d_frechet_m") -> dict[tuple[str, str], dict[str, float]]:
+    """(scene, trajectory id) -> {method: d_F} over rows with status ok (``metric``: d_F@K or d_F@1)."""
     out: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
     for r in rows:
-        if r.ok and math.isfinite(r.d_frechet_m):
-            out[(r.scene, r.trajectory_id)][r.method] = r.d_frechet_m
+        v = getattr(r, metric)
+        if r.ok and math.isfinite(v):
+            out[(r.scene, r.trajectory_id)][r.method] = v
     return out
 
 
-def win_rates(rows: list[TrajectoryResult], methods: list[str]) -> dict[str, float]:
+def win_rates(rows: list[TrajectoryResult], methods: list[str], metric: str = "d_frechet_m") -> dict[str, float]:
     """Share of trajectories (planned by every method) where each method has the smallest d_F."""
-    table = d_frechet_table(rows)
+    table = d_frechet_table(rows, metric)
     wins = dict.fromkeys(methods, 0.0)
     n = 0
     for per in table.values():
@@ -76,23 +83,32 @@ def win_rates(rows: list[TrajectoryResult], methods: list[str]) -> dict[str, flo
     return {m: (wins[m] / n if n else math.nan) for m in methods}
 
 
-def best_baseline(rows: list[TrajectoryResult], kinds: dict[str, str]) -> str | None:
-    """The baseline (or external) method with the smallest mean d_F, or None."""
+def best_baseline(rows: list[TrajectoryResult], kinds: dict[str, str], metric: str = "d_frechet_m") -> str | None:
+    """The baseline (or external) method with the smallest mean ``metric`` (d_F@K by default), or None."""
     means = {}
     for m, k in kinds.items():
         if k in BASELINE_KINDS:
-            mu, _ = _mean_std([r.d_frechet_m for r in rows if r.method == m and r.ok])
+            mu, _ = _mean_std([getattr(r, metric) for r in rows if r.method == m and r.ok])
             if math.isfinite(mu):
                 means[m] = mu
     return min(means, key=means.get) if means else None
 
 
+def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
+    """(n paired, Wilcoxon p) of method ``m`` against ``ref`` over trajectories both planned."""
+    if ref is None or m == ref:
+        return 0, math.nan
+    pairs = [(per[m], per[ref]) for per in table.values() if m in per and ref in per]
+    return len(pairs), paired_wilcoxon(np.asarray([p[0] for p in pairs]), np.asarray([p[1] for p in pairs]))
+
+
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
-    """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline."""
+    """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K
+    (the d_F@1 columns are paired against ``best_baseline(rows, kinds, "d_frechet_1_m")``)."""
     methods = list(kinds)
-    wr = win_rates(rows, methods)
-    ref = best_baseline(rows, kinds)
-    table = d_frechet_table(rows)
+    refs = {m: best_baseline(rows, kinds, m) for m in ("d_frechet_m", "d_frechet_1_m")}
+    tables = {m: d_frechet_table(rows, m) for m in refs}
+    wins = {m: win_rates(rows, methods, m) for m in refs}
     out = []
     for m in methods:
         mine = [r for r in rows if r.method == m]
@@ -104,20 +120,19 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
             "n_ok": len(ok),
             "n_unreachable": sum(r.status == "unreachable" for r in mine),
             "n_snap_failed": sum(r.status == "snap_failed" for r in mine),
+            "n_candidates_mean": _mean_std([float(r.n_candidates) for r in ok])[0],
+            "n_distinct_mean": _mean_std([float(r.n_distinct) for r in ok])[0],
         }
         for metric in METRICS:
             row[f"{metric}_mean"], row[f"{metric}_std"] = _mean_std([getattr(r, metric) for r in ok])
-        d = [r.d_frechet_m for r in ok if math.isfinite(r.d_frechet_m)]
-        row["d_frechet_m_median"] = float(np.median(d)) if d else math.nan
+        for metric in refs:
+            d = [getattr(r, metric) for r in ok if math.isfinite(getattr(r, metric))]
+            row[f"{metric}_median"] = float(np.median(d)) if d else math.nan
         row["planning_time_s_mean"], _ = _mean_std([r.planning_time_s for r in ok])
-        row["win_rate"] = wr[m]
-        if ref is None or m == ref:
-            row["n_paired"], row["wilcoxon_p_vs_best_baseline"] = 0, math.nan
-        else:
-            pairs = [(per[m], per[ref]) for per in table.values() if m in per and ref in per]
-            a = np.asarray([p[0] for p in pairs])
-            b = np.asarray([p[1] for p in pairs])
-            row["n_paired"] = len(pairs)
-            row["wilcoxon_p_vs_best_baseline"] = paired_wilcoxon(a, b)
+        row["win_rate"] = wins["d_frechet_m"][m]
+        row["n_paired"], row["wilcoxon_p_vs_best_baseline"] = _paired_vs(tables["d_frechet_m"], m, refs["d_frechet_m"])
+        row["win_rate_1"] = wins["d_frechet_1_m"][m]
+        row["n_paired_1"], row["wilcoxon_p_1_vs_best_baseline"] = _paired_vs(
+            tables["d_frechet_1_m"], m, refs["d_frechet_1_m"])
         out.append(row)
-    return out, ref
+    return out, refs["d_frechet_m"]

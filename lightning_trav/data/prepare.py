@@ -47,6 +47,7 @@ from lightning_trav.data.scene import (
     write_index,
     write_meta,
 )
+from lightning_trav.data.sites import DEFAULT_SITE_RADIUS_KM, assign_sites, read_sites_file
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
 
@@ -71,6 +72,8 @@ class PrepareConfig:
     min_imagery_cover: float = MIN_IMAGERY_COVER
     seed: int = 0
     trace_filter: dict = field(default_factory=dict)  # TraceFilterConfig overrides
+    sites_file: Path | None = None  # stem -> site (data/sites.py); None: cluster the scene centres
+    site_radius_km: float = DEFAULT_SITE_RADIUS_KM
 
 
 # ---------------------------------------------------------------------------------------------
@@ -358,7 +361,18 @@ def dataset_totals(metas: list[SceneMeta]) -> dict:
 def _index_entry(out_root: Path, m: SceneMeta) -> dict:
     g = m.scene_grid
     return {"id": m.scene_id, "path": m.scene_id, "bounds": list(g.bounds), "crs": g.crs.to_string(),
-            "labeled": bool(m.labeled)}
+            "labeled": bool(m.labeled), "site": m.site}
+
+
+def _record_sites(out: Path, metas: list[SceneMeta], site_map: dict | None, radius_km: float, source) -> None:
+    """Set each scene's site (file, else clustering over every scene of the folder) in meta.json."""
+    if not metas:
+        return
+    sites = assign_sites({m.scene_id: m.grid for m in metas}, site_map, radius_km, str(source))
+    for m in metas:  # a rerun that adds scenes may merge clusters: rewrite what changed
+        if m.site != sites[m.scene_id]:
+            m.site = sites[m.scene_id]
+            write_meta(out / m.scene_id, m)
 
 
 def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, workers: int = 1,
@@ -369,7 +383,10 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
     if bad:
         raise InputError(f"--require: unknown modality {bad[0]!r} (choose from {', '.join(MODALITIES)})")
     raw, out = Path(raw), Path(out)
+    site_map = read_sites_file(cfg.sites_file) if cfg.sites_file is not None else None  # bad file: fail first
     scenes, left_out = find_scenes(raw, cfg.require)
+    if site_map is not None:
+        assign_sites(dict.fromkeys(scenes), site_map, source=str(cfg.sites_file))  # a scene without a site
     if not scenes:
         have = sorted({m for mods in find_sources(raw).values() for m in mods})
         raise InputError(f"{raw}: no scene has all of {', '.join(('lidar', *cfg.require))!s} "
@@ -417,6 +434,7 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
                 bar.update(1)
     bar.close()
     ordered = [metas[s] for s in sorted(metas)]
+    _record_sites(out, ordered, site_map, cfg.site_radius_km, cfg.sites_file)
     write_index(out, [_index_entry(out, m) for m in ordered])
     return PrepareResult(ordered, errors, done, left_out, dataset_totals(ordered))
 
@@ -460,6 +478,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the trajectory augmentation")
     p.add_argument("--trace-filter", action="append", default=[], metavar="KEY=VALUE",
                    help="override a TraceFilterConfig threshold, e.g. min_vehicle_speed=2.5 (repeatable)")
+    p.add_argument("--sites", type=Path, default=None, metavar="FILE",
+                   help="scene stem -> site: CSV 'stem,site' rows or JSON {stem: site} (default: cluster scene centres)")
+    p.add_argument("--site-radius-km", type=float, default=DEFAULT_SITE_RADIUS_KM,
+                   help="without --sites: scenes whose centres lie within this distance are one site (default 20)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -472,6 +494,7 @@ def cli(argv: list[str] | None = None) -> int:
             require=_parse_require(args.require), lidar_crs=args.lidar_crs, g_res=args.g_res,
             min_points=args.min_points, min_cell_points=args.min_cell_points, img_res=args.img_res,
             min_imagery_cover=args.min_imagery_cover, seed=args.seed, trace_filter=_parse_kv(args.trace_filter),
+            sites_file=args.sites, site_radius_km=args.site_radius_km,
         )
         if cfg.g_res is not None and cfg.g_res <= 0:
             raise InputError(f"--g-res: must be positive, got {cfg.g_res}")

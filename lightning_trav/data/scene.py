@@ -14,7 +14,7 @@ Layout of ``SCENES/<scene_id>/``::
                          start [x, y], goal [x, y], n_points
     meta.json            see ``SceneMeta``
 
-``SCENES/index.json`` lists every scene: {"scenes": [{"id", "path", "bounds", "crs", "labeled"}]}.
+``SCENES/index.json`` lists every scene: {"scenes": [{"id", "path", "bounds", "crs", "labeled", "site"}]}.
 A scene folder is complete only when meta.json exists (it is written last, atomically).
 """
 
@@ -58,6 +58,7 @@ class SceneMeta:
     traces_dropped: list = field(default_factory=list)  # [{"file", "name", "reason"}]
     sources: dict = field(default_factory=dict)  # modality -> source file
     extra: dict = field(default_factory=dict)
+    site: str | None = None  # region of the scene (data/sites.py); None: the scene is its own site
 
     @property
     def scene_grid(self) -> SceneGrid:

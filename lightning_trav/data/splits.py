@@ -2,13 +2,15 @@
 
 Every scene goes to exactly one split. Scenes whose footprints intersect (same CRS, overlapping
 bounds in ``index.json``) are grouped and assigned together, so no ground is shared between
-training and evaluation. A split file is JSON ``{"train": [ids], "val": [ids], "test": [ids]}``;
+training and evaluation; every site (``data/sites.py``) with three or more such groups puts
+groups in train, val and test, so each test site has training scenes of its own. A split file is JSON ``{"train": [ids], "val": [ids], "test": [ids]}``;
 ``benchmark --split test`` reads the same file through :func:`scene_split`.
 """
 
 from __future__ import annotations
 
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -19,17 +21,40 @@ from lightning_trav.data.scene import INDEX_FILE, list_scenes, read_meta
 SPLITS = ("train", "val", "test")
 
 
+def _allocate(groups: list[list[str]], val_fraction: float, test_fraction: float,
+              rng: np.random.Generator) -> dict[str, list[list[str]]]:
+    """Groups to test / val / train by a random permutation: with three or more groups, test and
+    val get at least one each and train keeps the rest; with two, one goes to val and none to
+    test; with one, everything is training data."""
+    order = rng.permutation(len(groups))
+    n = len(groups)
+    if n >= 3:
+        n_test = min(max(1, round(test_fraction * n)), n - 2) if test_fraction > 0 else 0
+        n_val = min(max(1, round(val_fraction * n)), n - 1 - n_test) if val_fraction > 0 else 0
+    elif n == 2:
+        n_test, n_val = 0, (1 if val_fraction > 0 else 0)
+    else:
+        n_test, n_val = 0, 0
+    picked = [groups[i] for i in order]
+    return {"test": picked[:n_test], "val": picked[n_test : n_test + n_val], "train": picked[n_test + n_val :]}
+
+
 def make_splits(
     scene_ids: list[str],
     val_fraction: float = 0.2,
     test_fraction: float = 0.2,
     seed: int = 0,
     groups: list[list[str]] | None = None,
+    sites: dict[str, str] | None = None,
 ) -> dict[str, list[str]]:
     """Assign scene ids (or groups of ids that must stay together) to train/val/test by seed.
 
-    With three or more groups, test and val get at least one group each and train keeps the
-    rest; with two, one goes to val and none to test; with one, everything is training data.
+    Every site (``sites``: id -> site; a group takes its first id's site) with three or more
+    groups is split on its own, so it has scenes in train, val and test and a test site always
+    has training scenes; the groups of smaller sites (and of scenes without a site) are pooled
+    and split together. Within each part: with three or more groups, test and val get at least
+    one group each and train keeps the rest; with two, one goes to val and none to test; with
+    one, everything is training data.
     """
     ids = sorted(set(scene_ids))
     if groups is None:
@@ -41,22 +66,16 @@ def make_splits(
             raise ValueError("groups must partition scene_ids exactly")
     # Sort first so the result depends on the ids and the seed only, not on listing order.
     groups = sorted(groups, key=lambda g: g[0])
-    order = np.random.default_rng(seed).permutation(len(groups))
-    n = len(groups)
-    if n >= 3:
-        n_test = min(max(1, round(test_fraction * n)), n - 2) if test_fraction > 0 else 0
-        n_val = min(max(1, round(val_fraction * n)), n - 1 - n_test) if val_fraction > 0 else 0
-    elif n == 2:
-        n_test, n_val = 0, (1 if val_fraction > 0 else 0)
-    else:
-        n_test, n_val = 0, 0
-    picked = [groups[i] for i in order]
-    out = {
-        "test": picked[:n_test],
-        "val": picked[n_test : n_test + n_val],
-        "train": picked[n_test + n_val :],
-    }
-    return {k: sorted(s for g in v for s in g) for k, v in out.items()}
+    by_site: dict[str, list[list[str]]] = {}
+    for g in groups:
+        by_site.setdefault((sites or {}).get(g[0]) or "", []).append(g)
+    own = sorted(s for s, gs in by_site.items() if s and len(gs) >= 3)
+    pooled = [g for g in groups if ((sites or {}).get(g[0]) or "") not in own]
+    parts = [_allocate(pooled, val_fraction, test_fraction, np.random.default_rng(seed))] if pooled else []
+    for site in own:  # a seed of its own per site: adding a site does not reshuffle the others
+        rng = np.random.default_rng([seed, zlib.crc32(site.encode())])
+        parts.append(_allocate(by_site[site], val_fraction, test_fraction, rng))
+    return {k: sorted(s for p in parts for g in p[k] for s in g) for k in SPLITS}
 
 
 def load_split_file(path: str | Path) -> dict[str, list[str]]:
@@ -96,7 +115,7 @@ def write_split_file(path: str | Path, splits: dict[str, list[str]]) -> Path:
 
 
 def scene_entries(scenes_root: str | Path) -> list[dict]:
-    """One dict per prepared scene: id, path, bounds, crs, labeled (from index.json or meta.json)."""
+    """One dict per prepared scene: id, path, bounds, crs, labeled, site (from index.json or meta.json)."""
     root = Path(scenes_root)
     if not root.exists():
         raise InputError(f"{root}: scenes folder not found")
@@ -115,6 +134,7 @@ def scene_entries(scenes_root: str | Path) -> list[dict]:
                     "bounds": tuple(e.get("bounds") or ()),
                     "crs": str(e.get("crs", "")),
                     "labeled": bool(e.get("labeled", True)),
+                    "site": e.get("site"),
                 }
             )
         return out
@@ -129,6 +149,7 @@ def scene_entries(scenes_root: str | Path) -> list[dict]:
                 "bounds": grid.bounds,
                 "crs": grid.crs.to_string(),
                 "labeled": meta.labeled,
+                "site": meta.site,
             }
         )
     return out
@@ -190,6 +211,7 @@ def split_ids(
         test_fraction=test_fraction,
         seed=seed,
         groups=footprint_groups(labeled),
+        sites={e["id"]: e["site"] for e in labeled if e.get("site")},
     )
 
 
