@@ -231,5 +231,6 @@ def sweep_weights(
 
 
 def site_of(scene: Scene) -> str:
-    """The site a scene belongs to: meta.extra['site'] when prepare recorded one, else the scene."""
-    return str(scene.meta.extra.get("site") or scene.meta.scene_id)
+    """The site a scene belongs to: the one prepare recorded (``meta.site``; ``meta.extra['site']``
+    in older scenes), else the scene is a site of its own."""
+    return str(scene.meta.site or scene.meta.extra.get("site") or scene.meta.scene_id)

@@ -97,3 +97,39 @@ def test_split_file_with_unknown_scene(prepared_scenes: Path, tmp_path: Path) ->
         scene_split(prepared_scenes, "train", split_file=f)
     with pytest.raises(InputError, match="split file not found"):
         scene_split(prepared_scenes, "train", split_file=tmp_path / "absent.json")
+
+
+def test_every_site_with_three_groups_is_in_every_split() -> None:
+    # site A: 6 scenes, two of them overlapping (one group); site B: 3 scenes; C, D: one scene each
+    entries = [{"id": f"a{i}", "bounds": (100.0 * i, 0, 100.0 * i + 50, 50), "crs": "EPSG:32610"} for i in range(6)]
+    entries[1]["bounds"] = (20.0, 20.0, 70.0, 70.0)  # overlaps a0
+    entries += [{"id": f"b{i}", "bounds": (100.0 * i, 1000, 100.0 * i + 50, 1050), "crs": "EPSG:32610"} for i in range(3)]
+    entries += [{"id": c, "bounds": (5000.0 + k, 0, 5001.0 + k, 1), "crs": "EPSG:32610"} for k, c in enumerate("cd")]
+    sites = {e["id"]: e["id"][0].upper() for e in entries}
+    groups = footprint_groups(entries)
+    for seed in range(8):
+        s = make_splits([e["id"] for e in entries], seed=seed, groups=groups, sites=sites)
+        assert sorted(s["train"] + s["val"] + s["test"]) == sorted(sites)
+        where = {i: k for k, v in s.items() for i in v}
+        assert where["a0"] == where["a1"]  # footprints stay disjoint across splits
+        for site in "AB":
+            assert {where[i] for i in sites if sites[i] == site} == {"train", "val", "test"}
+        assert s == make_splits([e["id"] for e in reversed(entries)], seed=seed, groups=groups, sites=sites)
+    # without sites the split is the old pooled one
+    assert make_splits([e["id"] for e in entries], seed=1, groups=groups) == make_splits(
+        [e["id"] for e in entries], seed=1, groups=groups, sites={})
+
+
+def test_split_ids_reads_sites_from_the_index(prepared_scenes: Path, tmp_path: Path) -> None:
+    import shutil
+
+    root = tmp_path / "scenes"
+    shutil.copytree(prepared_scenes, root)
+    idx = json.loads((root / "index.json").read_text())
+    for k, e in enumerate(idx["scenes"]):
+        e["site"] = "x" if k < 3 else "y"
+    (root / "index.json").write_text(json.dumps(idx))
+    x = [e["id"] for e in idx["scenes"][:3]]
+    for seed in range(8):  # site x (3 scenes) is in train, val and test whatever the seed
+        s = split_ids(root, seed=seed)
+        assert {k for k, v in s.items() for i in v if i in x} == {"train", "val", "test"}
