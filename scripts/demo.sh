@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-demo_out}
-PY=.venv/bin/python
+PY=${PY:-.venv/bin/python}
 SCENES=${DEMO_SCENES:-6}
 EPOCHS=${DEMO_EPOCHS:-6}
 mkdir -p "$OUT"
@@ -23,8 +23,12 @@ CKPT="$OUT/train/checkpoints/last.ckpt"
 [ -f "$CKPT" ] || { echo "error: no checkpoint at $CKPT" >&2; exit 1; }
 echo "checkpoint: $CKPT"
 
+# The fair defaults: the geometric baseline is tuned on the site's training drives (never the
+# test drives), every method plans exactly K candidates, d_F@1 (the route the robot drives) and
+# d_F@K are both reported; the world's true cost is the oracle row.
 echo "== 4/6 benchmark: held-out scenes, learned vs baselines -> $OUT/benchmark"
-$PY -m lightning_trav benchmark --scenes "$OUT/scenes" --split test --model "$CKPT" --out "$OUT/benchmark"
+$PY -m lightning_trav benchmark --scenes "$OUT/scenes" --split test --model "$CKPT" \
+  --oracle-costmap "truth=$OUT/raw/truth/{scene}_cost.tif" --no-progress --out "$OUT/benchmark"
 
 echo "== 5/6 export: ONNX with CPU parity -> $OUT/model.onnx"
 $PY -m export --ckpt "$CKPT" --out "$OUT/model.onnx"

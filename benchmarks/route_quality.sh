@@ -1,0 +1,142 @@
+#!/usr/bin/env bash
+# Route quality over training seeds on a world no model saw (issue 10): does learning from human
+# driving beat the hand-made geometric costmap, measured fairly?
+#
+# Two synthetic worlds with different seeds: one to train on (seed 0) and one never trained on
+# (seed 1, every scene a test scene). The default config is trained once per training seed on
+# the training world (its split pinned: val_fraction 0.2, no test scenes); all models are scored
+# in ONE benchmark run on the unseen world, so every method plans on the same queries with the
+# same settings and exactly K candidates each. The geometric baseline is tuned out of sample on
+# the training world's train split (`--tune-scenes`): the generator is one region, so both
+# worlds are prepared with a sites file that puts every scene in site "synth" and the unseen
+# site is tuned on the training world's scenes of that site. The in-sample row
+# (`geometric_insample`, tuned on the unseen world's own drives: the old default) is scored
+# beside it for comparison, and the world's true cost is the oracle row.
+# Printed: per method the mean and standard error over training seeds of d_F@1 (the cheapest
+# route, what the robot drives) and d_F@K (the closest of K), each method's gap to the oracle as
+# a share of the geometric -> oracle gap, and the paired learned - geometric difference with its
+# Wilcoxon p-value (per-trajectory differences averaged over seeds; per seed in brackets).
+#   bash benchmarks/route_quality.sh [--quick] [OUT]
+#   env: TRAIN_SCENES (default 10), UNSEEN (default 12), EPOCHS (default 4), SEEDS (default
+#        "0 1 2"), K (default 4), PY (interpreter, default .venv/bin/python)
+#   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (a few minutes; below the issue's minimums)
+# Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
+# with other settings. About 35 minutes on 2 CPU cores with the defaults (see README).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+QUICK=0
+if [ "${1:-}" = "--quick" ]; then QUICK=1; shift; fi
+if [ "$QUICK" = 1 ]; then
+  : "${TRAIN_SCENES:=6}" "${UNSEEN:=4}" "${EPOCHS:=2}" "${SEEDS:=0 1}"
+  OUT=${1:-runs/route_quality_quick}
+else
+  : "${TRAIN_SCENES:=10}" "${UNSEEN:=12}" "${EPOCHS:=4}" "${SEEDS:=0 1 2}"
+  OUT=${1:-runs/route_quality}
+fi
+K=${K:-4}
+PY=${PY:-.venv/bin/python}
+mkdir -p "$OUT"
+T0=$(date +%s)
+
+world() {  # NAME SEED N_SCENES
+  [ -f "$OUT/$1/scenes/index.json" ] && return 0
+  $PY -m lightning_trav synth --out "$OUT/$1/raw" --scenes "$3" --seed "$2"
+  $PY -c "import sys, pathlib; print('\n'.join(f'{p.stem},synth' for p in sorted(pathlib.Path(sys.argv[1]).glob('*.laz'))))" \
+    "$OUT/$1/raw/pointcloud" > "$OUT/$1/sites.csv"
+  $PY -m lightning_trav prepare --raw "$OUT/$1/raw" --out "$OUT/$1/scenes" --sites "$OUT/$1/sites.csv" --no-progress
+}
+world train 0 "$TRAIN_SCENES"
+world unseen 1 "$UNSEEN"
+
+# Pinned splits: the training world keeps a fifth of its scenes for validation and none for
+# test; the unseen world is all test.
+$PY - "$OUT" <<'EOF'
+import sys
+from lightning_trav.data.splits import make_splits, scene_entries, write_split_file
+out = sys.argv[1]
+ids = [e["id"] for e in scene_entries(f"{out}/train/scenes") if e["labeled"]]
+write_split_file(f"{out}/train_split.json", make_splits(ids, val_fraction=0.2, test_fraction=0.0, seed=0))
+unseen = [e["id"] for e in scene_entries(f"{out}/unseen/scenes") if e["labeled"]]
+write_split_file(f"{out}/unseen_split.json", {"train": [], "val": [], "test": unseen})
+EOF
+
+MODELS=()
+for S in $SEEDS; do
+  R="$OUT/train_s$S"
+  RUN_ARGS="epochs=$EPOCHS scenes=$TRAIN_SCENES config=$(sha256sum configs/default.yaml | cut -c1-12)"
+  if [ -f "$R/checkpoints/last.ckpt" ]; then
+    if [ "$(cat "$R/run_args.txt" 2>/dev/null)" != "$RUN_ARGS" ]; then
+      echo "error: $R was trained with other settings ($(cat "$R/run_args.txt" 2>/dev/null || echo unknown)); use another OUT" >&2
+      exit 1
+    fi
+  else
+    $PY -m lightning_trav fit --config configs/default.yaml --data.scenes_root "$OUT/train/scenes" \
+      --data.split_file "$OUT/train_split.json" --seed_everything "$S" --trainer.max_epochs "$EPOCHS" \
+      --trainer.default_root_dir "$R" --trainer.logger configs/logger_csv.yaml \
+      --trainer.logger.init_args.save_dir "$R" --trainer.enable_progress_bar false
+    echo "$RUN_ARGS" > "$R/run_args.txt"
+  fi
+  MODELS+=(--model "s$S=$R/checkpoints/last.ckpt")
+done
+
+B="$OUT/benchmark"
+$PY -m lightning_trav benchmark --scenes "$OUT/unseen/scenes" --split-file "$OUT/unseen_split.json" --split test \
+  --tune-scenes "$OUT/train/scenes" --tune-split-file "$OUT/train_split.json" --tune-split train --tune-in-sample \
+  "${MODELS[@]}" --oracle-costmap "truth=$OUT/unseen/raw/truth/{scene}_cost.tif" --k "$K" \
+  --no-figures --no-progress --out "$B" > "$OUT/benchmark.log"
+
+$PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
+import csv, json, math, sys
+import numpy as np
+from lightning_trav.benchmark.stats import paired_wilcoxon
+b, wall, seeds = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+doc = json.load(open(f"{b}/table.json"))
+kinds = {m["method"]: m["kind"] for m in doc["methods"]}
+rows = list(csv.DictReader(open(f"{b}/rows.csv")))
+learned = [f"s{s}" for s in seeds]
+per: dict = {}
+for r in rows:
+    if r["status"] == "ok":
+        per.setdefault((r["scene"], r["trajectory_id"]), {})[r["method"]] = (float(r["d_frechet_1_m"]), float(r["d_frechet_m"]))
+common = sorted(q for q, v in per.items() if set(v) == set(kinds))  # planned by every method
+n_q = len({(r["scene"], r["trajectory_id"]) for r in rows})
+print(f"Unseen world: {len(doc['scenes'])} scenes, {n_q} goal-directed test trajectories, {len(common)} planned by every "
+      f"method; K = {doc['settings']['k']} candidates for every method (mean "
+      f"{np.mean([m['n_candidates_mean'] for m in doc['methods']]):.2f}); {len(seeds)} training seeds; wall {wall / 60:.1f} min")
+for key, w in (("geometric", doc["geometric_weights"]), ("geometric_insample", doc["geometric_insample_weights"])):
+    for site, v in w.items():
+        print(f"  {key} weights, site {site}: tuned on {v['tuned_on_kind']} ({v['n_trajectories']} trajectories of "
+              f"{len(v['tuned_on'])} scenes): " + ", ".join(f"{f} {x:.2f}" for f, x in v["weights"].items() if x > 0))
+arr = {m: np.array([per[q][m] for q in common]) for m in kinds}  # (n, 2): d_F@1, d_F@K
+groups = {"learned": learned, **{m: [m] for m in kinds if m not in learned}}
+def se(v): return float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
+mean = {g: [float(np.mean([arr[m][:, j].mean() for m in ms])) for j in (0, 1)] for g, ms in groups.items()}
+ora = "truth" if "truth" in groups else None
+print("\n| method | kind | d_F@1 (m), mean (s.e. over seeds) | d_F@K (m), mean (s.e.) | gap to oracle / geometric gap, @1 | @K |")
+print("|---|---|---|---|---|---|")
+for g, ms in groups.items():
+    cells = []
+    for j in (0, 1):
+        v = [arr[m][:, j].mean() for m in ms]
+        cells.append(f"{np.mean(v):.2f} ({se(v):.2f})" if len(v) > 1 else f"{v[0]:.2f}")
+    share = []
+    for j in (0, 1):
+        den = mean["geometric"][j] - mean[ora][j] if ora and "geometric" in mean else float("nan")
+        share.append(f"{(mean[g][j] - mean[ora][j]) / den:.2f}" if ora and abs(den) > 1e-9 else "-")
+    kind = "learned" if g == "learned" else kinds[g]
+    print(f"| {g}{' (' + ', '.join(ms) + ')' if g == 'learned' else ''} | {kind} | {cells[0]} | {cells[1]} | {share[0]} | {share[1]} |")
+for ref in ("geometric", "geometric_insample"):
+    if ref not in arr:
+        continue
+    for j, name in ((0, "d_F@1"), (1, "d_F@K")):
+        d = [arr[m][:, j] - arr[ref][:, j] for m in learned]
+        per_seed = [float(x.mean()) for x in d]
+        avg = np.mean([arr[m][:, j] for m in learned], axis=0)
+        p = paired_wilcoxon(avg, arr[ref][:, j])
+        p_seed = [paired_wilcoxon(arr[m][:, j], arr[ref][:, j]) for m in learned]
+        win = float(np.mean(avg < arr[ref][:, j]))
+        print(f"learned - {ref}, {name}: {np.mean(per_seed):+.2f} m (s.e. {se(per_seed):.2f} over seeds; per seed "
+              f"{' '.join(f'{x:+.2f}' for x in per_seed)}), Wilcoxon p {p:.2g} on the seed-averaged per-trajectory "
+              f"differences (per seed {' '.join(f'{x:.2g}' for x in p_seed)}), learned closer in {win:.2f} of queries")
+EOF
+echo "results: $B (table.md, rows.csv); benchmark log: $OUT/benchmark.log"
