@@ -4,9 +4,9 @@ For each driven trajectory the endpoints become start and goal (snapped to the n
 traversable cell within a stated radius), the planner returns K candidate routes on a costmap,
 and the candidate with the smallest discrete Frechet distance d_F to the driven path is kept.
 Every method gets exactly K candidates: when the distinct planner finds fewer routes that meet
-its criterion, the list is filled with the next-cheapest exact (Yen) routes not already in it,
-so min-over-K never favours a method whose alternatives were not pruned (``n_distinct`` says how
-many came from the distinct planner). Per trajectory and costmap the protocol reports
+its criterion, the list is filled with the next-best routes not already in it
+(:func:`fill_candidates`), so min-over-K never favours a method whose alternatives were not
+pruned (``n_distinct`` says how many came from the distinct planner). Per trajectory and costmap the protocol reports
 
 * ``d_frechet_m`` (d_F@K): d_F between the chosen route and the driven path, in metres;
 * ``d_frechet_1_m`` (d_F@1): d_F of candidate 0, the cheapest route: the one the robot drives;
@@ -37,6 +37,7 @@ from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import (
     Path,
     cells_to_world,
+    distinct_alternatives,
     frechet,
     path_length,
     path_mean_cost,
@@ -216,28 +217,40 @@ def endpoint_cell(
     return (sr, sc), moved
 
 
+# The fill (see fill_candidates): the distinct planner's penalised re-planning with its criteria
+# lifted: a 2-cell buffer, any overlap, any route up to twice the optimum's cost, no
+# re-optimisation (which would pull each detour back onto the optimum).
+FILL_PLANNER = {"buffer": 2.0, "max_overlap": 1.0, "max_stretch": 1.0, "refine_radius": 0.0}
+
+
 def fill_candidates(
     cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], routes: list[Path], settings: PlanSettings
 ) -> list[Path]:
-    """``routes`` followed by the next-cheapest exact routes not already among them, up to K.
+    """``routes`` followed by the next-best routes not already among them, up to K.
 
-    The exact routes are Yen's loopless K shortest (usually the optimum shifted by a cell or
-    two): what a method's costmap offers next when it has no further distinct route. Fewer
-    than K only where fewer loopless routes exist.
+    The next-best routes are those the distinct planner's re-planning finds with its criteria
+    lifted (``FILL_PLANNER``: near-optimal detours a few cells from the routes found so far,
+    typically within a few % of the optimum's cost), cheapest first; Yen's exact next-cheapest
+    routes cover any still missing (about 4x slower). The filled routes follow the distinct
+    ones, cheapest first. Fewer than K only where fewer loopless routes exist.
     """
     if len(routes) >= settings.k or not routes or settings.mode == "exact":  # exact: Yen found all there are
         return list(routes)
     have = {np.asarray(p.cells, np.int64).tobytes() for p in routes}
     out = list(routes)
-    for p in yen_k_shortest(cost, start, goal, settings.k + len(routes), length_weight=settings.length_weight,
-                            lethal=settings.lethal):
-        if len(out) >= settings.k:
-            break
-        key = np.asarray(p.cells, np.int64).tobytes()
-        if key not in have:
-            have.add(key)
-            out.append(p)
-    return out
+
+    def take(paths: list[Path]) -> None:
+        for p in sorted(paths, key=lambda p: p.cost):
+            key = np.asarray(p.cells, np.int64).tobytes()
+            if len(out) < settings.k and key not in have:
+                have.add(key)
+                out.append(p)
+
+    kw = {"length_weight": settings.length_weight, "lethal": settings.lethal}
+    take(distinct_alternatives(cost, start, goal, settings.k + 1, **kw, **FILL_PLANNER))
+    if len(out) < settings.k:
+        take(yen_k_shortest(cost, start, goal, settings.k + len(out), **kw))
+    return out[: len(routes)] + sorted(out[len(routes) :], key=lambda p: p.cost)
 
 
 def route_metrics(
