@@ -192,6 +192,34 @@ class SweepResult:
         }
 
 
+def sweep_scores(
+    data: list[SiteTrajectories], weightings: np.ndarray, settings: PlanSettings, tune_k: int = 1,
+    progress: bool = False, desc: str = "sweep",
+) -> np.ndarray:
+    """(M, N) d_F (m) of each of M weightings on each of the N trajectories of ``data``, in order.
+
+    Each plans ``tune_k`` routes (1: the optimal route, the one a robot takes; K times cheaper
+    than the full protocol); a failed plan scores UNREACHABLE_PENALTY_M.
+    """
+    tune = replace(settings, k=tune_k, mode="exact" if tune_k == 1 else settings.mode)
+    n_traj = sum(len(d.trajectories) for d in data)
+    scores = np.empty((len(weightings), n_traj))
+    it = range(len(weightings))
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=desc, unit="weighting", leave=False)
+    for i in it:
+        j = 0
+        for d in data:
+            cost = blend(d.features, weightings[i])
+            for t in d.trajectories:
+                r = evaluate_trajectory(cost, d.grid, t, tune, metrics=False)
+                scores[i, j] = r.d_frechet_m if r.ok else UNREACHABLE_PENALTY_M
+                j += 1
+    return scores
+
+
 def sweep_weights(
     site: str,
     data: list[SiteTrajectories],
@@ -202,30 +230,14 @@ def sweep_weights(
 ) -> SweepResult:
     """Exhaustive sweep of simplex weights minimising mean d_F over a site's trajectories.
 
-    Tuning plans ``tune_k`` routes per trajectory (1: the optimal route, the one a robot takes;
-    K times cheaper than the full protocol). Failed plans score UNREACHABLE_PENALTY_M. Ties keep
-    the first weighting in grid order, which is deterministic.
+    Tuning plans ``tune_k`` routes per trajectory (see :func:`sweep_scores`). Ties keep the
+    first weighting in grid order, which is deterministic.
     """
     n_traj = sum(len(d.trajectories) for d in data)
     if n_traj == 0:
         raise InputError(f"site {site}: no trajectories to tune the geometric costmap on")
-    n_feat = data[0].features.shape[0]
-    grid = simplex_grid(n_feat, step)
-    tune = replace(settings, k=tune_k, mode="exact" if tune_k == 1 else settings.mode)
-    scores = np.empty(len(grid))
-    it = range(len(grid))
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(it, desc=f"sweep {site}", unit="weighting", leave=False)
-    for i in it:
-        total = 0.0
-        for d in data:
-            cost = blend(d.features, grid[i])
-            for t in d.trajectories:
-                r = evaluate_trajectory(cost, d.grid, t, tune, metrics=False)
-                total += r.d_frechet_m if r.ok else UNREACHABLE_PENALTY_M
-        scores[i] = total / n_traj
+    grid = simplex_grid(data[0].features.shape[0], step)
+    scores = sweep_scores(data, grid, settings, tune_k, progress, desc=f"sweep {site}").mean(axis=1)
     best = int(np.argmin(scores))
     return SweepResult(site, grid[best], float(scores[best]), grid, scores, n_traj, [d.scene_id for d in data])
 

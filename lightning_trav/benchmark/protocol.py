@@ -36,6 +36,7 @@ from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import (
     Path,
+    astar,
     cells_to_world,
     distinct_alternatives,
     frechet,
@@ -308,10 +309,14 @@ def evaluate_trajectory(
         res.status, res.error = STATUS_DEGENERATE, "start and goal fall on the same cell"
         return res
     t0 = time.perf_counter()
-    routes = plan_routes(
-        cost, start, goal, k=settings.k, mode=settings.mode,
-        length_weight=settings.length_weight, lethal=settings.lethal,
-    )
+    if settings.k == 1:  # the optimum alone (the weight sweep): A* is exact and ~3x cheaper than Yen
+        best = astar(cost, start, goal, length_weight=settings.length_weight, lethal=settings.lethal)
+        routes = [] if best is None else [best]
+    else:
+        routes = plan_routes(
+            cost, start, goal, k=settings.k, mode=settings.mode,
+            length_weight=settings.length_weight, lethal=settings.lethal,
+        )
     if not routes:
         res.planning_time_s = time.perf_counter() - t0
         res.status, res.error = STATUS_UNREACHABLE, f"no route from {start} to {goal} (row, col)"
