@@ -54,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep-step", type=float, default=0.25, help="weight grid step of the sweep (1/m)")
     p.add_argument("--tune-k", type=int, default=1, help="routes per trajectory during the sweep (default 1)")
     p.add_argument("--tune-max-trajectories", type=int, default=30,
-                   help="trajectories per site the sweep plans on, drawn by seed (0: all; default 30)")
+                   help="trajectories per site the sweep plans on, drawn by seed (0: all; default 30, within 1 m "
+                   "of tuning on all: benchmarks/tune_size.py, README)")
     p.add_argument("--min-directness", type=float, default=0.5,
                    help="score only goal-directed trajectories: straight start-goal distance >= this x "
                         "driven length (default 0.5; 0 scores all)")
