@@ -19,9 +19,9 @@
 #   bash benchmarks/route_quality.sh [--quick] [OUT]
 #   env: TRAIN_SCENES (default 10), UNSEEN (default 12), EPOCHS (default 4), SEEDS (default
 #        "0 1 2"), K (default 4), PY (interpreter, default .venv/bin/python)
-#   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (a few minutes; below the issue's minimums)
+#   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
 # Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
-# with other settings. About 35 minutes on 2 CPU cores with the defaults (see README).
+# with other settings. About 30 CPU-minutes with the defaults (69 min wall on 2 shared cores; README).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 QUICK=0
