@@ -3,9 +3,13 @@
 For each driven trajectory the endpoints become start and goal (snapped to the nearest
 traversable cell within a stated radius), the planner returns K candidate routes on a costmap,
 and the candidate with the smallest discrete Frechet distance d_F to the driven path is kept.
-Per trajectory and costmap the protocol reports
+Every method gets exactly K candidates: when the distinct planner finds fewer routes that meet
+its criterion, the list is filled with the next-best routes not already in it
+(:func:`fill_candidates`), so min-over-K never favours a method whose alternatives were not
+pruned (``n_distinct`` says how many came from the distinct planner). Per trajectory and costmap the protocol reports
 
-* ``d_frechet_m``: d_F between the chosen route and the driven path, in metres;
+* ``d_frechet_m`` (d_F@K): d_F between the chosen route and the driven path, in metres;
+* ``d_frechet_1_m`` (d_F@1): d_F of candidate 0, the cheapest route: the one the robot drives;
 * ``r_cost``: mean cost along the chosen route / mean cost along the driven path (same costmap);
 * ``r_dist``: chosen route length / driven length.
 
@@ -31,13 +35,17 @@ from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import (
+    Path,
+    astar,
     cells_to_world,
+    distinct_alternatives,
     frechet,
     path_length,
     path_mean_cost,
     plan_routes,
     snap_to_traversable,
     world_to_cells,
+    yen_k_shortest,
 )
 
 STATUS_OK = "ok"
@@ -70,6 +78,8 @@ class TrajectoryResult:
     r_dist: float = math.nan
     chosen_index: int = -1
     n_candidates: int = 0
+    n_distinct: int = 0  # candidates from the distinct planner; the rest filled by exact next-cheapest
+    d_frechet_1_m: float = math.nan  # d_F of candidate 0, the cheapest (what the robot drives)
     planning_time_s: float = math.nan
     driven_length_m: float = math.nan
     planned_length_m: float = math.nan
@@ -90,8 +100,8 @@ class TrajectoryResult:
 
 # Column order of the per-row CSV (README documents each one).
 ROW_COLUMNS = (
-    "scene", "trajectory_id", "method", "status", "d_frechet_m", "r_cost", "r_dist",
-    "chosen_index", "n_candidates", "planning_time_s", "driven_length_m", "planned_length_m",
+    "scene", "trajectory_id", "method", "status", "d_frechet_m", "d_frechet_1_m", "r_cost", "r_dist",
+    "chosen_index", "n_candidates", "n_distinct", "planning_time_s", "driven_length_m", "planned_length_m",
     "driven_mean_cost", "planned_mean_cost", "start_snap_m", "goal_snap_m", "error",
 )
 
@@ -208,6 +218,42 @@ def endpoint_cell(
     return (sr, sc), moved
 
 
+# The fill (see fill_candidates): the distinct planner's penalised re-planning with its criteria
+# lifted: a 2-cell buffer, any overlap, any route up to twice the optimum's cost, no
+# re-optimisation (which would pull each detour back onto the optimum).
+FILL_PLANNER = {"buffer": 2.0, "max_overlap": 1.0, "max_stretch": 1.0, "refine_radius": 0.0}
+
+
+def fill_candidates(
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], routes: list[Path], settings: PlanSettings
+) -> list[Path]:
+    """``routes`` followed by the next-best routes not already among them, up to K.
+
+    The next-best routes are those the distinct planner's re-planning finds with its criteria
+    lifted (``FILL_PLANNER``: near-optimal detours a few cells from the routes found so far,
+    typically within a few % of the optimum's cost), cheapest first; Yen's exact next-cheapest
+    routes cover any still missing (about 4x slower). The filled routes follow the distinct
+    ones, cheapest first. Fewer than K only where fewer loopless routes exist.
+    """
+    if len(routes) >= settings.k or not routes or settings.mode == "exact":  # exact: Yen found all there are
+        return list(routes)
+    have = {np.asarray(p.cells, np.int64).tobytes() for p in routes}
+    out = list(routes)
+
+    def take(paths: list[Path]) -> None:
+        for p in sorted(paths, key=lambda p: p.cost):
+            key = np.asarray(p.cells, np.int64).tobytes()
+            if len(out) < settings.k and key not in have:
+                have.add(key)
+                out.append(p)
+
+    kw = {"length_weight": settings.length_weight, "lethal": settings.lethal}
+    take(distinct_alternatives(cost, start, goal, settings.k + 1, **kw, **FILL_PLANNER))
+    if len(out) < settings.k:
+        take(yen_k_shortest(cost, start, goal, settings.k + len(out), **kw))
+    return out[: len(routes)] + sorted(out[len(routes) :], key=lambda p: p.cost)
+
+
 def route_metrics(
     cost: np.ndarray, grid: SceneGrid, route_cells: np.ndarray, driven_xy: np.ndarray,
     d_frechet_m: float | None = None,
@@ -239,7 +285,8 @@ def evaluate_trajectory(
     method: str = "",
     metrics: bool = True,
 ) -> TrajectoryResult:
-    """Plan K candidates between a trajectory's endpoints, keep the one closest to the drive.
+    """Plan exactly K candidates between a trajectory's endpoints (cheapest first, filled by
+    :func:`fill_candidates`), keep the one closest to the drive; d_F@1 is candidate 0's.
 
     ``metrics=False`` stops after d_F (the weight sweep needs nothing else).
     """
@@ -262,20 +309,28 @@ def evaluate_trajectory(
         res.status, res.error = STATUS_DEGENERATE, "start and goal fall on the same cell"
         return res
     t0 = time.perf_counter()
-    routes = plan_routes(
-        cost, start, goal, k=settings.k, mode=settings.mode,
-        length_weight=settings.length_weight, lethal=settings.lethal,
-    )
-    res.planning_time_s = time.perf_counter() - t0
+    if settings.k == 1:  # the optimum alone (the weight sweep): A* is exact and ~3x cheaper than Yen
+        best = astar(cost, start, goal, length_weight=settings.length_weight, lethal=settings.lethal)
+        routes = [] if best is None else [best]
+    else:
+        routes = plan_routes(
+            cost, start, goal, k=settings.k, mode=settings.mode,
+            length_weight=settings.length_weight, lethal=settings.lethal,
+        )
     if not routes:
+        res.planning_time_s = time.perf_counter() - t0
         res.status, res.error = STATUS_UNREACHABLE, f"no route from {start} to {goal} (row, col)"
         return res
+    res.n_distinct = len(routes)
+    routes = fill_candidates(cost, start, goal, routes, settings)
+    res.planning_time_s = time.perf_counter() - t0
     res.candidates = [np.asarray(p.cells, dtype=np.int64) for p in routes]
     res.candidate_plan_cost = [float(p.cost) for p in routes]
     res.n_candidates = len(routes)
     res.candidate_d_frechet_m = [route_frechet_m(grid, c, xy, mpu) for c in res.candidates]
     res.chosen_index = int(np.argmin(res.candidate_d_frechet_m))  # first on ties: the cheapest
     best = res.candidate_d_frechet_m[res.chosen_index]
+    res.d_frechet_1_m = res.candidate_d_frechet_m[0]
     res.status = STATUS_OK
     if not metrics:
         res.d_frechet_m = best

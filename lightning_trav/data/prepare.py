@@ -57,6 +57,7 @@ from lightning_trav.data.scene import (
     write_index,
     write_meta,
 )
+from lightning_trav.data.sites import DEFAULT_SITE_RADIUS_KM, assign_sites, read_sites_file
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
 from lightning_trav.output_dirs import (
@@ -77,7 +78,7 @@ MIN_IMAGERY_COVER = 0.75  # share of the LiDAR extent the imagery must cover (th
 # float rasters; beyond it a typo (--g-res 1e-3) or stray far-away points would allocate
 # hundreds of GB before failing.
 MAX_SCENE_CELLS = 64_000_000
-_NOT_IN_FINGERPRINT = ("require", "max_cells")  # options that do not change a scene's contents
+_NOT_IN_FINGERPRINT = ("require", "max_cells", "sites_file", "site_radius_km")  # options that do not change a scene's contents
 
 
 @dataclass
@@ -94,6 +95,8 @@ class PrepareConfig:
     seed: int = 0
     trace_filter: dict = field(default_factory=dict)  # TraceFilterConfig overrides
     max_cells: int = MAX_SCENE_CELLS  # largest scene raster (cells or imagery pixels)
+    sites_file: Path | None = None  # stem -> site (data/sites.py); None: cluster the scene centres
+    site_radius_km: float = DEFAULT_SITE_RADIUS_KM
 
 
 def _finite_positive(value: float | None, flag: str) -> None:
@@ -128,6 +131,7 @@ def validate_config(cfg: PrepareConfig) -> None:
         raise InputError(f"--require: unknown modality {bad[0]!r} (choose from {', '.join(MODALITIES)})")
     _finite_positive(cfg.g_res, "--g-res")
     _finite_positive(cfg.img_res, "--img-res")
+    _finite_positive(cfg.site_radius_km, "--site-radius-km")
     for flag, v in (("--min-points", cfg.min_points), ("--min-cell-points", cfg.min_cell_points),
                     ("--max-cells", cfg.max_cells)):
         if v < 1:
@@ -454,7 +458,18 @@ def dataset_totals(metas: list[SceneMeta]) -> dict:
 def _index_entry(folder: str, m: SceneMeta) -> dict:
     g = m.scene_grid
     return {"id": m.scene_id, "path": folder, "bounds": list(g.bounds), "crs": g.crs.to_string(),
-            "labeled": bool(m.labeled)}
+            "labeled": bool(m.labeled), "site": m.site}
+
+
+def _record_sites(out: Path, metas: list[SceneMeta], site_map: dict | None, radius_km: float, source) -> None:
+    """Set each scene's site (file, else clustering over every scene of the folder) in meta.json."""
+    if not metas:
+        return
+    sites = assign_sites({m.scene_id: m.grid for m in metas}, site_map, radius_km, str(source))
+    for m in metas:  # a rerun that adds scenes may merge clusters: rewrite what changed
+        if m.site != sites[m.scene_id]:
+            m.site = sites[m.scene_id]
+            write_meta(out / m.scene_id, m)
 
 
 def disk_index(out: Path) -> list[dict]:
@@ -495,7 +510,10 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
     if workers < 1:
         raise InputError(f"--workers: must be >= 1, got {workers}")
     raw, out = Path(raw), Path(out)
+    site_map = read_sites_file(cfg.sites_file) if cfg.sites_file is not None else None  # bad file: fail first
     scenes, left_out = find_scenes(raw, cfg.require)
+    if site_map is not None:
+        assign_sites(dict.fromkeys(scenes), site_map, source=str(cfg.sites_file))  # a scene without a site
     if not scenes:
         have = sorted({m for mods in find_sources(raw).values() for m in mods})
         raise InputError(f"{raw}: no scene has all of {', '.join(('lidar', *cfg.require))!s} "
@@ -540,6 +558,7 @@ def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, 
                     errors[o.key] = o.error
                 bar.update(1)
         bar.close()
+        _record_sites(out, [metas[s] for s in sorted(metas)], site_map, cfg.site_radius_km, cfg.sites_file)
         index = disk_index(out)
         write_index(out, index)
     ordered = [metas[s] for s in sorted(metas)]
@@ -587,6 +606,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"largest scene raster in cells or imagery pixels (default {MAX_SCENE_CELLS:.0e})")
     p.add_argument("--trace-filter", action="append", default=[], metavar="KEY=VALUE",
                    help="override a TraceFilterConfig threshold, e.g. min_vehicle_speed=2.5 (repeatable)")
+    p.add_argument("--sites", type=Path, default=None, metavar="FILE",
+                   help="scene stem -> site: CSV 'stem,site' rows or JSON {stem: site} (default: cluster scene centres)")
+    p.add_argument("--site-radius-km", type=float, default=DEFAULT_SITE_RADIUS_KM,
+                   help="without --sites: scenes whose centres lie within this distance are one site (default 20)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -596,7 +619,7 @@ def _run(args: argparse.Namespace) -> int:
         require=_parse_require(args.require), lidar_crs=args.lidar_crs, g_res=args.g_res,
         min_points=args.min_points, min_cell_points=args.min_cell_points, img_res=args.img_res,
         min_imagery_cover=args.min_imagery_cover, seed=args.seed, trace_filter=_parse_kv(args.trace_filter),
-        max_cells=args.max_cells,
+        max_cells=args.max_cells, sites_file=args.sites, site_radius_km=args.site_radius_km,
     )
     res = prepare(args.raw, args.out, cfg, workers=args.workers, progress=not args.no_progress)
     for m in res.metas:
