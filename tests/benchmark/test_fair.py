@@ -110,7 +110,7 @@ def test_every_method_gets_k_candidates_and_d_f1_is_candidate_0(tmp_path, prepar
     assert rows and all(int(r["n_candidates"]) == 4 for r in rows if r["status"] == "ok")
     assert any(int(r["n_distinct"]) < 4 for r in rows)  # the fill did happen somewhere
     by = {(r["trajectory_id"], r["method"]): r for r in rows}
-    for path in (out / "routes").glob("*.geojson"):
+    for path in (out / "routes").glob("*_utm.geojson"):  # scene CRS, metres (the other is lon/lat)
         gj = json.loads(path.read_text())
         driven = {f["properties"]["trajectory_id"]: np.asarray(f["geometry"]["coordinates"])
                   for f in gj["features"] if f["properties"]["role"] == "driven"}
