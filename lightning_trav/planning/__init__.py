@@ -19,12 +19,14 @@ from lightning_trav.planning.metrics import (
     world_to_cells,
 )
 from lightning_trav.planning.path import Path, path_cost
+from lightning_trav.planning.plan_cache import PlanCache
 from lightning_trav.planning.routes import MODES, plan_routes
 from lightning_trav.planning.yen import yen_k_shortest
 
 __all__ = [
     "MODES",
     "Path",
+    "PlanCache",
     "are_distinct",
     "astar",
     "cells_to_world",

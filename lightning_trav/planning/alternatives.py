@@ -8,7 +8,8 @@ networks). A route is kept only if it meets the distinctness criterion of
 within ``1 + max_stretch`` of the optimum; a too-similar route doubles the penalty and retries.
 
 Every search is A* guided by the exact cost-to-go of the unpenalised costmap (one Dijkstra
-from the goal): penalties only raise edge costs, so that field is a consistent heuristic.
+from the goal, kept in a :class:`PlanCache` across replans): penalties only raise edge costs,
+so that field is a consistent heuristic.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from scipy.spatial import cKDTree
 
 from lightning_trav.planning.grid_search import (
     H_FIELD,
-    SearchSpace,
     _trace,
     cells_of,
     check_cell,
@@ -29,6 +29,7 @@ from lightning_trav.planning.grid_search import (
     run_search,
 )
 from lightning_trav.planning.path import Path, path_cost, traversal_weights
+from lightning_trav.planning.plan_cache import PlanCache
 
 
 def overlap_share(a: np.ndarray, b: np.ndarray, buffer: float) -> float:
@@ -80,18 +81,32 @@ def _stamp_penalty(bump, rows, cols, radius):
                     bump[r, q] = max(bump[r, q], v)
 
 
-def _refine(w, shape, cells, si, ti, to_goal, radius, length_weight, space) -> np.ndarray:
+@njit(cache=True)
+def _clear_around(buf, rows, cols, radius):
+    """Zero ``buf`` wherever :func:`_stamp_penalty` with the same cells and radius may have written."""
+    height, width = buf.shape
+    k = math.ceil(radius)
+    for i in range(rows.shape[0]):
+        ra = max(0, rows[i] - k)
+        rb = min(height, rows[i] + k + 1)
+        ca = max(0, cols[i] - k)
+        cb = min(width, cols[i] + k + 1)
+        buf[ra:rb, ca:cb] = 0.0
+
+
+def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray:
     """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``."""
     if radius <= 0:
         return cells
-    corridor = np.zeros(shape, dtype=np.float64)
+    corridor = cache.corridor.reshape(shape)
     _stamp_penalty(corridor, cells[:, 0], cells[:, 1], radius + 1.0)  # > 0 within radius + 1
-    wc = np.where(corridor.ravel() > 0, w, np.inf)
     g, parent, _ = run_search(
-        wc, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, space=space
+        w, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
+        allow=cache.corridor, space=cache.space,
     )
     out = cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else cells
-    space.reset()
+    cache.space.reset()
+    _clear_around(corridor, cells[:, 0], cells[:, 1], radius + 1.0)
     return out
 
 
@@ -110,6 +125,7 @@ def distinct_alternatives(
     penalty_radius: float | None = None,
     tries: int = 4,
     refine_radius: float | None = None,
+    cache: PlanCache | None = None,
 ) -> list[Path]:
     """Up to ``k`` routes, the optimum first, that pass :func:`are_distinct` (``buffer``,
     ``max_overlap``) pairwise, each with TRUE cost <= (1 + ``max_stretch``) x optimum.
@@ -120,22 +136,22 @@ def distinct_alternatives(
     a corridor of ``refine_radius`` cells around it (default ``buffer`` / 2), which undoes the
     penalty's push away from the shared ends. Fewer than ``k`` routes means no further
     competitive distinct route was found. Routes come in increasing TRUE (unpenalised) cost,
-    which ``Path.cost`` holds.
+    which ``Path.cost`` holds. ``cache``: a :class:`PlanCache` kept across replans (same
+    routes as without it, faster towards a goal already planned for).
     """
     c = check_costmap(cost, length_weight)
     s = check_cell(c.shape, start, "start")
     t = check_cell(c.shape, goal, "goal")
-    height, width = c.shape
+    width = c.shape[1]
     radius = 2.0 * buffer if penalty_radius is None else float(penalty_radius)
     refine = 0.5 * buffer if refine_radius is None else float(refine_radius)
     w = traversal_weights(c, lethal)
     si, ti = s[0] * width + s[1], t[0] * width + t[1]
     if not (w[si] < np.inf and w[ti] < np.inf) or k < 1:
         return []
+    cache = PlanCache() if cache is None else cache
     # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
-    to_goal, tree, _ = run_search(
-        w, c.shape, ti, -1, length_weight=length_weight, bound_node=si, bound_factor=1.0 + max_stretch
-    )
+    to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch)
     if not np.isfinite(to_goal[si]):
         return []
     best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)
@@ -143,33 +159,37 @@ def distinct_alternatives(
     if si == ti:
         return kept
     limit = (1.0 + max_stretch) * kept[0].cost
-    bump = np.zeros((height, width), dtype=np.float64)
+    bump = cache.bump.reshape(c.shape)
     _stamp_penalty(bump, best[:, 0], best[:, 1], radius)
     strength = penalty
     left = tries
-    space = SearchSpace(c.shape)
-    while len(kept) < k and left > 0:
-        wp = w + strength * bump.ravel()  # inf stays inf: impassable cells stay impassable
-        g, parent, _ = run_search(
-            wp, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, space=space
-        )
-        found = np.isfinite(g[ti])
-        raw = cells_of(_trace(parent, si, ti), width) if found else None
-        space.reset()
-        if not found:
-            break
-        refined = _refine(w, c.shape, raw, si, ti, to_goal, refine, length_weight, space)
-        # The refined route is cheaper but may slide back towards a kept one: then try the raw.
-        kept_cells = [p.cells for p in kept]
-        cells = next((r for r in (refined, raw) if are_distinct([*kept_cells, r], buffer, max_overlap)), None)
-        if cells is None:
-            strength *= 2.0
-            left -= 1
-            continue
-        true_cost = path_cost(c, cells, length_weight=length_weight, lethal=lethal)
-        if true_cost > limit:
-            break  # any further distinct route costs more than the stretch bound allows
-        kept.append(Path(cells, true_cost))
-        _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
-        left = tries
+    space = cache.space
+    try:
+        while len(kept) < k and left > 0:
+            g, parent, _ = run_search(  # weights w + strength * bump: inf stays inf
+                w, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
+                bump=cache.bump, strength=strength, space=space,
+            )
+            found = np.isfinite(g[ti])
+            raw = cells_of(_trace(parent, si, ti), width) if found else None
+            space.reset()
+            if not found:
+                break
+            refined = _refine(w, c.shape, raw, si, ti, to_goal, hmax, refine, length_weight, cache)
+            # The refined route is cheaper but may slide back towards a kept one: then try the raw.
+            kept_cells = [p.cells for p in kept]
+            cells = next((r for r in (refined, raw) if are_distinct([*kept_cells, r], buffer, max_overlap)), None)
+            if cells is None:
+                strength *= 2.0
+                left -= 1
+                continue
+            true_cost = path_cost(c, cells, length_weight=length_weight, lethal=lethal)
+            if true_cost > limit:
+                break  # any further distinct route costs more than the stretch bound allows
+            kept.append(Path(cells, true_cost))
+            _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
+            left = tries
+    finally:  # the buffers go back all 0 for the next plan, in time proportional to the routes
+        for p in kept:
+            _clear_around(bump, p.cells[:, 0], p.cells[:, 1], radius)
     return sorted(kept, key=lambda p: p.cost)  # the optimum stays first

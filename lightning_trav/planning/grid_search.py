@@ -22,6 +22,7 @@ _DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
 _STEP = np.array([math.sqrt(2.0), 1.0, math.sqrt(2.0), 1.0, 1.0, math.sqrt(2.0), 1.0, math.sqrt(2.0)])
 
 H_NONE, H_OCTILE, H_FIELD = 0, 1, 2
+MAX_FINITE = float(np.finfo(np.float64).max)  # hmax default: skip only cells at inf
 
 
 def direction_of(dr: int, dc: int) -> int:
@@ -33,20 +34,28 @@ def direction_of(dr: int, dc: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _before(fa, ga, fb, gb) -> bool:
+def _before(fa, ga, na, fb, gb, nb) -> bool:
     # Heap order: smaller f first; on equal f the deeper node (larger g) first, which keeps
-    # A* with an exact heuristic on the optimal path instead of fanning out over ties.
+    # A* with an exact heuristic on the optimal path instead of fanning out over ties; then the
+    # smaller node id. A total order: the pop sequence, hence every route, does not depend on
+    # the heap's layout, and a search that stops earlier pops a prefix of one that runs on
+    # (what lets a replan reuse a cached cost-to-go field and tie exactly like a cold plan).
     if fa != fb:
         return fa < fb
-    return ga > gb
+    if ga != gb:
+        return ga > gb
+    return na < nb
+
+
+_ARITY = 4  # a 4-ary heap: half the depth of a binary one, children side by side in memory
 
 
 @njit(cache=True)
 def _sift_up(i, f, gv, node, hkey, hg, hnode, pos):
     """Place (f, gv, node) at slot i or above, moving parents down into the hole."""
     while i > 0:
-        p = (i - 1) >> 1
-        if not _before(f, gv, hkey[p], hg[p]):
+        p = (i - 1) // _ARITY
+        if not _before(f, gv, node, hkey[p], hg[p], hnode[p]):
             break
         hkey[i] = hkey[p]
         hg[i] = hg[p]
@@ -61,14 +70,16 @@ def _sift_up(i, f, gv, node, hkey, hg, hnode, pos):
 
 @njit(cache=True)
 def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
-    """Place (f, gv, node) at slot i or below, moving smaller children up into the hole."""
+    """Place (f, gv, node) at slot i or below, moving the smallest child up into the hole."""
     while True:
-        c = 2 * i + 1
-        if c >= size:
+        first = _ARITY * i + 1
+        if first >= size:
             break
-        if c + 1 < size and _before(hkey[c + 1], hg[c + 1], hkey[c], hg[c]):
-            c += 1
-        if not _before(hkey[c], hg[c], f, gv):
+        c = first
+        for j in range(first + 1, min(first + _ARITY, size)):
+            if _before(hkey[j], hg[j], hnode[j], hkey[c], hg[c], hnode[c]):
+                c = j
+        if not _before(hkey[c], hg[c], hnode[c], f, gv, node):
             break
         hkey[i] = hkey[c]
         hg[i] = hg[c]
@@ -83,14 +94,18 @@ def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
 
 @njit(cache=True, nogil=True)  # nogil: searches can run in threads side by side
 def _search(
-    w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, dr, dc, step,
-    g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor,
+    w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, hmax, dr, dc, step,
+    g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor, bump, strength, allow,
 ):
     """Best-first search from ``source``; stops at ``goal`` (or exhausts the graph if goal < 0).
 
     ``source_banned``: bit mask of directions whose edges out of the source are removed (Yen).
     ``hmode``: 0 none (Dijkstra), 1 octile distance x ``hscale``, 2 ``hfield`` (a cost-to-go on
-    a graph whose edges are never dearer than this one's; ``inf`` there means unreachable).
+    a graph whose edges are never dearer than this one's); cells whose field value exceeds
+    ``hmax`` (always those at ``inf``: unreachable or beyond the field's bound) are skipped.
+    Cell weights are ``w + strength * bump`` when ``bump`` has a cell per node (a penalty,
+    added here so that no penalised copy of the grid is built), and cells with ``allow <= 0``
+    are impassable when ``allow`` has a cell per node (a corridor); size-1 arrays mean none.
     Fills ``g`` (cost from the source) and ``parent`` (-1 none), which must come in as inf / -1
     with ``pos`` all -1 (>= 0 heap slot, -1 unseen, -2 closed); the heap is (f, g, node) in
     ``hkey``/``hg``/``hnode``. Every cell given a finite g is listed in ``touched`` so that
@@ -103,8 +118,10 @@ def _search(
     sqrt2 = math.sqrt(2.0)
     gr = goal // width if goal >= 0 else 0
     gc = goal % width if goal >= 0 else 0
+    use_bump = bump.shape[0] > 1
+    use_allow = allow.shape[0] > 1
     expanded = 0
-    if not (w[source] < np.inf):
+    if not (w[source] < np.inf) or (use_allow and not allow[source] > 0.0):
         return expanded, 0
     g[source] = 0.0
     touched[0] = source
@@ -133,7 +150,7 @@ def _search(
             gmax = g[u] * bound_factor
         ur = u // width
         uc = u - ur * width
-        wu = w[u]
+        wu = w[u] + strength * bump[u] if use_bump else w[u]
         gu = g[u]
         banned = source_banned if u == source else 0
         for d in range(8):
@@ -149,12 +166,16 @@ def _search(
             wv = w[v]
             if not (wv < np.inf):
                 continue
+            if use_allow and not allow[v] > 0.0:
+                continue
+            if use_bump:
+                wv = wv + strength * bump[v]
             ng = gu + (0.5 * (wu + wv) + length_weight) * step[d]
             if ng < g[v]:
                 if hmode == 2:
                     h = hfield[v]
-                    if not (h < np.inf):
-                        continue  # cannot reach the goal even without the extra bans
+                    if not (h <= hmax):
+                        continue  # cannot reach the goal within the bound even without the extra costs
                 elif hmode == 1:
                     ar = abs(vr - gr)
                     ac = abs(vc - gc)
@@ -236,25 +257,34 @@ def run_search(
     hmode: int = H_NONE,
     hscale: float = 0.0,
     hfield: np.ndarray | None = None,
+    hmax: float = MAX_FINITE,
     source_banned: int = 0,
     space: SearchSpace | None = None,
     bound_node: int = -1,
     bound_factor: float = math.inf,
+    bump: np.ndarray | None = None,
+    strength: float = 0.0,
+    allow: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """One search: (g, parent, expanded) as flat arrays (those of ``space`` when given: reset it after)."""
+    """One search: (g, parent, expanded) as flat arrays (those of ``space`` when given: reset it after).
+
+    ``bump``/``strength``: weights ``w + strength * bump``; ``allow``: cells with ``allow <= 0``
+    impassable; ``hmax``: cells with ``hfield > hmax`` skipped (see :func:`_search`).
+    """
     sp = SearchSpace(shape) if space is None else space
     if sp.n_touched:
         raise RuntimeError("run_search: SearchSpace not reset after its last search")
-    hf = hfield if hfield is not None else _NO_FIELD
+    hf = hfield if hfield is not None else _NONE
     expanded, sp.n_touched = _search(
         w, int(shape[0]), int(shape[1]), float(length_weight), int(source), int(source_banned), int(goal),
-        int(hmode), float(hscale), hf, _DR, _DC, _STEP,
+        int(hmode), float(hscale), hf, float(hmax), _DR, _DC, _STEP,
         sp.g, sp.parent, sp.pos, sp.hkey, sp.hg, sp.hnode, sp.touched, int(bound_node), float(bound_factor),
+        _NONE if bump is None else bump.ravel(), float(strength), _NONE if allow is None else allow.ravel(),
     )
     return sp.g, sp.parent, expanded
 
 
-_NO_FIELD = np.zeros(1, dtype=np.float64)
+_NONE = np.zeros(1, dtype=np.float64)  # a size-1 array: no field / penalty / corridor
 
 
 def check_costmap(cost: np.ndarray, length_weight: float) -> np.ndarray:

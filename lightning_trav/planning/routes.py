@@ -7,21 +7,31 @@ import numpy as np
 from lightning_trav import InputError
 from lightning_trav.planning.alternatives import distinct_alternatives
 from lightning_trav.planning.path import Path
+from lightning_trav.planning.plan_cache import PlanCache
 from lightning_trav.planning.yen import yen_k_shortest
 
 MODES = ("distinct", "exact")
 
 
 def plan_routes(
-    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], k: int = 4, mode: str = "distinct", **kw
+    cost: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    k: int = 4,
+    mode: str = "distinct",
+    *,
+    cache: PlanCache | None = None,
+    **kw,
 ) -> list[Path]:
     """Up to ``k`` routes, cheapest first: ``distinct`` alternatives (default) or ``exact`` Yen.
 
     ``kw`` goes to the chosen planner (``length_weight``, ``lethal``; for ``distinct`` also
     ``buffer``, ``max_overlap``, ``max_stretch``, ``penalty``...). Empty list: unreachable.
+    ``cache``: a :class:`PlanCache` a replanning session keeps (``distinct`` mode uses it; the
+    routes are the same with or without it).
     """
     if mode == "distinct":
-        return distinct_alternatives(cost, start, goal, k, **kw)
+        return distinct_alternatives(cost, start, goal, k, cache=cache, **kw)
     if mode == "exact":
         return yen_k_shortest(cost, start, goal, k, **kw)
     raise InputError(f"plan_routes: unknown mode {mode!r}; expected one of {', '.join(MODES)}")
