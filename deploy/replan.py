@@ -31,7 +31,7 @@ from deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import plan_routes, snap_to_traversable
+from lightning_trav.planning import PlanCache, plan_routes, snap_to_traversable
 from lightning_trav.planning.metrics import path_length
 
 
@@ -105,6 +105,7 @@ class Replanner:
         self.pose: tuple[int, int] | None = None
         self.goal: tuple[int, int] | None = None
         self.obstacles: list[dict] = []
+        self.cache = PlanCache()  # the goal's cost-to-go field across replans (same routes, faster)
 
     # -- positions -------------------------------------------------------------------------
     def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
@@ -167,7 +168,7 @@ class Replanner:
         start = self._snap(self.pose, "pose")
         goal = self._snap(self.goal, "goal")
         paths = plan_routes(self.cost, start, goal, k=self.k, mode=self.mode, length_weight=self.length_weight,
-                            lethal=self.lethal, **self.planner_kw)
+                            lethal=self.lethal, cache=self.cache, **self.planner_kw)
         if not paths:
             raise InputError(f"replan: goal cell {goal} is unreachable from pose cell {start} (lethal terrain in between)")
         routes = []
