@@ -7,13 +7,26 @@ full grid. Every reference's route cost is checked against ours. Timings: best o
 Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations bypass
 tracemalloc), with the search's own arrays stated beside.
 
+Replanning (issue 12's budget: < 1 s per replan at 1024 x 1024, K = 4, distinct mode): per
+--replan-sizes, CPU time of a cold plan (new goal), a warm replan with the pose moved 10 % along
+the best route (same goal: the PlanCache's field serves) and a warm replan after a lethal
+obstacle on the best route, beside the planner of commit --ref-rev (imported from a temporary
+copy of its lightning_trav/planning, no cache) on the same inputs, with a check that both
+return bit-identical routes.
+
     .venv/bin/python benchmarks/bench_planner.py [--size 1024] [--repeat 3] [--seeds 0 1]
+    .venv/bin/python benchmarks/bench_planner.py --replan-only [--replan-sizes 1024 4096]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
+import pathlib
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 
@@ -22,6 +35,7 @@ import psutil
 from scipy.ndimage import gaussian_filter, label
 
 from lightning_trav.planning import (
+    PlanCache,
     astar,
     dijkstra_field,
     distinct_alternatives,
@@ -30,6 +44,8 @@ from lightning_trav.planning import (
 )
 
 LW = 0.05
+BUDGET_S = 1.0  # issue 12: one replan at 1024 x 1024 cells, K = 4
+REF_REV = "1a99dfc"  # the planner before the replanning work (binary heap, no cache)
 
 
 def terrain(n: int, seed: int) -> np.ndarray:
@@ -196,6 +212,78 @@ def bench_full_grid(c: np.ndarray, seed: int, repeat: int) -> None:
           f" (g, parent, heap slot, heap f/g/node); weights {n * n * 8 / 2**20:.0f} MB")
 
 
+def reference_planning(rev: str):
+    """The planning package of commit ``rev``, imported from a temporary copy as ``ref_planning``."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="ref_planning_"))
+    tar = subprocess.run(["git", "-C", str(root), "archive", rev, "lightning_trav/planning"], check=True,
+                         capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=tar, check=True)
+    pkg = tmp / "ref_planning"
+    (tmp / "lightning_trav" / "planning").rename(pkg)
+    for f in pkg.glob("*.py"):
+        f.write_text(f.read_text().replace("lightning_trav.planning", "ref_planning"))
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("ref_planning")
+
+
+def cpu_of(fn, repeat: int, before=None):
+    """(best CPU seconds of this thread, last result); ``before`` runs untimed ahead of each try."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        if before is not None:
+            before()
+        t = time.thread_time()
+        out = fn()
+        best = min(best, time.thread_time() - t)
+    return best, out
+
+
+def same_routes(a, b) -> bool:
+    """Equal count, cells and (exactly) costs."""
+    return len(a) == len(b) and all(np.array_equal(x.cells, y.cells) and x.cost == y.cost for x, y in zip(a, b))
+
+
+def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
+    """Cold plan, warm replan after a pose move and after an obstacle: ours vs the reference."""
+    c = terrain(n, seed)
+    s, t = (3, 3), (n - 4, n - 4)
+    first = distinct_alternatives(c, s, t, 4, length_weight=LW)
+    best = first[0].cells
+    pose = tuple(int(x) for x in best[len(best) // 10])
+    blocked = c.copy()
+    mr, mc = best[len(best) // 2]
+    rr, cc = np.mgrid[0:n, 0:n]
+    blocked[np.hypot(rr - mr, cc - mc) <= 6] = 1.0  # a lethal disk of 6 cells on the route, off the pose
+    cases = (
+        ("cold plan (new goal)", c, s, None),
+        ("warm: pose moved 10 % along the route", c, pose, (c, s)),
+        ("warm: lethal obstacle on the route", blocked, pose, (c, pose)),
+    )
+    print(f"\nreplanning {n}x{n} terrain seed {seed}, K=4 distinct, start {s} goal {t}; CPU s, best of {repeat}")
+    print(f"  {'':<40s} {'ours':>8s} {'ref ' + (REF_REV if ref else '-'):>12s} {'budget':>7s}  identical routes")
+    for name, cost, start, prime in cases:
+        cache = PlanCache()
+
+        def prep(cache=cache, prime=prime):
+            cache.__init__()
+            if prime is not None:
+                distinct_alternatives(prime[0], prime[1], t, 4, length_weight=LW, cache=cache)
+
+        ours, routes = cpu_of(lambda cost=cost, start=start, cache=cache: distinct_alternatives(
+            cost, start, t, 4, length_weight=LW, cache=cache), repeat, prep)
+        cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
+        note = f"{len(routes)} routes; cached = cold: {same_routes(routes, cold)}"
+        ref_s = ""
+        if ref is not None:
+            rs, rroutes = cpu_of(lambda cost=cost, start=start: ref.distinct_alternatives(
+                cost, start, t, 4, length_weight=LW), 1 if n > 2048 else repeat)
+            ref_s = f"{rs:12.3f}"
+            note += f"; = ref: {same_routes(routes, rroutes)}; ref/ours {rs / ours:.1f}x"
+        ok = "ok" if ours < BUDGET_S else "OVER"
+        print(f"  {name:<40s} {ours:8.3f} {ref_s:>12s} {BUDGET_S:6.1f}{ok[0]}  {note}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=1024)
@@ -203,12 +291,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nx-size", type=int, default=256, help="networkx grid size (0 skips)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--replan-sizes", type=int, nargs="*", default=[1024, 4096])
+    ap.add_argument("--ref-rev", default=REF_REV, help="commit of the reference planner ('' skips it)")
+    ap.add_argument("--replan-only", action="store_true", help="only the replanning section")
     args = ap.parse_args(argv)
     warm = terrain(64, 0)
     astar(warm, (0, 0), (63, 63))
     dijkstra_field(warm, (0, 0))
     yen_k_shortest(warm, (0, 0), (63, 63), 2)
     distinct_alternatives(warm, (0, 0), (63, 63), 2)  # numba compile / cache load off the clock
+    ref = reference_planning(args.ref_rev) if args.ref_rev else None
+    if ref is not None:
+        ref.distinct_alternatives(warm, (0, 0), (63, 63), 2)
+    print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}")
+    for n in args.replan_sizes:
+        bench_replan(n, args.seeds[0], args.repeat, ref)
+    if args.replan_only:
+        return 0
     n = args.size
     print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}; best of {args.repeat}")
     print(f"  {'':<44s} {'wall ms':>9s} {'cpu ms':>9s}  {'route cost':>12s}  {'RSS +MB':>8s}")
