@@ -59,6 +59,15 @@ def are_distinct(routes: list, buffer: float = 8.0, max_overlap: float = 0.5) ->
     return max_pairwise_overlap(cells, buffer) <= max_overlap
 
 
+def _distinct_from(kept: list[Path], cells: np.ndarray, buffer: float, max_overlap: float) -> bool:
+    """``are_distinct([*kept, cells])`` for routes ``kept`` that already pass it among themselves:
+    only the pairs with the new route are measured."""
+    return all(
+        overlap_share(cells, p.cells, buffer) <= max_overlap and overlap_share(p.cells, cells, buffer) <= max_overlap
+        for p in kept
+    )
+
+
 @njit(cache=True)
 def _stamp_penalty(bump, rows, cols, radius):
     """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
@@ -177,8 +186,7 @@ def distinct_alternatives(
                 break
             refined = _refine(w, c.shape, raw, si, ti, to_goal, hmax, refine, length_weight, cache)
             # The refined route is cheaper but may slide back towards a kept one: then try the raw.
-            kept_cells = [p.cells for p in kept]
-            cells = next((r for r in (refined, raw) if are_distinct([*kept_cells, r], buffer, max_overlap)), None)
+            cells = next((r for r in (refined, raw) if _distinct_from(kept, r, buffer, max_overlap)), None)
             if cells is None:
                 strength *= 2.0
                 left -= 1
