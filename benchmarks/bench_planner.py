@@ -8,7 +8,7 @@ Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations by
 tracemalloc), with the search's own arrays stated beside.
 
 Replanning (issue 12's budget: < 1 s per replan at 1024 x 1024, K = 4, distinct mode): per
---replan-sizes, CPU time of a cold plan (new goal), a warm replan with the pose moved 10 % along
+--replan-sizes, on the ROS 2 node's benchmark map, CPU time of a cold plan (new goal), a warm replan with the pose moved 10 % along
 the best route (same goal: the PlanCache's field serves) and a warm replan after a lethal
 obstacle on the best route, beside the planner of commit --ref-rev (imported from a temporary
 copy of its lightning_trav/planning, no cache) on the same inputs, with a check that both
@@ -40,6 +40,7 @@ from lightning_trav.planning import (
     dijkstra_field,
     distinct_alternatives,
     max_pairwise_overlap,
+    snap_to_traversable,
     yen_k_shortest,
 )
 
@@ -245,16 +246,22 @@ def same_routes(a, b) -> bool:
 
 
 def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
-    """Cold plan, warm replan after a pose move and after an obstacle: ours vs the reference."""
-    c = terrain(n, seed)
-    s, t = (3, 3), (n - 4, n - 4)
+    """Cold plan, warm replan after a pose move and after an obstacle: ours vs the reference.
+
+    On the ROS 2 node's benchmark map (``bench_deploy.terrain``, pose and goal in opposite
+    corners, as ``bench_ros2.py``), the obstacle a lethal disk of 8 cells on the best route.
+    """
+    from bench_deploy import terrain as deploy_terrain
+
+    c = deploy_terrain(n, seed)
+    s, t = snap_to_traversable(c, (n - 20, 20), 50), snap_to_traversable(c, (20, n - 20), 50)
     first = distinct_alternatives(c, s, t, 4, length_weight=LW)
     best = first[0].cells
     pose = tuple(int(x) for x in best[len(best) // 10])
     blocked = c.copy()
     mr, mc = best[len(best) // 2]
     rr, cc = np.mgrid[0:n, 0:n]
-    blocked[np.hypot(rr - mr, cc - mc) <= 6] = 1.0  # a lethal disk of 6 cells on the route, off the pose
+    blocked[np.hypot(rr - mr, cc - mc) <= 8 + 0.5 * math.sqrt(2.0)] = 1.0  # deploy.replan's disk rule
     cases = (
         ("cold plan (new goal)", c, s, None),
         ("warm: pose moved 10 % along the route", c, pose, (c, s)),

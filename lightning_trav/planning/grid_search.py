@@ -95,7 +95,7 @@ def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
 @njit(cache=True, nogil=True)  # nogil: searches can run in threads side by side
 def _search(
     w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, hmax, dr, dc, step,
-    g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor, bump, strength, allow,
+    g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor, bump, strength, allow, seeds, gcap,
 ):
     """Best-first search from ``source``; stops at ``goal`` (or exhausts the graph if goal < 0).
 
@@ -111,8 +111,10 @@ def _search(
     ``hkey``/``hg``/``hnode``. Every cell given a finite g is listed in ``touched`` so that
     :func:`_reset` can restore the arrays in time proportional to the search, not the grid.
     Bounded field: once ``bound_node`` is settled at cost g*, the search stops before settling
-    any cell dearer than ``bound_factor`` x g*; cells left unsettled get g = inf, so every
-    finite g is exact (a route through an inf cell costs more than the bound).
+    any cell dearer than ``bound_factor`` x g* (or ``gcap`` from the start); cells left unsettled
+    get g = inf, so every finite g is exact (a route through an inf cell costs more than the bound).
+    ``seeds`` (when not empty) replace ``source``: cells whose ``g`` is already set, all pushed
+    at once; cells outside them keep their g unless the search improves it (field repair).
     Returns (expanded, n_touched).
     """
     sqrt2 = math.sqrt(2.0)
@@ -121,17 +123,24 @@ def _search(
     use_bump = bump.shape[0] > 1
     use_allow = allow.shape[0] > 1
     expanded = 0
-    if not (w[source] < np.inf) or (use_allow and not allow[source] > 0.0):
-        return expanded, 0
-    g[source] = 0.0
-    touched[0] = source
-    nt = 1
-    hkey[0] = 0.0
-    hg[0] = 0.0
-    hnode[0] = source
-    pos[source] = 0
-    size = 1
-    gmax = np.inf
+    gmax = gcap
+    if seeds.shape[0] > 0:
+        for i in range(seeds.shape[0]):
+            v = seeds[i]
+            touched[i] = v
+            _sift_up(i, g[v], g[v], v, hkey, hg, hnode, pos)  # heap of the first i seeds + this one
+        size = nt = seeds.shape[0]
+    else:
+        if not (w[source] < np.inf) or (use_allow and not allow[source] > 0.0):
+            return expanded, 0
+        g[source] = 0.0
+        touched[0] = source
+        nt = 1
+        hkey[0] = 0.0
+        hg[0] = 0.0
+        hnode[0] = source
+        pos[source] = 0
+        size = 1
     while size > 0:
         if hkey[0] > gmax:
             for i in range(nt):  # unsettled cells: their g is only an upper bound
@@ -147,7 +156,7 @@ def _search(
         if u == goal:
             break
         if u == bound_node:
-            gmax = g[u] * bound_factor
+            gmax = min(gmax, g[u] * bound_factor)
         ur = u // width
         uc = u - ur * width
         wu = w[u] + strength * bump[u] if use_bump else w[u]
@@ -265,11 +274,15 @@ def run_search(
     bump: np.ndarray | None = None,
     strength: float = 0.0,
     allow: np.ndarray | None = None,
+    seeds: np.ndarray | None = None,
+    gcap: float = math.inf,
+    g: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """One search: (g, parent, expanded) as flat arrays (those of ``space`` when given: reset it after).
 
     ``bump``/``strength``: weights ``w + strength * bump``; ``allow``: cells with ``allow <= 0``
-    impassable; ``hmax``: cells with ``hfield > hmax`` skipped (see :func:`_search`).
+    impassable; ``hmax``: cells with ``hfield > hmax`` skipped; ``seeds``, ``gcap``: see
+    :func:`_search`, with ``g`` (a field to repair in place) instead of the space's own.
     """
     sp = SearchSpace(shape) if space is None else space
     if sp.n_touched:
@@ -278,13 +291,15 @@ def run_search(
     expanded, sp.n_touched = _search(
         w, int(shape[0]), int(shape[1]), float(length_weight), int(source), int(source_banned), int(goal),
         int(hmode), float(hscale), hf, float(hmax), _DR, _DC, _STEP,
-        sp.g, sp.parent, sp.pos, sp.hkey, sp.hg, sp.hnode, sp.touched, int(bound_node), float(bound_factor),
-        _NONE if bump is None else bump.ravel(), float(strength), _NONE if allow is None else allow.ravel(),
+        sp.g if g is None else g, sp.parent, sp.pos, sp.hkey, sp.hg, sp.hnode, sp.touched, int(bound_node),
+        float(bound_factor), _NONE if bump is None else bump.ravel(), float(strength),
+        _NONE if allow is None else allow.ravel(), _NO_SEEDS if seeds is None else seeds, float(gcap),
     )
-    return sp.g, sp.parent, expanded
+    return sp.g if g is None else g, sp.parent, expanded
 
 
 _NONE = np.zeros(1, dtype=np.float64)  # a size-1 array: no field / penalty / corridor
+_NO_SEEDS = np.zeros(0, dtype=np.int64)
 
 
 def check_costmap(cost: np.ndarray, length_weight: float) -> np.ndarray:

@@ -6,13 +6,105 @@ plan's time) is the same; only the bound moves with the pose. A field computed f
 ``B`` is, up to any bound ``b <= B``, exactly the field a cold plan computes for ``b`` (the
 search's total heap order makes the shorter search a prefix of the longer one), so a replan
 that reads it only where it is ``<= b`` returns bit for bit the cold plan's routes.
+
+Obstacles only raise costs. Then only the cells whose shortest path to the goal crossed a dearer
+cell (the changed cells' subtrees in the goal-rooted tree) can change: those are cleared and
+settled again from their unchanged neighbours (a Dijkstra seeded there, capped at the cached
+bound), and their tree parents are set by the rule the cold search follows, the first settled
+neighbour that gives the cell its cost, i.e. the least (cost, cell id): the repaired field and
+tree are bit for bit the cold ones. That rule needs every edge to cost more than rounding can
+absorb, so the repair runs only with ``length_weight > 0`` (else the field is computed anew).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from lightning_trav.planning.grid_search import MAX_FINITE, SearchSpace, run_search
+import numpy as np
+from numba import njit
+
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
+
+
+@njit(cache=True)
+def _subtrees(field, tree, changed, height, width):
+    """Cells (finite in ``field``) whose tree path to the root passes a ``changed`` cell, and a mask of them."""
+    mark = np.zeros(field.shape[0], dtype=np.uint8)
+    out = np.empty(field.shape[0], dtype=np.int64)
+    n = 0
+    for v in changed:
+        if field[v] < np.inf and mark[v] == 0:
+            mark[v] = 1
+            out[n] = v
+            n += 1
+    i = 0
+    while i < n:
+        u = out[i]
+        i += 1
+        ur = u // width
+        uc = u - ur * width
+        for d in range(8):
+            vr = ur + _DR[d]
+            vc = uc + _DC[d]
+            if 0 <= vr < height and 0 <= vc < width:
+                v = vr * width + vc
+                if mark[v] == 0 and tree[v] == u and field[v] < np.inf:
+                    mark[v] = 1
+                    out[n] = v
+                    n += 1
+    return out[:n], mark
+
+
+@njit(cache=True)
+def _seed(field, w, cells, mark, height, width, length_weight):
+    """Clear ``cells``; give each its best cost over unmarked neighbours (as the search sums it); the seeded ones."""
+    for v in cells:
+        field[v] = np.inf
+    seeds = np.empty(cells.shape[0], dtype=np.int64)
+    n = 0
+    for v in cells:
+        wv = w[v]
+        if not (wv < np.inf):
+            continue
+        vr = v // width
+        vc = v - vr * width
+        best = np.inf
+        for d in range(8):
+            ur = vr + _DR[d]
+            uc = vc + _DC[d]
+            if 0 <= ur < height and 0 <= uc < width:
+                u = ur * width + uc
+                if mark[u] == 0 and field[u] < np.inf and w[u] < np.inf:
+                    best = min(best, field[u] + (0.5 * (w[u] + wv) + length_weight) * _STEP[d])
+        if best < np.inf:
+            field[v] = best
+            seeds[n] = v
+            n += 1
+    return seeds[:n]
+
+
+@njit(cache=True)
+def _canonical_parents(field, w, tree, cells, height, width, length_weight):
+    """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
+    for v in cells:
+        gv = field[v]
+        if not (gv < np.inf):
+            continue
+        vr = v // width
+        vc = v - vr * width
+        best_g = np.inf
+        best_u = -1
+        for d in range(8):
+            ur = vr + _DR[d]
+            uc = vc + _DC[d]
+            if 0 <= ur < height and 0 <= uc < width:
+                u = ur * width + uc
+                gu = field[u]
+                gives = gu < np.inf and w[u] < np.inf and gu + (0.5 * (w[u] + w[v]) + length_weight) * _STEP[d] == gv
+                if gives and (gu < best_g or (gu == best_g and u < best_u)):
+                    best_g = gu
+                    best_u = u
+        tree[v] = best_u
 
 
 class PlanCache:
@@ -35,6 +127,7 @@ class PlanCache:
         self._bound = -np.inf
         self.hits = 0
         self.misses = 0
+        self.repairs = 0
 
     def buffers(self, shape: tuple[int, int]) -> None:
         """Make ``space``, ``bump`` and ``corridor`` fit ``shape`` (a new shape drops the field)."""
@@ -52,6 +145,8 @@ class PlanCache:
         ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``."""
         self.buffers(shape)
         key = (goal, float(length_weight))
+        if self._key == key and not np.array_equal(self._w, w):
+            self._repair(w, shape, goal, length_weight)
         if self._key == key and np.array_equal(self._w, w):
             hmax = self._field[start] * bound_factor
             if np.isfinite(self._field[start]) and hmax <= self._bound:
@@ -64,3 +159,24 @@ class PlanCache:
         self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
         self._bound = hmax if np.isfinite(field[start]) else -np.inf
         return field, tree, min(hmax, MAX_FINITE)
+
+    def _repair(self, w: np.ndarray, shape: tuple[int, int], goal: int, length_weight: float) -> None:
+        """Bring the cached field to weights ``w`` when they only rose (else drop it)."""
+        # Rounding must not absorb an edge (cost >= length_weight) anywhere below the bound.
+        exact = length_weight > 0 and math.isfinite(self._bound) and length_weight > self._bound * 2.0**-40
+        if not (exact and np.all(w >= self._w)):
+            self._key = None
+            return
+        changed = np.flatnonzero(w != self._w)
+        if w[goal] != self._w[goal]:
+            self._key = None
+            return
+        h, wd = shape
+        cells, mark = _subtrees(self._field, self._tree, changed, h, wd)
+        seeds = _seed(self._field, w, cells, mark, h, wd, float(length_weight))
+        run_search(w, shape, goal, -1, length_weight=length_weight, space=self.space, seeds=seeds,
+                   gcap=self._bound, g=self._field)
+        self.space.reset()
+        _canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
+        self._w = w.copy()
+        self.repairs += 1

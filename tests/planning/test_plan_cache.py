@@ -108,7 +108,46 @@ def test_goal_field_hit_reads_the_cold_field():
     assert np.array_equal(tree[np.isfinite(cold)], cold_tree[np.isfinite(cold)])
     w2 = w.copy()
     w2[near + 3] = np.inf
-    field2, _, _ = cache.goal_field(w2, c.shape, goal, near, LW, 1.5)
-    assert cache.misses == 2
+    field2, _, hmax2 = cache.goal_field(w2, c.shape, goal, near, LW, 1.5)
+    assert cache.repairs == 1 and cache.misses == 1  # a cost rose: repaired, not recomputed
     fresh, _, _ = run_search(w2, c.shape, goal, -1, length_weight=LW, bound_node=near, bound_factor=1.5)
-    assert np.array_equal(field2, fresh)
+    assert np.array_equal(np.where(field2 <= hmax2, field2, np.inf), fresh)
+    w3 = w2.copy()
+    w3[near + 5] = 0.0  # a cost fell: never repaired, computed anew
+    field3, _, _ = cache.goal_field(w3, c.shape, goal, near, LW, 1.5)
+    assert cache.misses == 2
+    fresh, _, _ = run_search(w3, c.shape, goal, -1, length_weight=LW, bound_node=near, bound_factor=1.5)
+    assert np.array_equal(field3, fresh)
+
+
+@pytest.mark.parametrize(
+    "make", [lambda: terrain(seed=4), blocks_map, lambda: np.full((70, 90), 0.2, np.float32)],
+    ids=["terrain", "ties", "uniform"],
+)
+def test_repaired_field_equals_the_cold_field_after_obstacles(make):
+    # Costs only rise (obstacles, dearer cells): the repaired field and tree equal a cold search's
+    # on the new weights, bit for bit where finite, obstacle after obstacle.
+    c = make()
+    h, wd = c.shape
+    goal, start = (h - 6) * wd + (wd - 6), 5 * wd + 5
+    c.flat[goal] = c.flat[start] = 0.2
+    cache = PlanCache()
+    w = traversal_weights(c)
+    cache.goal_field(w, c.shape, goal, start, LW, 1.5)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for i in range(4):
+        before = (cache.repairs, cache.hits)
+        w = w.copy()
+        r, q = rng.integers(10, h - 10), rng.integers(10, wd - 10)
+        w.reshape(c.shape)[r - 3 : r + 4, q - 3 : q + 4] = np.inf if i % 2 == 0 else 0.95
+        w[start] = min(w[start], 0.2)
+        field, tree, hmax = cache.goal_field(w, c.shape, goal, start, LW, 1.5)
+        cold, cold_tree, _ = run_search(w, c.shape, goal, -1, length_weight=LW, bound_node=start, bound_factor=1.5)
+        if (cache.repairs, cache.hits) == (before[0] + 1, before[1] + 1):  # repaired and used
+            checked += 1
+            assert hmax == cold[start] * 1.5
+            assert np.array_equal(np.where(field <= hmax, field, np.inf), cold)
+            ok = np.isfinite(cold)
+            assert np.array_equal(tree[ok], cold_tree[ok])
+    assert checked >= 2
