@@ -158,7 +158,7 @@ def distinct_alternatives(
     si, ti = s[0] * width + s[1], t[0] * width + t[1]
     if not (w[si] < np.inf and w[ti] < np.inf) or k < 1:
         return []
-    cache = PlanCache() if cache is None else cache
+    cache = PlanCache(margin=0.0) if cache is None else cache  # one plan: no wider field to keep
     # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
     to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch)
     if not np.isfinite(to_goal[si]):

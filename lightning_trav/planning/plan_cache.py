@@ -111,11 +111,15 @@ class PlanCache:
     """Cost-to-go field of the last goal (with its weights and bound) and reusable search arrays.
 
     One per planner session (the costmap's shape may change; everything is rebuilt then).
+    ``misses`` counts fields computed, ``hits`` fields reused, ``repairs`` fields repaired.
     Reuse is checked, never assumed: the field is used only for the same goal, length weight
     and bit-equal cell weights, when the new bound lies within the cached one.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, margin: float = 0.1) -> None:
+        # The field is settled (1 + margin) x further than a cold plan needs, so that an obstacle
+        # that lengthens the route by up to that much is repaired, not recomputed.
+        self.margin = float(margin)
         self.shape: tuple[int, int] | None = None
         self.space: SearchSpace | None = None
         self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
@@ -153,12 +157,12 @@ class PlanCache:
                 self.hits += 1
                 return self._field, self._tree, min(hmax, MAX_FINITE)
         self.misses += 1
+        wider = bound_factor * (1.0 + self.margin)
         field, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=start,
-                                    bound_factor=bound_factor)
-        hmax = field[start] * bound_factor  # the bound the search itself stopped at
+                                    bound_factor=wider)
         self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
-        self._bound = hmax if np.isfinite(field[start]) else -np.inf
-        return field, tree, min(hmax, MAX_FINITE)
+        self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
+        return field, tree, min(field[start] * bound_factor, MAX_FINITE)
 
     def _repair(self, w: np.ndarray, shape: tuple[int, int], goal: int, length_weight: float) -> None:
         """Bring the cached field to weights ``w`` when they only rose (else drop it)."""

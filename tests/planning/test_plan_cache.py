@@ -57,6 +57,7 @@ def test_cached_replans_equal_cold_plans(make):
     after = distinct_alternatives(blocked, start, goal, 4, cache=cache, **KW)
     assert same_routes(after, distinct_alternatives(blocked, start, goal, 4, **KW))
     assert not same_routes(after, first)  # the obstacle did move the routes
+    assert cache.repairs == 1 and cache.misses == 1  # repaired within the cached margin, not recomputed
     # Cleared again (costs went down) and a new goal: still the cold plan's routes.
     assert same_routes(distinct_alternatives(c, start, goal, 4, cache=cache, **KW), first)
     other = (h // 2, w - 3)
@@ -114,10 +115,11 @@ def test_goal_field_hit_reads_the_cold_field():
     assert np.array_equal(np.where(field2 <= hmax2, field2, np.inf), fresh)
     w3 = w2.copy()
     w3[near + 5] = 0.0  # a cost fell: never repaired, computed anew
-    field3, _, _ = cache.goal_field(w3, c.shape, goal, near, LW, 1.5)
+    field3, _, hmax3 = cache.goal_field(w3, c.shape, goal, near, LW, 1.5)
     assert cache.misses == 2
     fresh, _, _ = run_search(w3, c.shape, goal, -1, length_weight=LW, bound_node=near, bound_factor=1.5)
-    assert np.array_equal(field3, fresh)
+    assert np.array_equal(np.where(field3 <= hmax3, field3, np.inf), fresh)
+    assert np.isfinite(field3).sum() > np.isfinite(fresh).sum()  # settled the margin further
 
 
 @pytest.mark.parametrize(
