@@ -40,7 +40,7 @@ from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import plan_routes, snap_to_traversable
+from lightning_trav.planning import PlanCache, plan_routes, snap_to_traversable
 from lightning_trav.planning.metrics import path_length
 
 MAX_LINE_BYTES = 1 << 20  # one message; a longer line is answered with an error and skipped
@@ -128,6 +128,7 @@ class Replanner:
         self.goal: tuple[int, int] | None = None
         self.obstacles: list[dict] = []
         self.snapped: dict[str, tuple[int, int] | None] = {"pose": None, "goal": None}  # cells of the last plan
+        self.cache = PlanCache()  # the goal's cost-to-go field across replans (same routes, faster)
 
     # -- positions -------------------------------------------------------------------------
     def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
@@ -191,7 +192,7 @@ class Replanner:
         goal = self._snap(self.goal, "goal")
         self.snapped = {"pose": start if start != self.pose else None, "goal": goal if goal != self.goal else None}
         paths = plan_routes(self.cost, start, goal, k=self.k, mode=self.mode, length_weight=self.length_weight,
-                            lethal=self.lethal, **self.planner_kw)
+                            lethal=self.lethal, cache=self.cache, **self.planner_kw)
         if not paths:
             raise InputError(f"replan: goal cell {goal} is unreachable from pose cell {start} (lethal terrain in between)")
         routes = []

@@ -1,0 +1,186 @@
+"""What replans towards one goal share: the goal's cost-to-go field and the search buffers.
+
+The ROS 2 node and ``deploy.replan`` plan again on every pose update and obstacle. Towards the
+same goal on the same costs, the bounded Dijkstra field from the goal (about half of a cold
+plan's time) is the same; only the bound moves with the pose. A field computed for a bound
+``B`` is, up to any bound ``b <= B``, exactly the field a cold plan computes for ``b`` (the
+search's total heap order makes the shorter search a prefix of the longer one), so a replan
+that reads it only where it is ``<= b`` returns bit for bit the cold plan's routes.
+
+Obstacles only raise costs. Then only the cells whose shortest path to the goal crossed a dearer
+cell (the changed cells' subtrees in the goal-rooted tree) can change: those are cleared and
+settled again from their unchanged neighbours (a Dijkstra seeded there, capped at the cached
+bound), and their tree parents are set by the rule the cold search follows, the first settled
+neighbour that gives the cell its cost, i.e. the least (cost, cell id): the repaired field and
+tree are bit for bit the cold ones. That rule needs every edge to cost more than rounding can
+absorb, so the repair runs only with ``length_weight > 0`` (else the field is computed anew).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
+
+
+@njit(cache=True)
+def _subtrees(field, tree, changed, height, width):
+    """Cells (finite in ``field``) whose tree path to the root passes a ``changed`` cell, and a mask of them."""
+    mark = np.zeros(field.shape[0], dtype=np.uint8)
+    out = np.empty(field.shape[0], dtype=np.int64)
+    n = 0
+    for v in changed:
+        if field[v] < np.inf and mark[v] == 0:
+            mark[v] = 1
+            out[n] = v
+            n += 1
+    i = 0
+    while i < n:
+        u = out[i]
+        i += 1
+        ur = u // width
+        uc = u - ur * width
+        for d in range(8):
+            vr = ur + _DR[d]
+            vc = uc + _DC[d]
+            if 0 <= vr < height and 0 <= vc < width:
+                v = vr * width + vc
+                if mark[v] == 0 and tree[v] == u and field[v] < np.inf:
+                    mark[v] = 1
+                    out[n] = v
+                    n += 1
+    return out[:n], mark
+
+
+@njit(cache=True)
+def _seed(field, w, cells, mark, height, width, length_weight):
+    """Clear ``cells``; give each its best cost over unmarked neighbours (as the search sums it); the seeded ones."""
+    for v in cells:
+        field[v] = np.inf
+    seeds = np.empty(cells.shape[0], dtype=np.int64)
+    n = 0
+    for v in cells:
+        wv = w[v]
+        if not (wv < np.inf):
+            continue
+        vr = v // width
+        vc = v - vr * width
+        best = np.inf
+        for d in range(8):
+            ur = vr + _DR[d]
+            uc = vc + _DC[d]
+            if 0 <= ur < height and 0 <= uc < width:
+                u = ur * width + uc
+                if mark[u] == 0 and field[u] < np.inf and w[u] < np.inf:
+                    best = min(best, field[u] + (0.5 * (w[u] + wv) + length_weight) * _STEP[d])
+        if best < np.inf:
+            field[v] = best
+            seeds[n] = v
+            n += 1
+    return seeds[:n]
+
+
+@njit(cache=True)
+def _canonical_parents(field, w, tree, cells, height, width, length_weight):
+    """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
+    for v in cells:
+        gv = field[v]
+        if not (gv < np.inf):
+            continue
+        vr = v // width
+        vc = v - vr * width
+        best_g = np.inf
+        best_u = -1
+        for d in range(8):
+            ur = vr + _DR[d]
+            uc = vc + _DC[d]
+            if 0 <= ur < height and 0 <= uc < width:
+                u = ur * width + uc
+                gu = field[u]
+                gives = gu < np.inf and w[u] < np.inf and gu + (0.5 * (w[u] + w[v]) + length_weight) * _STEP[d] == gv
+                if gives and (gu < best_g or (gu == best_g and u < best_u)):
+                    best_g = gu
+                    best_u = u
+        tree[v] = best_u
+
+
+class PlanCache:
+    """Cost-to-go field of the last goal (with its weights and bound) and reusable search arrays.
+
+    One per planner session (the costmap's shape may change; everything is rebuilt then).
+    ``misses`` counts fields computed, ``hits`` fields reused, ``repairs`` fields repaired.
+    Reuse is checked, never assumed: the field is used only for the same goal, length weight
+    and bit-equal cell weights, when the new bound lies within the cached one.
+    """
+
+    def __init__(self, margin: float = 0.1) -> None:
+        # The field is settled (1 + margin) x further than a cold plan needs, so that an obstacle
+        # that lengthens the route by up to that much is repaired, not recomputed.
+        self.margin = float(margin)
+        self.shape: tuple[int, int] | None = None
+        self.space: SearchSpace | None = None
+        self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
+        self.corridor: np.ndarray | None = None  # refinement corridor, all 0 between plans
+        self._key: tuple | None = None
+        self._w: np.ndarray | None = None
+        self._field: np.ndarray | None = None
+        self._tree: np.ndarray | None = None
+        self._bound = -np.inf
+        self.hits = 0
+        self.misses = 0
+        self.repairs = 0
+
+    def buffers(self, shape: tuple[int, int]) -> None:
+        """Make ``space``, ``bump`` and ``corridor`` fit ``shape`` (a new shape drops the field)."""
+        if self.shape != shape:
+            self.shape = shape
+            self.space = SearchSpace(shape)
+            self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self._key = self._w = self._field = self._tree = None
+
+    def goal_field(
+        self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(cost-to-go, goal-rooted tree, hmax): the field a cold plan would compute, bounded at
+        ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``."""
+        self.buffers(shape)
+        key = (goal, float(length_weight))
+        if self._key == key and not np.array_equal(self._w, w):
+            self._repair(w, shape, goal, length_weight)
+        if self._key == key and np.array_equal(self._w, w):
+            hmax = self._field[start] * bound_factor
+            if np.isfinite(self._field[start]) and hmax <= self._bound:
+                self.hits += 1
+                return self._field, self._tree, min(hmax, MAX_FINITE)
+        self.misses += 1
+        wider = bound_factor * (1.0 + self.margin)
+        field, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=start,
+                                    bound_factor=wider)
+        self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
+        self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
+        return field, tree, min(field[start] * bound_factor, MAX_FINITE)
+
+    def _repair(self, w: np.ndarray, shape: tuple[int, int], goal: int, length_weight: float) -> None:
+        """Bring the cached field to weights ``w`` when they only rose (else drop it)."""
+        # Rounding must not absorb an edge (cost >= length_weight) anywhere below the bound.
+        exact = length_weight > 0 and math.isfinite(self._bound) and length_weight > self._bound * 2.0**-40
+        if not (exact and np.all(w >= self._w)):
+            self._key = None
+            return
+        changed = np.flatnonzero(w != self._w)
+        if w[goal] != self._w[goal]:
+            self._key = None
+            return
+        h, wd = shape
+        cells, mark = _subtrees(self._field, self._tree, changed, h, wd)
+        seeds = _seed(self._field, w, cells, mark, h, wd, float(length_weight))
+        run_search(w, shape, goal, -1, length_weight=length_weight, space=self.space, seeds=seeds,
+                   gcap=self._bound, g=self._field)
+        self.space.reset()
+        _canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
+        self._w = w.copy()
+        self.repairs += 1
