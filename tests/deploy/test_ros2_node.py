@@ -117,7 +117,8 @@ def wire(context):
     def spin_until(done: Callable[[], bool], what: str) -> None:
         end = time.monotonic() + TIMEOUT_S
         while not done():
-            assert time.monotonic() < end, f"timed out waiting for {what}"
+            if time.monotonic() >= end:  # a bounded wait, not a timing target
+                pytest.fail(f"timed out waiting for {what}")
             ex.spin_once(timeout_sec=0.05)
 
     for pub in (probe.goal, probe.pose, probe.fix, probe.obstacles, probe.odom):
@@ -212,7 +213,8 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
         def spin_until(done: Callable[[], bool], what: str) -> None:
             while not done():
                 assert proc.poll() is None, f"node exited: {proc.communicate()[0]}"
-                assert time.monotonic() < end, f"timed out waiting for {what}"
+                if time.monotonic() >= end:  # a bounded wait, not a timing target
+                    pytest.fail(f"timed out waiting for {what}")
                 ex.spin_once(timeout_sec=0.05)
 
         spin_until(lambda: bool(probe.maps), "the latched map")

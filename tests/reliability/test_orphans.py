@@ -24,7 +24,8 @@ def test_killed_parallel_prepare_leaves_no_orphans(tmp_path, sig):
     end = time.monotonic() + 90
     while True:  # until a worker is staging a scene (workers create the staging locks)
         assert run.poll() is None, f"run ended before it was killed: {run.communicate()}"
-        assert time.monotonic() < end, "workers never started"
+        if time.monotonic() >= end:  # a bounded wait, not a timing target
+            pytest.fail("workers never started")
         if out.is_dir() and any(p.name.endswith(".lock") and ".partial-" in p.name for p in out.iterdir()):
             break
         time.sleep(0.005)
