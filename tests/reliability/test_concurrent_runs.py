@@ -33,7 +33,8 @@ def _wait_for(pred, proc, timeout: float = 60.0) -> None:
     end = time.monotonic() + timeout
     while not pred():
         assert proc.poll() is None, f"run ended early: {proc.communicate()}"
-        assert time.monotonic() < end, "timed out waiting for the run"
+        if time.monotonic() >= end:  # a bounded wait, not a timing target
+            pytest.fail("timed out waiting for the run")
         time.sleep(0.005)
 
 
