@@ -73,8 +73,8 @@ def best_of(fn, repeat: int) -> float:
 def bench_latency(net, onnx_path: Path, repeat: int) -> None:
     import torch
 
-    from deploy.session import ModelSession
     from export.onnx_export import example_inputs
+    from lightning_trav.runtime.session import ModelSession
 
     sess = ModelSession(onnx_path)
     s = int(net.image_scale)
@@ -157,8 +157,8 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
 
 
 def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
-    from deploy.session import ModelSession
     from lightning_trav.inference import tile_starts, tiled_predict
+    from lightning_trav.runtime.session import ModelSession
 
     sess = ModelSession(onnx_path)
     m = sess.meta

@@ -40,11 +40,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2, PointField
 
-from deploy.costmap_io import write_costmaps
 from deploy.replan import Replanner
 from deploy.ros2 import LATCHED
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import snap_to_traversable
+from lightning_trav.runtime.costmap_io import write_costmaps
 
 NODE = "/lightning_trav_planner"
 

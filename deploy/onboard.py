@@ -39,10 +39,8 @@ from pathlib import Path
 import numpy as np
 
 import lightning_trav
-from deploy.costmap_io import write_costmaps
 from deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
 from deploy.replan import Replanner, Route, check_projected, position_to_cell, serve
-from deploy.session import ModelSession
 from deploy.waypoints import (
     elevation_at,
     utm_crs_of,
@@ -57,6 +55,8 @@ from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import tiled_predict
+from lightning_trav.runtime.costmap_io import write_costmaps
+from lightning_trav.runtime.session import ModelSession
 
 
 def parse_pair(text: str, what: str) -> tuple[float, float]:

@@ -367,7 +367,7 @@ def _quiet(stdout: IO) -> None:
 
 def cli(argv: list[str] | None = None) -> int:
     """``python -m deploy.replan --costmap costmap.tif``: JSON-lines replanning on a written costmap."""
-    from deploy.costmap_io import read_costmap
+    from lightning_trav.runtime.costmap_io import read_costmap
 
     ap = argparse.ArgumentParser(prog="python -m deploy.replan", description=cli.__doc__)
     ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by deploy.onboard")

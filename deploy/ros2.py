@@ -325,13 +325,13 @@ class PlannerNode(Node):
 def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None]:
     """(cost, grid, unknown) from ``--costmap`` or by running ``--model`` over ``--scene``."""
     if args.costmap:
-        from deploy.costmap_io import read_costmap
+        from lightning_trav.runtime.costmap_io import read_costmap
 
         cost, grid = read_costmap(args.costmap)
         return cost.astype(np.float64), grid, None
     from deploy.onboard import predict_scene
-    from deploy.session import ModelSession
     from lightning_trav.data.scene import load_scene
+    from lightning_trav.runtime.session import ModelSession
 
     session = ModelSession(args.model, intra_threads=args.threads)
     scene = load_scene(args.scene)

@@ -25,12 +25,12 @@ import torch
 from torch import nn
 
 import lightning_trav
-from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from export.onnx_validate import parity_check, reduced_precision_error
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import round_up
+from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 
 DEFAULT_OPSET = 18
 DEFAULT_TILE = 256  # LiDAR cells: the tile deploy runs a dynamic model at (~0.3 s on 2 cores)

@@ -9,7 +9,7 @@ import onnx
 import torch
 from torch import nn
 
-from deploy.session import ModelSession
+from lightning_trav.runtime.session import ModelSession
 
 
 def _random_batch(h: int, w: int, s: int, seed: int):
@@ -77,7 +77,7 @@ def reduced_precision_error(fp32_path: str | Path, variant_path: str | Path, s: 
     # The variant's metadata is written after this measurement: check it as a raw session.
     import onnxruntime as ort
 
-    from deploy.session import session_options
+    from lightning_trav.runtime.session import session_options
 
     sess = ort.InferenceSession(str(variant_path), sess_options=session_options(), providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]

@@ -3,7 +3,7 @@
 One GeoTIFF per scene (``{scene}`` in the pattern is replaced by the scene id; a pattern without
 it names one file covering every scene). Values are costs: float in [0, 1] (>= 1 lethal, NaN or
 the nodata value impassable), or uint8 in the nav2 coding (0 free .. 252 traversable, 253 inscribed and
-254 lethal -> lethal, 255 unknown -> impassable; decoded by deploy.costmap_io). A file on another CRS, resolution or extent is
+254 lethal -> lethal, 255 unknown -> impassable; decoded by lightning_trav.runtime.costmap_io). A file on another CRS, resolution or extent is
 reprojected onto the scene grid with rasterio.warp: averaged when it is finer than the scene
 (cost of the whole cell), bilinear when coarser. Scene cells it does not cover are impassable.
 """
@@ -19,10 +19,10 @@ import rasterio
 from rasterio.errors import NotGeoreferencedWarning, RasterioError
 from rasterio.warp import Resampling, reproject, transform_bounds
 
-from deploy.costmap_io import NAV2_UNKNOWN, nav2_to_cost
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.output_dirs import safe_component
+from lightning_trav.runtime.costmap_io import NAV2_UNKNOWN, nav2_to_cost
 
 
 @dataclass(frozen=True)

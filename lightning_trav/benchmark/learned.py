@@ -3,7 +3,7 @@
 Cost = 1 - traversability, predicted over the whole scene by the shared tiled inference
 (:func:`lightning_trav.inference.tiled_predict`) so the benchmark sees the map the robot would.
 A checkpoint runs under torch (imported here, lazily: the rest of the benchmark has no torch);
-an ONNX file runs under onnxruntime through ``deploy.session.ModelSession``.
+an ONNX file runs under onnxruntime through ``lightning_trav.runtime.session.ModelSession``.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ class LearnedCostmap:
         if self._run is not None:
             return
         if self.path.suffix == ".onnx":
-            from deploy.session import ModelSession
+            from lightning_trav.runtime.session import ModelSession
 
             sess = ModelSession(self.path)
             m = sess.meta

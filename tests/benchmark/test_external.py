@@ -11,13 +11,13 @@ from rasterio.crs import CRS
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 from scipy.ndimage import gaussian_filter
 
-from deploy.costmap_io import cost_to_nav2
 from lightning_trav import InputError
 from lightning_trav.benchmark.external import load_external_costmap, parse_costmap_spec
 from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
+from lightning_trav.runtime.costmap_io import cost_to_nav2
 
 
 def _smooth_cost(shape: tuple[int, int], seed: int = 3) -> np.ndarray:

@@ -8,8 +8,8 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from export.metadata import ModelMeta
 from lightning_trav.data.channels import LIDAR_CHANNELS
+from lightning_trav.runtime.metadata import ModelMeta
 
 
 def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,

@@ -6,8 +6,8 @@ import numpy as np
 import rasterio
 from rasterio.crs import CRS
 
-from deploy.costmap_io import cost_to_nav2, read_costmap, write_costmaps
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.runtime.costmap_io import cost_to_nav2, read_costmap, write_costmaps
 
 
 def test_nav2_coding() -> None:

@@ -10,13 +10,13 @@ import pytest
 import yaml
 from rasterio.crs import CRS
 
-from deploy.costmap_io import read_costmap
 from deploy.nav2_map import cost_to_occupancy, map_frame_for, write_nav2_map
 from deploy.onboard import cli
 from lightning_trav import InputError
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import read_geotiff
+from lightning_trav.runtime.costmap_io import read_costmap
 
 # -- an implementation of nav2_map_server map_io (loadMapYaml + loadMapFromFile) --------------
 

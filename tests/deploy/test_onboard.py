@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from deploy.costmap_io import read_costmap
 from deploy.onboard import cli
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.crs import from_wgs84, to_wgs84
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
+from lightning_trav.runtime.costmap_io import read_costmap
 from tests.deploy.onnx_models import make_tiny_onnx
 
 OUTPUTS = ("route.geojson", "route.gpx", "route.csv", "costmap.tif", "costmap_nav2.tif", "map.yaml", "map.pgm",
@@ -147,7 +147,7 @@ import sys
 sys.modules["torch"] = None          # any `import torch` now raises ImportError
 sys.modules["lightning"] = None
 sys.modules["pytorch_lightning"] = None
-import deploy.session, deploy.replan, deploy.onboard, deploy.waypoints, deploy.costmap_io
+import lightning_trav.runtime.session, deploy.replan, deploy.onboard, deploy.waypoints, lightning_trav.runtime.costmap_io
 rc = deploy.onboard.cli(sys.argv[1:])
 assert sys.modules["torch"] is None
 sys.exit(rc)

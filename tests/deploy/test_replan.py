@@ -106,7 +106,7 @@ def test_replan_cli_on_written_costmap(tmp_path) -> None:
     import sys
     from pathlib import Path
 
-    from deploy.costmap_io import write_costmaps
+    from lightning_trav.runtime.costmap_io import write_costmaps
 
     f, _ = write_costmaps(tmp_path, corridor_costmap(), GRID)
     root = Path(__file__).resolve().parents[2]

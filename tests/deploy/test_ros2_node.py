@@ -32,12 +32,12 @@ except ImportError:
         raise
     pytest.skip("rclpy not installed (the `ros` extra; `make test` installs it)", allow_module_level=True)
 
-from deploy.costmap_io import write_costmaps
 from deploy.nav2_map import cost_to_occupancy
 from deploy.ros2 import LATCHED, PlannerNode
 from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.runtime.costmap_io import write_costmaps
 
 ROOT = Path(__file__).resolve().parents[2]
 # 1..100, from the pid: parallel runs (other checkouts, CI) rarely share a domain; discovery stays on loopback.
@@ -138,8 +138,9 @@ def send(probe: Probe, spin_until: Callable, pub, msg, n_paths: int | None = Non
 
 
 def test_goal_in_path_out_and_an_obstacle_moves_it(wire) -> None:
-    _, probe, spin_until = wire
+    node, probe, spin_until = wire
     probe.pose.publish(pose_msg(10.5, 60.5))
+    spin_until(lambda: node.planner.pose is not None, "the pose")  # topics are not ordered among each other
     path = send(probe, spin_until, probe.goal, pose_msg(110.5, 60.5))
     xy = xy_of(path)
     assert path.header.frame_id == "map"

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import uniform_filter
 
-from deploy.session import ModelSession
 from lightning_trav import InputError
 from lightning_trav.inference import blend_window, tile_starts, tiled_predict
+from lightning_trav.runtime.session import ModelSession
 
 
 def box_model(s: int, radius: int):

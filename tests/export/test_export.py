@@ -7,15 +7,15 @@ import onnx
 import pytest
 import torch
 
-from deploy.session import ModelSession
 from export.__main__ import cli
-from export.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from export.onnx_export import example_inputs, export_checkpoint
 from export.onnx_validate import parity_check, reduced_precision_error, reduced_precision_model
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.inference import tiled_predict
 from lightning_trav.models.network import network_from_checkpoint
+from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
+from lightning_trav.runtime.session import ModelSession
 
 
 def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
@@ -31,7 +31,7 @@ def _variant_errors(fp32, variant, h: int, w: int, seed: int) -> tuple[float, fl
     """(max, mean) |variant - fp32| on traversability and the fp32 map's range, one example batch."""
     import onnxruntime as ort
 
-    from deploy.session import session_options
+    from lightning_trav.runtime.session import session_options
 
     image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, 2, seed=seed))
     ref = ModelSession(fp32).run(image, lidar, start, goal)["traversability"]

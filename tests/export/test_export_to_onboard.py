@@ -22,12 +22,12 @@ def _latlon(grid, row: int, col: int) -> str:
 def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared_scenes, tmp_path) -> None:
     import torch
 
-    from deploy.costmap_io import read_costmap
     from lightning_trav.data.channels import build_lidar_stack
     from lightning_trav.inference import tiled_predict
     from lightning_trav.models.network import network_from_checkpoint
     from lightning_trav.planning import astar
     from lightning_trav.planning.metrics import path_length, path_mean_cost
+    from lightning_trav.runtime.costmap_io import read_costmap
 
     sc = prepared_scenes / "s03"  # never seen by the (trained-like) checkpoint; G_res 1 m as exported
     scene = load_scene(sc)

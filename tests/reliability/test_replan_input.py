@@ -14,10 +14,10 @@ import pytest
 from rasterio.crs import CRS
 
 from deploy import replan
-from deploy.costmap_io import write_costmaps
 from deploy.replan import Replanner, serve
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.runtime.costmap_io import write_costmaps
 from tests.deploy.test_replan import GRID, corridor_costmap, world
 
 pytestmark = pytest.mark.timeout(120)

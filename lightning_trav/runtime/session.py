@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from export.metadata import INPUT_NAMES, ModelMeta
 from lightning_trav import InputError
+from lightning_trav.runtime.metadata import INPUT_NAMES, ModelMeta
 
 GRAPH_OPT = {
     "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
