@@ -23,7 +23,7 @@ from lightning_trav.cli_errors import run_cli
 
 # Subcommands that are not Lightning's, dispatched before LightningCLI (module, function).
 SUBCOMMANDS = {
-    "synth": ("lightning_trav.data.synth.cli", "cli"),
+    "synth": ("lightning_trav.synth.cli", "cli"),
     "prepare": ("lightning_trav.data.prepare", "cli"),
     "benchmark": ("lightning_trav.benchmark.cli", "cli"),
 }

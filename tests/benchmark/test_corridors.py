@@ -127,8 +127,8 @@ def test_grouping_matches_the_synthetic_truth(tmp_path):
 
     from lightning_trav.data.prepare import cli as prepare_cli
     from lightning_trav.data.scene import list_scenes, load_scene
-    from lightning_trav.data.synth.config import SynthConfig
-    from lightning_trav.data.synth.world import generate_world
+    from lightning_trav.synth.config import SynthConfig
+    from lightning_trav.synth.world import generate_world
 
     generate_world(SynthConfig(n_scenes=4, seed=0), tmp_path / "raw", workers=2, progress=False)
     assert prepare_cli(["--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "scenes"), "--no-progress"]) == 0

@@ -14,7 +14,7 @@ from rasterio.crs import CRS
 
 from lightning_trav.data.prepare import cli, find_scenes
 from lightning_trav.data.scene import list_scenes, load_scene
-from lightning_trav.data.synth.writers import iso_times, write_gpkg, write_kml
+from lightning_trav.synth.writers import iso_times, write_gpkg, write_kml
 from tests.data.test_imagery import write_tif
 from tests.data.test_lidar import write_las
 
@@ -231,8 +231,8 @@ def test_autzen_real(real_data, tmp_path, capsys):
 
 
 def test_synth_end_to_end(tmp_path, capsys):
-    synth = pytest.importorskip("lightning_trav.data.synth.world")
-    from lightning_trav.data.synth.config import SynthConfig
+    synth = pytest.importorskip("lightning_trav.synth.world")
+    from lightning_trav.synth.config import SynthConfig
 
     cfg = SynthConfig(n_scenes=1, seed=3, size_m=150.0)
     synth.generate_world(cfg, tmp_path / "raw", workers=1, progress=False)
@@ -264,9 +264,9 @@ def test_g_res_override_and_min_points(tmp_path):
 
 def test_southern_hemisphere_scene_end_to_end(tmp_path, capsys):
     # A LiDAR scene near Santiago de Chile: raw files in WGS84 / UTM 19S, prepared end to end.
-    from lightning_trav.data.synth.config import SynthConfig
-    from lightning_trav.data.synth.world import generate_world
     from lightning_trav.geo.crs import to_wgs84
+    from lightning_trav.synth.config import SynthConfig
+    from lightning_trav.synth.world import generate_world
 
     cfg = SynthConfig(n_scenes=1, seed=5, size_m=90.0, density=4.0, lon0=-70.65, lat0=-33.45)
     generate_world(cfg, tmp_path / "raw", workers=1, progress=False)

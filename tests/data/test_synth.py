@@ -15,11 +15,11 @@ import shapely
 from lxml import etree
 from pyproj import Transformer
 
-from lightning_trav.data.synth.cli import cli
-from lightning_trav.data.synth.config import SynthConfig
-from lightning_trav.data.synth.drivers import Driver
-from lightning_trav.data.synth.motion import drive
-from lightning_trav.data.synth.world import generate_world
+from lightning_trav.synth.cli import cli
+from lightning_trav.synth.config import SynthConfig
+from lightning_trav.synth.drivers import Driver
+from lightning_trav.synth.motion import drive
+from lightning_trav.synth.world import generate_world
 
 SIZE, SCENES, SEED, DENSITY = 120.0, 2, 7, 4.0
 NS = {"k": "http://www.opengis.net/kml/2.2", "gx": "http://www.google.com/kml/ext/2.2"}

@@ -13,7 +13,7 @@ from affine import Affine
 from pyproj import Transformer
 from rasterio.crs import CRS
 
-from lightning_trav.data.synth.writers import iso_times, write_gpkg, write_kml
+from lightning_trav.synth.writers import iso_times, write_gpkg, write_kml
 from tests.data.test_imagery import write_tif
 from tests.data.test_lidar import write_las
 

@@ -20,23 +20,26 @@ from scipy.ndimage import gaussian_filter
 from tqdm import tqdm
 
 from lightning_trav import InputError, __version__
-from lightning_trav.data.synth.config import MODALITY_DIRS, TRUTH_DIR, SynthConfig, scene_id
-from lightning_trav.data.synth.cost import stem_density, stem_mask, surface_cost, true_cost
-from lightning_trav.data.synth.drivers import RoutePlanner
-from lightning_trav.data.synth.geometry import (
+from lightning_trav.geo.crs import from_wgs84, to_wgs84, utm_crs_for
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.raster_io import write_geotiff
+from lightning_trav.synth.config import MODALITY_DIRS, TRUTH_DIR, SynthConfig, scene_id
+from lightning_trav.synth.cost import stem_density, stem_mask, surface_cost, true_cost
+from lightning_trav.synth.drivers import RoutePlanner
+from lightning_trav.synth.geometry import (
     block_max,
     block_mean,
     polyline_length,
     sample_bilinear,
 )
-from lightning_trav.data.synth.hydro import carve_ditches, make_water, ring_mask
-from lightning_trav.data.synth.lidar_sim import simulate
-from lightning_trav.data.synth.motion import drive
-from lightning_trav.data.synth.render import Sun, render_rgb
-from lightning_trav.data.synth.terrain import base_height, carve_pits
-from lightning_trav.data.synth.tracks import build_network, coarse_slope, way_rasters
-from lightning_trav.data.synth.vegetation import TCONIFER, grow, stamp_crowns
-from lightning_trav.data.synth.writers import (
+from lightning_trav.synth.hydro import carve_ditches, make_water, ring_mask
+from lightning_trav.synth.lidar_sim import simulate
+from lightning_trav.synth.motion import drive
+from lightning_trav.synth.render import Sun, render_rgb
+from lightning_trav.synth.terrain import base_height, carve_pits
+from lightning_trav.synth.tracks import build_network, coarse_slope, way_rasters
+from lightning_trav.synth.vegetation import TCONIFER, grow, stamp_crowns
+from lightning_trav.synth.writers import (
     iso_times,
     write_gpkg,
     write_gpx,
@@ -44,9 +47,6 @@ from lightning_trav.data.synth.writers import (
     write_kml,
     write_laz,
 )
-from lightning_trav.geo.crs import from_wgs84, to_wgs84, utm_crs_for
-from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.geo.raster_io import write_geotiff
 
 STAGES = ("terrain", "water", "tracks", "ditches", "pits", "vegetation", "drivers", "motion", "render", "lidar", "osm")
 REFLECTANCE = {"road": 0.62, "grade1": 0.58, "grade2": 0.54, "grade3": 0.5, "grade4": 0.46, "grade5": 0.42,

@@ -7,7 +7,7 @@ import os
 
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
-from lightning_trav.data.synth.config import SynthConfig
+from lightning_trav.synth.config import SynthConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,7 +37,7 @@ def cli(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from lightning_trav.data.synth.world import generate_world  # heavy imports after --help
+    from lightning_trav.synth.world import generate_world  # heavy imports after --help
 
     if args.workers < 1:
         raise InputError(f"--workers: must be >= 1, got {args.workers}")

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.drivers import Driver
-from lightning_trav.data.synth.geometry import offset_polyline, resample
+from lightning_trav.synth.drivers import Driver
+from lightning_trav.synth.geometry import offset_polyline, resample
 
 HZ = 1.0
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import nearest_line, offset_polyline, resample, smooth_walk
+from lightning_trav.synth.geometry import nearest_line, offset_polyline, resample, smooth_walk
 
 
 @dataclass

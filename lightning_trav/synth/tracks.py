@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import (
+from lightning_trav.planning import astar, snap_to_traversable
+from lightning_trav.synth.geometry import (
     block_mean,
     cells_to_polyline,
     distance_to,
@@ -18,8 +19,7 @@ from lightning_trav.data.synth.geometry import (
     polyline_length,
     rasterise_lines,
 )
-from lightning_trav.data.synth.noise import smooth_noise, to_unit
-from lightning_trav.planning import astar, snap_to_traversable
+from lightning_trav.synth.noise import smooth_noise, to_unit
 
 # highway -> (width range m, planner cost of its surface); tracks by tracktype grade.
 TRACK_GRADES = ("grade1", "grade2", "grade3", "grade4", "grade5")

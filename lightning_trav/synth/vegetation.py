@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.noise import fbm, smooth_noise, to_unit
+from lightning_trav.synth.noise import fbm, smooth_noise, to_unit
 
 # Columns of Vegetation.trees.
 TX, TY, TH, TR, TBASE, TCONIFER, TRUNK = range(7)

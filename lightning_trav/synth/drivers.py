@@ -17,14 +17,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import (
+from lightning_trav.planning import astar, snap_to_traversable
+from lightning_trav.synth.geometry import (
     cells_to_polyline,
     distance_to,
     polyline_length,
     smooth_walk,
 )
-from lightning_trav.data.synth.noise import fbm
-from lightning_trav.planning import astar, snap_to_traversable
+from lightning_trav.synth.noise import fbm
 
 MIN_TRACE_M, MAX_TRACE_M = 300.0, 2000.0
 

@@ -29,7 +29,7 @@ Each scene depends only on (seed, index). Modules, one idea each: ``noise`` (fBm
 (speed, stops, GPS noise), ``render`` (RGB), ``lidar_sim``, ``writers``, ``world``, ``cli``.
 """
 
-from lightning_trav.data.synth.config import SynthConfig
-from lightning_trav.data.synth.world import generate_scene, generate_world
+from lightning_trav.synth.config import SynthConfig
+from lightning_trav.synth.world import generate_scene, generate_world
 
 __all__ = ["SynthConfig", "generate_scene", "generate_world"]

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import uniform_filter
 
-from lightning_trav.data.synth.geometry import block_max, block_mean
-from lightning_trav.data.synth.tracks import SURFACE_COST, Way
-from lightning_trav.data.synth.vegetation import TRUNK, TRUNK_CLEARANCE, TX, TY, Vegetation
+from lightning_trav.synth.geometry import block_max, block_mean
+from lightning_trav.synth.tracks import SURFACE_COST, Way
+from lightning_trav.synth.vegetation import TRUNK, TRUNK_CLEARANCE, TX, TY, Vegetation
 
 LETHAL_SLOPE_DEG = 30.0
 SLOPE_SOFT_DEG = 30.0  # slope cost reaches ~0.9 here

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.geometry import BilinearSampler
+from lightning_trav.synth.geometry import BilinearSampler
 
 GROUND, LOW_VEG, MED_VEG, HIGH_VEG, WATER = 2, 3, 4, 5, 9
 SWATH_M, LINE_SPACING_M, AIRCRAFT_MPS, MAX_SCAN_DEG = 220.0, 175.0, 60.0, 20.0  # ~20 % side overlap

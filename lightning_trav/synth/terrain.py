@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lightning_trav.data.synth.noise import fbm
+from lightning_trav.synth.noise import fbm
 
 
 def base_height(rng: np.random.Generator, shape: tuple[int, int], res: float) -> np.ndarray:

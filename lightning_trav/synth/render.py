@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from lightning_trav.data.synth.geometry import nearest_line, upsample_to
-from lightning_trav.data.synth.noise import smooth_noise, to_unit
-from lightning_trav.data.synth.tracks import Way
-from lightning_trav.data.synth.vegetation import TBASE, TCONIFER, TH, TR, TX, TY
+from lightning_trav.synth.geometry import nearest_line, upsample_to
+from lightning_trav.synth.noise import smooth_noise, to_unit
+from lightning_trav.synth.tracks import Way
+from lightning_trav.synth.vegetation import TBASE, TCONIFER, TH, TR, TX, TY
 
 # Reference colours (sRGB, 0-255).
 GRASS_GREEN = np.array([78, 108, 50.0])

@@ -1,0 +1,7 @@
+"""``python -m lightning_trav.synth`` runs the synth CLI."""
+
+import sys
+
+from lightning_trav.synth.cli import cli
+
+sys.exit(cli())
