@@ -107,7 +107,8 @@ def terrain(n: int, seed: int = 0) -> np.ndarray:
 
 def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
     """Corner-to-corner route (the longest search), obstacles dropped on the current best route,
-    replanned from the same pose each time; K = 4 distinct and, for reference, K = 1 (one A*)."""
+    replanned from the same pose each time; K = 4 distinct and, for reference, K = 1 (one A*).
+    """
     from deploy.replan import Replanner
     from lightning_trav.geo.grid import SceneGrid
     from lightning_trav.planning import snap_to_traversable

@@ -121,7 +121,7 @@ def best_of(fn, repeat: int):
 
 
 def grid_csr(c: np.ndarray):
-    """scipy CSR graph of the costmap with our edge weights (both directions)."""
+    """Scipy CSR graph of the costmap with our edge weights (both directions)."""
     from scipy.sparse import csr_matrix
 
     n, m = c.shape

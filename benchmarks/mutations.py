@@ -112,7 +112,7 @@ def default_python() -> str:
 
 
 def run_tests(python: str, copy: Path, tests: list[str], threads: int = 0) -> tuple[int, float, str]:
-    """pytest -x on ``tests`` inside ``copy``; (exit code, seconds, first failing test or last line)."""
+    """Pytest -x on ``tests`` inside ``copy``; (exit code, seconds, first failing test or last line)."""
     env = {**os.environ, "PYTHONPATH": str(copy), "PYTHONDONTWRITEBYTECODE": "1"}
     if threads > 0:  # speed only: OpenMP spin-waits make torch ~10x slower on a shared, busy CPU
         env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = str(threads)

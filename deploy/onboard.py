@@ -80,7 +80,8 @@ def _bilinear_axis(n_src: int, n_out: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 def _area_axis(x: np.ndarray, n_out: int, axis: int) -> np.ndarray:
     """Adaptive average pooling along ``axis`` (torch ``mode='area'``: bins floor(i n/m) ..
-    ceil((i+1) n/m)), via cumulative sums so that any ratio costs O(n) memory."""
+    ceil((i+1) n/m)), via cumulative sums so that any ratio costs O(n) memory.
+    """
     n = x.shape[axis]
     i = np.arange(n_out)
     a = (i * n) // n_out
@@ -105,7 +106,8 @@ def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source:
     """Scene imagery at the model's ``image_scale`` px per cell, resampled as training does
     (``lightning_trav.data.dataset.resample_imagery``: area mean down, bilinear up, any ratio);
     float32 [0, 1] when resampled, the uint8 original otherwise (tiled inference scales uint8
-    tiles itself)."""
+    tiles itself).
+    """
     if img_factor == image_scale:
         return rgb
     if img_factor <= 0 or image_scale <= 0:
@@ -137,7 +139,8 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
 
 def trajectory_endpoints(scene: Scene) -> tuple[tuple[int, int], tuple[int, int]]:
     """(start, goal) cells of the scene's longest recorded trajectory: the default mission, which
-    lets the planned route be compared with how a human drove it."""
+    lets the planned route be compared with how a human drove it.
+    """
     trajs = [t for t in scene.trajectories if len(t["xy"]) >= 2]
     if not trajs:
         raise InputError(f"{scene.path}: no --goal given and the scene has no trajectories to take one from")
@@ -204,7 +207,8 @@ def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], 
 @contextlib.contextmanager
 def staged_outputs(out: Path) -> Iterator[Path]:
     """A hidden folder inside ``out`` to write into; its files move into ``out`` only if the
-    block succeeds (so a failure never leaves a partial set), readable per the umask."""
+    block succeeds (so a failure never leaves a partial set), readable per the umask.
+    """
     stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
     try:
         yield stage

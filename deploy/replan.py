@@ -389,7 +389,7 @@ def cli(argv: list[str] | None = None) -> int:
 
 
 def arg_type(kind: type, low: float, text: str, strict: bool = False):
-    """argparse ``type=``: a finite ``kind`` >= ``low`` (> with ``strict``), else a usage error."""
+    """Argparse ``type=``: a finite ``kind`` >= ``low`` (> with ``strict``), else a usage error."""
 
     def parse(value: str):
         try:

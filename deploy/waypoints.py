@@ -1,5 +1,6 @@
 """Routes as waypoints: grid cells -> scene CRS -> UTM -> WGS84, resampled at a fixed spacing,
-and the GeoJSON / GPX / CSV writers (no torch)."""
+and the GeoJSON / GPX / CSV writers (no torch).
+"""
 
 from __future__ import annotations
 
@@ -123,7 +124,8 @@ def write_waypoints_csv(path: str | Path, wp: Waypoints) -> Path:
 
 def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints) -> Path:
     """GeoJSON (RFC 7946, lon/lat): every alternative as a LineString, the chosen route's waypoints
-    as Points. ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties."""
+    as Points. ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties.
+    """
     feats = []
     for r in routes:
         props = {k: v for k, v in r.items() if k != "lonlat"}
@@ -141,7 +143,8 @@ def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints
 
 def elevation_at(wp: Waypoints, grid: SceneGrid, height: np.ndarray) -> np.ndarray:
     """Height (m, the LiDAR's vertical datum) of the cell under each waypoint; NaN off the grid or
-    where the scene has no LiDAR."""
+    where the scene has no LiDAR.
+    """
     x, y = transformer(wp.utm_crs, grid.crs).transform(wp.easting, wp.northing)
     r, c = grid.world_to_cell(np.asarray(x), np.asarray(y))
     inside = grid.contains_cell(r, c)
@@ -153,7 +156,8 @@ def elevation_at(wp: Waypoints, grid: SceneGrid, height: np.ndarray) -> np.ndarr
 def write_gpx(path: str | Path, routes: list[Waypoints], names: list[str], *, descriptions: list[str] | None = None,
               elevations: list[np.ndarray | None] | None = None) -> Path:
     """GPX 1.1 with every route as its own <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm), best
-    first, each point with <ele> where its elevation is known."""
+    first, each point with <ele> where its elevation is known.
+    """
     now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',

@@ -83,7 +83,8 @@ def crop_mirrored(arr: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarr
 
 def _as_float(tile: np.ndarray) -> np.ndarray:
     """float32 copy of a tile; uint8 imagery is scaled to [0, 1] here so callers need not hold
-    the whole area as float (4x the memory)."""
+    the whole area as float (4x the memory).
+    """
     if tile.dtype == np.uint8:
         return tile.astype(np.float32) / np.float32(255.0)
     return np.ascontiguousarray(tile, dtype=np.float32)

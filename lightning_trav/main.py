@@ -31,7 +31,8 @@ SUBCOMMANDS = {
 
 def _fill_run_dirs(cfg: Any) -> None:
     """Unset checkpoint and log folders follow ``trainer.default_root_dir``, so that one flag
-    (``--trainer.default_root_dir OUT``) puts a run's checkpoints, logs and maps together."""
+    (``--trainer.default_root_dir OUT``) puts a run's checkpoints, logs and maps together.
+    """
     trainer = cfg.get("trainer")
     if trainer is None:
         return
@@ -63,7 +64,8 @@ def _lightning_cli(args: list[str] | None) -> Any:
 
     class TravCLI(LightningCLI):
         """LightningCLI with run folders derived from default_root_dir, a locked fit folder and a
-        checked ``--ckpt_path``."""
+        checked ``--ckpt_path``.
+        """
 
         def before_instantiate_classes(self) -> None:
             cfg = self.config[self.subcommand] if self.subcommand else self.config
@@ -98,7 +100,8 @@ _RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
 
 def _secondary_rank() -> bool:
     """True in a process a distributed launcher started besides rank 0: rank 0 holds the fit
-    folder's lock for the whole run, the other ranks must not contend for it."""
+    folder's lock for the whole run, the other ranks must not contend for it.
+    """
     return any(os.environ.get(v, "0") not in ("", "0") for v in _RANK_VARS)
 
 
@@ -110,7 +113,8 @@ def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
     """InputError unless ``--ckpt_path`` is a readable checkpoint (missing, truncated, pickled).
 
     Weights only, as LightningCLI and the Trainer load it, so a file they would refuse fails
-    here with one line instead of a traceback from inside Lightning."""
+    here with one line instead of a traceback from inside Lightning.
+    """
     if ckpt_path is None or str(ckpt_path) in _CKPT_KEYWORDS or str(ckpt_path).startswith("registry:"):
         return
     path = Path(ckpt_path)

@@ -131,7 +131,8 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
 
 def check_replaceable(folder: str | Path, marker: str) -> None:
     """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``):
-    a staged result replaces the folder as a whole, which must never delete unrelated files."""
+    a staged result replaces the folder as a whole, which must never delete unrelated files.
+    """
     folder = Path(folder)
     if not folder.exists():
         return
@@ -146,7 +147,8 @@ def check_replaceable(folder: str | Path, marker: str) -> None:
 
 def remove_stale_partials(root: str | Path, name: str | None = None) -> list[Path]:
     """Remove staging leftovers (``.*.partial-*``, of ``name`` only if given) in ``root`` whose
-    owner is gone; the removed paths."""
+    owner is gone; the removed paths.
+    """
     root = Path(root)
     removed = []
     prefix = f".{name}{PARTIAL}" if name is not None else "."

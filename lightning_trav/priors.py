@@ -43,7 +43,7 @@ def corridor_mask(traj_mask: torch.Tensor, radius: int = 5) -> torch.Tensor:
 
 
 def estimate_class_prior(masks: Iterable[torch.Tensor | np.ndarray], radius: int = 5) -> float:
-    """pi = share of corridor cells (trajectory dilated by ``radius``) over all training cells.
+    """Pi = share of corridor cells (trajectory dilated by ``radius``) over all training cells.
 
     ``masks``: (H,W), (1,H,W) or (B,1,H,W) trajectory masks of the training crops/scenes; use the
     single-trajectory masks for the goal-conditioned head, the aggregate for ablation E.
@@ -80,7 +80,8 @@ def slope_prior(lidar: torch.Tensor, sigma: float = SLOPE_SIGMA) -> torch.Tensor
 
 def height_gradient(lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """|grad h| (m per cell, forward differences) and the mask of cells whose differences only
-    use valid cells (so LiDAR holes do not create cliffs)."""
+    use valid cells (so LiDAR holes do not create cliffs).
+    """
     h = lidar[:, CH["height"] : CH["height"] + 1]
     v = lidar[:, CH["valid"] : CH["valid"] + 1] > 0.5
     gx = F.pad(h[..., :, 1:] - h[..., :, :-1], (0, 1, 0, 0))
@@ -95,7 +96,8 @@ def height_prior(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(prior, mask): g = |grad h| / (per-sample ``quantile`` over masked cells), clamped to 1;
     prior = exp(-g^2 / (2 sigma^2)). Normalising per sample makes it unit- and resolution-free
-    and keeps its meaning "the roughest 5 % of this crop"."""
+    and keeps its meaning "the roughest 5 % of this crop".
+    """
     g, m = height_gradient(lidar)
     q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(
         -1, 1, 1, 1

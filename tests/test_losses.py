@@ -26,7 +26,7 @@ from lightning_trav.priors import (
 
 
 def sp(x: float) -> float:
-    """softplus."""
+    """Softplus."""
     return math.log1p(math.exp(x))
 
 

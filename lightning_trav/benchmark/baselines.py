@@ -72,7 +72,8 @@ def priors_costmap(scene: Scene) -> np.ndarray:
     alone say before any learning. Where the height prior is masked (next to a LiDAR hole, on
     the last row and column) it drops out of the average, as it does from the loss. The height
     prior's 95th percentile is the whole scene's (training takes it per crop), and the loss's
-    per-term mask normalisation is ignored. LiDAR holes take the nearest valid cell's cost."""
+    per-term mask normalisation is ignored. LiDAR holes take the nearest valid cell's cost.
+    """
     import torch  # the priors are the loss's own torch functions; only this method needs torch
 
     from lightning_trav.data.channels import build_lidar_stack
@@ -244,5 +245,6 @@ def sweep_weights(
 
 def site_of(scene: Scene) -> str:
     """The site a scene belongs to: the one prepare recorded (``meta.site``; ``meta.extra['site']``
-    in older scenes), else the scene is a site of its own."""
+    in older scenes), else the scene is a site of its own.
+    """
     return str(scene.meta.site or scene.meta.extra.get("site") or scene.meta.scene_id)

@@ -63,7 +63,8 @@ class CorridorPair:
 
 def anchors(trajectories: list[dict], radius: float, min_support: int = 1) -> np.ndarray:
     """(M, 2) centres of the trajectories' end points, greedily merged within ``radius``;
-    only centres where at least ``min_support`` end points fall (places trips start or end)."""
+    only centres where at least ``min_support`` end points fall (places trips start or end).
+    """
     ends = [np.asarray(t["xy"], np.float64)[[0, -1]] for t in trajectories if len(t["xy"]) >= 2]
     if not ends:
         return np.zeros((0, 2))
@@ -210,7 +211,8 @@ def corridor_summary(rows: list[dict], reference: str | None = None) -> list[dic
     pairs with Delta > 0, and with ``reference`` (a method name) the paired difference
     Delta - Delta_reference over the pairs both scored: its mean, standard error and the share
     of pairs where the method's Delta is larger. Pairing removes the pair-to-pair spread (some
-    alternatives are much worse than others for every costmap), which dominates the std."""
+    alternatives are much worse than others for every costmap), which dominates the std.
+    """
     ref = {r["pair_id"]: r["delta"] for r in rows if r["method"] == reference and math.isfinite(r["delta"])}
     out = []
     for m in dict.fromkeys(r["method"] for r in rows):

@@ -188,7 +188,7 @@ def driven_mean_cost(cost: np.ndarray, grid: SceneGrid, xy: np.ndarray) -> float
 
 
 def ratio(a: float, b: float) -> float:
-    """a / b, NaN when undefined (b == 0 or either is NaN)."""
+    """A / b, NaN when undefined (b == 0 or either is NaN)."""
     if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
         return math.nan
     return a / b

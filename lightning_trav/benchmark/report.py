@@ -93,7 +93,8 @@ def _fmt(v, digits: int = 3) -> str:
 
 def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None) -> str:
     """The table as Markdown: d_F@1 and d_F@K (mean +- std), each with its win rate and Wilcoxon p
-    against its best baseline, the candidates per query, r_c and r_d."""
+    against its best baseline, the candidates per query, r_c and r_d.
+    """
     lines = [
         f"# {title}",
         "",

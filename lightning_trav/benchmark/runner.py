@@ -86,7 +86,8 @@ class BenchmarkResult:
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
     """The start -> goal queries of a scene: its goal-directed trajectories (or their legs with
-    ``leg_m``), straight start-goal distance >= ``min_directness`` x driven length."""
+    ``leg_m``), straight start-goal distance >= ``min_directness`` x driven length.
+    """
     legs = [leg for t in scene.trajectories for leg in split_legs(t, config.leg_m)]
     return [leg for leg in legs if len(leg["xy"]) >= 2 and directness(leg["xy"]) >= config.min_directness]
 

@@ -104,7 +104,8 @@ def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
 
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
     """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K
-    (the d_F@1 columns are paired against ``best_baseline(rows, kinds, "d_frechet_1_m")``)."""
+    (the d_F@1 columns are paired against ``best_baseline(rows, kinds, "d_frechet_1_m")``).
+    """
     methods = list(kinds)
     refs = {m: best_baseline(rows, kinds, m) for m in ("d_frechet_m", "d_frechet_1_m")}
     tables = {m: d_frechet_table(rows, m) for m in refs}

@@ -120,8 +120,9 @@ class TravDataModule(LightningDataModule):
 
     # -- corridor prior ----------------------------------------------------------------------
     def class_prior(self, mask: str = "traj_mask", radius: int = 5) -> float:
-        """pi of the nnPU loss: share of corridor cells (``mask`` dilated by ``radius``) in
-        ``prior_samples`` fixed-seed training crops, with the loss's own corridor definition."""
+        """Pi of the nnPU loss: share of corridor cells (``mask`` dilated by ``radius``) in
+        ``prior_samples`` fixed-seed training crops, with the loss's own corridor definition.
+        """
         from lightning_trav.priors import estimate_class_prior
 
         key = (mask, int(radius))

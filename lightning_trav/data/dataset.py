@@ -55,7 +55,7 @@ def take_window(arr: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarray
 
 
 def resample_imagery(image: np.ndarray | torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """float (3, h, w) imagery resampled to ``size``: area averaging down, bilinear up."""
+    """Float (3, h, w) imagery resampled to ``size``: area averaging down, bilinear up."""
     x = torch.as_tensor(image, dtype=torch.float32)
     if tuple(x.shape[-2:]) == tuple(size):
         return x
@@ -82,7 +82,8 @@ class LoadedScene:
 
 def scene_fingerprint(scene_dir: str | Path) -> str:
     """Short digest of meta.json and the imagery file's size and mtime: a cache written for one
-    preparation of a scene id is never served for another (e.g. a regenerated world)."""
+    preparation of a scene id is never served for another (e.g. a regenerated world).
+    """
     d = Path(scene_dir)
     h = hashlib.sha1((d / META_FILE).read_bytes())
     img = d / f"{RGB_FILE}.tif"

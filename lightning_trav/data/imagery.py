@@ -109,7 +109,7 @@ def check_covers(info: ImageryInfo, crs, extent: tuple[float, float, float, floa
 
 
 def coverage_mask(info: ImageryInfo, grid: SceneGrid, tol_px: float = 0.5) -> np.ndarray:
-    """bool (H, W): cells of ``grid`` whose four corners all fall on the raster's pixels."""
+    """Bool (H, W): cells of ``grid`` whose four corners all fall on the raster's pixels."""
     rows = np.arange(grid.height + 1, dtype=np.float64)
     cols = np.arange(grid.width + 1, dtype=np.float64)
     C, R = np.meshgrid(cols, rows)

@@ -187,7 +187,7 @@ def _folder(raw: Path, name: str) -> Path | None:
 
 
 def find_sources(raw: str | Path) -> dict[str, dict[str, list[Path]]]:
-    """scene stem -> modality -> files, from the raw layout (traces match ``<scene>*.kml|gpx``)."""
+    """Scene stem -> modality -> files, from the raw layout (traces match ``<scene>*.kml|gpx``)."""
     raw = Path(raw)
     if not raw.is_dir():
         raise InputError(f"{raw}: raw data folder not found")
@@ -585,7 +585,7 @@ def _parse_kv(items: list[str]) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """argparse for `prepare`."""
+    """Argparse for `prepare`."""
     p = argparse.ArgumentParser(prog="prepare", description=__doc__.splitlines()[0])
     p.add_argument("--raw", required=True, type=Path, help="raw folder: pointcloud/ geotiff/ OSM/ trajectories/")
     p.add_argument("--out", required=True, type=Path, help="scenes root (one folder per scene + index.json)")

@@ -111,7 +111,8 @@ def assign_sites(
     source: str = "--sites",
 ) -> dict[str, str]:
     """Scene id -> site: from the sites file's mapping when given (every scene must be in it),
-    else by clustering the centres of ``grids`` (scene id -> ``SceneGrid.to_dict()``)."""
+    else by clustering the centres of ``grids`` (scene id -> ``SceneGrid.to_dict()``).
+    """
     if sites_file is not None:
         missing = sorted(set(grids) - set(sites_file))
         if missing:

@@ -25,7 +25,8 @@ def _allocate(groups: list[list[str]], val_fraction: float, test_fraction: float
               rng: np.random.Generator) -> dict[str, list[list[str]]]:
     """Groups to test / val / train by a random permutation: with three or more groups, test and
     val get at least one each and train keeps the rest; with two, one goes to val and none to
-    test; with one, everything is training data."""
+    test; with one, everything is training data.
+    """
     order = rng.permutation(len(groups))
     n = len(groups)
     if n >= 3:

@@ -24,7 +24,8 @@ def _area_of_use(epsg: int) -> tuple[float, float, float, float] | None:
 
 def utm_crs_for(lon: float, lat: float, datum: str = "NAD83") -> CRS:
     """The UTM CRS holding (lon, lat): NAD83 (EPSG:269xx) inside that zone's EPSG area of use
-    (Canada, USA, Puerto Rico), else WGS84 (EPSG:326xx north / 327xx south of the equator)."""
+    (Canada, USA, Puerto Rico), else WGS84 (EPSG:326xx north / 327xx south of the equator).
+    """
     zone, north = utm_zone_for(lon, lat)
     if datum == "NAD83" and north and 1 <= zone <= 23:
         # By longitude alone, Mexico, Central America, Colombia and Venezuela got NAD83 zones

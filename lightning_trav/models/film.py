@@ -57,7 +57,8 @@ class ResidualBlock(nn.Module):
 
 class Refinement(nn.Sequential):
     """Post-fusion refinement: ``n_blocks`` residual blocks, the second dilated (x2) to widen
-    the receptive field at the coarse fusion grid cheaply."""
+    the receptive field at the coarse fusion grid cheaply.
+    """
 
     def __init__(self, channels: int = 64, n_blocks: int = 2) -> None:
         super().__init__(

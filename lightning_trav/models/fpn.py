@@ -11,7 +11,8 @@ def norm2d(channels: int) -> nn.Module:
     """The network's normalisation: BatchNorm, because at inference it is a fixed per-channel
     affine map. GroupNorm/LayerNorm normalise over the spatial extent of whatever input they
     get, so a tiled prediction (deploy, benchmark) would differ from a whole-scene one by up to
-    ~0.1 in T; BatchNorm in eval mode makes tiles agree to float precision."""
+    ~0.1 in T; BatchNorm in eval mode makes tiles agree to float precision.
+    """
     return nn.BatchNorm2d(channels)
 
 
@@ -49,7 +50,8 @@ class FPN(nn.Module):
 class SimplePyramid(nn.Module):
     """ViTDet's simple feature pyramid: single-stride ViT levels -> strides x4, x2, x1, x0.5 of
     the patch grid (deconvolution up, max-pool down), each reduced to ``width`` channels first
-    so the 1024-d tokens are never upsampled."""
+    so the 1024-d tokens are never upsampled.
+    """
 
     def __init__(self, dim: int, n_levels: int, width: int) -> None:
         super().__init__()

@@ -90,7 +90,8 @@ class SmallCNNEncoder(ImageEncoder):
 
 class DINOv3Encoder(ImageEncoder):
     """Frozen DINOv3 ViT: ``n_levels`` evenly spaced blocks (final-normed, DINOv2/3 convention),
-    concatenated on channels by ``encode``; ``decode`` = simple pyramid + FPN + 1x1 to 64."""
+    concatenated on channels by ``encode``; ``decode`` = simple pyramid + FPN + 1x1 to 64.
+    """
 
     def __init__(
         self,

@@ -30,7 +30,8 @@ class ChannelScale(nn.Module):
 
 class LidarCNN(nn.Module):
     """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution (fine
-    geometry such as a 1-cell ditch survives), then average pooling to the fusion grid."""
+    geometry such as a 1-cell ditch survives), then average pooling to the fusion grid.
+    """
 
     def __init__(
         self, in_channels: int = len(LIDAR_CHANNELS), width: int = 64, stride: int = 4

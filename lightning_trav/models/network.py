@@ -237,7 +237,8 @@ def _load_checkpoint(path: Path, trusted: bool) -> dict:
 
 def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tuple[TravNet, dict]:
     """Rebuild the network of a Lightning checkpoint: kwargs from hparams['network'], weights
-    from the ``net.``-prefixed state_dict; returns (net in eval mode, hyper_parameters dict)."""
+    from the ``net.``-prefixed state_dict; returns (net in eval mode, hyper_parameters dict).
+    """
     path = Path(ckpt_path)
     ckpt = _load_checkpoint(path, trusted)
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:

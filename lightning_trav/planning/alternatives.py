@@ -54,14 +54,16 @@ def max_pairwise_overlap(routes: list[np.ndarray], buffer: float) -> float:
 
 def are_distinct(routes: list, buffer: float = 8.0, max_overlap: float = 0.5) -> bool:
     """The distinctness criterion: for every pair, each route has at most ``max_overlap`` of its
-    cells within ``buffer`` cells of the other. Accepts ``Path`` objects or (N, 2) cell arrays."""
+    cells within ``buffer`` cells of the other. Accepts ``Path`` objects or (N, 2) cell arrays.
+    """
     cells = [r.cells if isinstance(r, Path) else np.asarray(r) for r in routes]
     return max_pairwise_overlap(cells, buffer) <= max_overlap
 
 
 def _distinct_from(kept: list[Path], cells: np.ndarray, buffer: float, max_overlap: float) -> bool:
     """``are_distinct([*kept, cells])`` for routes ``kept`` that already pass it among themselves:
-    only the pairs with the new route are measured."""
+    only the pairs with the new route are measured.
+    """
     return all(
         overlap_share(cells, p.cells, buffer) <= max_overlap and overlap_share(p.cells, cells, buffer) <= max_overlap
         for p in kept

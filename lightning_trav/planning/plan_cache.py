@@ -146,7 +146,8 @@ class PlanCache:
         self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """(cost-to-go, goal-rooted tree, hmax): the field a cold plan would compute, bounded at
-        ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``."""
+        ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``.
+        """
         self.buffers(shape)
         key = (goal, float(length_weight))
         if self._key == key and not np.array_equal(self._w, w):

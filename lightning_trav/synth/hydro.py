@@ -145,7 +145,8 @@ def carve_ditches(
     edges: list[float],
 ) -> None:
     """Dig dry roadside ditches beside ``lines``, outside a way edge at signed ``edges`` (half
-    widths, sign = side), with crossing gaps (culverts, field entrances)."""
+    widths, sign = side), with crossing gaps (culverts, field entrances).
+    """
     for xy, edge in zip(lines, edges):
         width, depth = float(rng.uniform(1.4, 2.2)), float(rng.uniform(0.6, 1.1))
         off = np.sign(edge) * (abs(edge) + 0.5 + width / 2.0)

@@ -122,7 +122,8 @@ def test_summary_pairs_methods_against_a_reference():
 def test_grouping_matches_the_synthetic_truth(tmp_path):
     """On the generated default world, every corridor pair found at an origin-destination pair
     of the generator puts that pair's dense-route drivers in the dense corridor and its
-    avoiders in the sparse one. The truth files are read here only, to check the grouping."""
+    avoiders in the sparse one. The truth files are read here only, to check the grouping.
+    """
     import json
 
     from lightning_trav.data.prepare import cli as prepare_cli

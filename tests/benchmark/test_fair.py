@@ -1,5 +1,6 @@
 """The fair benchmark: tuning never reads an evaluated trajectory unless asked, every method gets K
-candidates, d_F@1 is candidate 0's, and what each site's weights were tuned on is reported."""
+candidates, d_F@1 is candidate 0's, and what each site's weights were tuned on is reported.
+"""
 
 from __future__ import annotations
 
@@ -147,7 +148,8 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
 
 def test_tuning_on_another_scenes_folder(tmp_path, prepared_scenes, monkeypatch):
     """An unseen world benchmarked whole (a split file with every scene in test), tuned on the
-    training world's train split; scene ids repeat across the two folders."""
+    training world's train split; scene ids repeat across the two folders.
+    """
     unseen = tmp_path / "unseen"
     shutil.copytree(prepared_scenes, unseen)
     ids = [e["id"] for e in json.loads((unseen / "index.json").read_text())["scenes"]]

@@ -24,8 +24,9 @@ def tiny_dinov3(qkv_bias: bool = True, seed: int = 0) -> torch.nn.Module:
 
 
 def to_meta_layout(sd: dict[str, torch.Tensor], seed: int = 1) -> dict[str, torch.Tensor]:
-    """timm keys -> Meta's original dinov3 keys (storage_tokens, ls*.gamma, fused qkv bias with
-    a masked, here deliberately non-zero, key bias; mask_token and rope periods as in the .pth)."""
+    """Timm keys -> Meta's original dinov3 keys (storage_tokens, ls*.gamma, fused qkv bias with
+    a masked, here deliberately non-zero, key bias; mask_token and rope periods as in the .pth).
+    """
     g = torch.Generator().manual_seed(seed)
     out: dict[str, torch.Tensor] = {}
     dim = sd["cls_token"].shape[-1]
@@ -52,7 +53,7 @@ def to_meta_layout(sd: dict[str, torch.Tensor], seed: int = 1) -> dict[str, torc
 
 
 def to_transformers_layout(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """timm keys -> Hugging Face DINOv3ViTModel keys (convert_dinov3_vit_to_hf.py naming)."""
+    """Timm keys -> Hugging Face DINOv3ViTModel keys (convert_dinov3_vit_to_hf.py naming)."""
     out: dict[str, torch.Tensor] = {
         "embeddings.cls_token": sd["cls_token"],
         "embeddings.register_tokens": sd["reg_token"],
@@ -91,7 +92,7 @@ def to_transformers_layout(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tenso
 
 
 def save_timm_safetensors(model: torch.nn.Module, path: Path) -> Path:
-    """timm state dict -> .safetensors file."""
+    """Timm state dict -> .safetensors file."""
     from safetensors.torch import save_file
 
     save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(path))

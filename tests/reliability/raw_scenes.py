@@ -29,7 +29,8 @@ def origin(k: int) -> tuple[float, float]:
 def write_raw_scene(raw: Path, sid: str, k: int, size: float = 80.0, osm: bool = True, traces: bool = True,
                     stray: int = 0, seed: int = 0, imagery: np.ndarray | None = None) -> None:
     """One ``size`` m square scene, 5 pts/m2; ``stray`` points 300 km north-east (a far-away
-    blunder; farther moves the header centre out of the UTM zone, a check of its own)."""
+    blunder; farther moves the header centre out of the UTM zone, a check of its own).
+    """
     rng = np.random.default_rng(seed + k)
     x0, y0 = origin(k)
     n = int(5 * size * size)

@@ -1,5 +1,6 @@
 """Case 8: float imagery with NaN pixels, an OSM file for another area (the costmap CRS case is in
-test_replan_input.py)."""
+test_replan_input.py).
+"""
 
 from __future__ import annotations
 

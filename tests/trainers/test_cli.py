@@ -194,7 +194,7 @@ def test_missing_scenes_root(tmp_path: Path, capsys) -> None:
 
 
 def test_ddp_two_processes_on_cpu(prepared_scenes: Path, tmp_path: Path) -> None:
-    """fit with strategy=ddp, accelerator=cpu, devices=2 (a subprocess: DDP re-launches the script)."""
+    """Fit with strategy=ddp, accelerator=cpu, devices=2 (a subprocess: DDP re-launches the script)."""
     import os
     import subprocess
     import sys
