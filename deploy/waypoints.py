@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -19,6 +18,7 @@ from rasterio.crs import CRS
 import lightning_trav
 from lightning_trav.geo.crs import to_wgs84, transformer, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import resample_by_chord
 from lightning_trav.geo.raster_io import atomic_path
 
 
@@ -56,57 +56,12 @@ def utm_crs_of(grid: SceneGrid) -> CRS:
     return utm_crs_for(float(lon[0]), float(lat[0]))
 
 
-def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
-    """Waypoints along a polyline, each exactly ``spacing`` (straight line) from the previous one.
-
-    Walks the polyline and drops a point where it leaves the circle of radius ``spacing`` around
-    the last waypoint, so a robot sees equal gaps even along an 8-connected staircase; the first
-    and last points are kept (the last gap is <= ``spacing``).
-    """
-    xy = np.asarray(xy, dtype=np.float64)
-    if spacing <= 0:
-        raise ValueError(f"waypoint spacing must be positive, got {spacing}")
-    if len(xy) < 2:
-        return xy.copy()
-    keep = np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])
-    xy = xy[keep]  # repeated points would give zero-length segments
-    if len(xy) < 2:
-        return np.concatenate([xy, xy])
-    # Plain floats: this loop runs once per segment and waypoint, numpy 2-vectors cost 10x more.
-    px, py = xy[:, 0].tolist(), xy[:, 1].tolist()
-    n = len(px)
-    cx, cy = px[0], py[0]
-    out = [(cx, cy)]
-    seg, u0 = 0, 0.0
-    r2 = float(spacing) * float(spacing)
-    while True:
-        hit = False
-        for j in range(seg, n - 1):
-            ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
-            dx, dy = px[j] - cx, py[j] - cy
-            qa, qb, qc = ex * ex + ey * ey, 2.0 * (dx * ex + dy * ey), dx * dx + dy * dy - r2
-            disc = qb * qb - 4.0 * qa * qc
-            if disc >= 0.0:
-                u = (-qb + math.sqrt(disc)) / (2.0 * qa)  # where the segment leaves the circle
-                lo = u0 if j == seg else 0.0
-                if lo - 1e-12 <= u <= 1.0:
-                    seg, u0, hit = j, max(u, lo), True
-                    break
-        if not hit:
-            break
-        cx, cy = px[seg] + u0 * (px[seg + 1] - px[seg]), py[seg] + u0 * (py[seg + 1] - py[seg])
-        out.append((cx, cy))
-    if math.hypot(px[-1] - cx, py[-1] - cy) > 1e-9 * spacing:
-        out.append((px[-1], py[-1]))
-    return np.array(out, dtype=np.float64)
-
-
 def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None) -> Waypoints:
     """Waypoints every ``spacing_m`` metres (measured in UTM) along a route of grid cells."""
     utm = utm_crs or utm_crs_of(grid)
     x, y = grid.cell_to_world(cells[:, 0], cells[:, 1])
     e, n = transformer(grid.crs, utm).transform(x, y)
-    pts = resample_polyline(np.stack([np.asarray(e), np.asarray(n)], axis=1), spacing_m)
+    pts = resample_by_chord(np.stack([np.asarray(e), np.asarray(n)], axis=1), spacing_m)
     lon, lat = transformer(utm, 4326).transform(pts[:, 0], pts[:, 1])
     return Waypoints(pts[:, 0], pts[:, 1], np.asarray(lon), np.asarray(lat), utm)
 

@@ -28,8 +28,9 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from lightning_trav.benchmark.protocol import driven_mean_cost, resample_polyline
+from lightning_trav.benchmark.protocol import driven_mean_cost
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import cumulative_length, polyline_length, resample_by_arclength
 from lightning_trav.planning import frechet
 
 CORRIDOR_COLUMNS = (
@@ -90,7 +91,7 @@ def section_between(xy: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float)
     ib = np.flatnonzero(np.hypot(*(xy - b).T) <= radius)
     if ia.size == 0 or ib.size == 0:
         return None
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s = cumulative_length(xy)
     gap = np.abs(s[ib][None, :] - s[ia][:, None])
     i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
     i, j = int(ia[i]), int(ib[j])
@@ -133,7 +134,7 @@ def endpoint_groups(
                     g.append({**t, "xy": sec, "anchors": (a.tolist(), b.tolist())})
             if len(g) < 2:
                 continue
-            lengths = np.asarray([np.hypot(*np.diff(x["xy"], axis=0).T).sum() for x in g])
+            lengths = np.asarray([polyline_length(x["xy"]) for x in g])
             g = [x for x, length in zip(g, lengths) if length <= max_stretch * lengths.min()]
             if len(g) >= 2:
                 groups.append(g)
@@ -142,7 +143,7 @@ def endpoint_groups(
 
 def frechet_matrix(trajs: list[dict], step: float) -> np.ndarray:
     """Pairwise discrete Frechet distances of traces resampled at ``step``."""
-    pts = [resample_polyline(t["xy"], step) for t in trajs]
+    pts = [resample_by_arclength(t["xy"], step) for t in trajs]
     n = len(pts)
     d = np.zeros((n, n))
     for i in range(n):

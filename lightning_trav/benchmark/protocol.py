@@ -34,6 +34,7 @@ from pyproj.exceptions import CRSError
 from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import cumulative_length, resample_by_arclength, section
 from lightning_trav.planning import (
     Path,
     astar,
@@ -120,21 +121,6 @@ def _metres_per_unit(crs) -> float:
         return 1.0
 
 
-def resample_polyline(xy: np.ndarray, step: float) -> np.ndarray:
-    """Points at equal arc-length spacing <= ``step`` along a polyline, both ends kept."""
-    xy = np.asarray(xy, dtype=np.float64)
-    if len(xy) < 2:
-        return xy.copy()
-    seg = np.hypot(*np.diff(xy, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    total = s[-1]
-    if total <= 0:
-        return xy[:1].copy()
-    n = max(2, math.ceil(total / step) + 1)
-    t = np.linspace(0.0, total, n)
-    return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
-
-
 def split_legs(trajectory: dict, leg_m: float) -> list[dict]:
     """Consecutive legs of about ``leg_m`` driven metres (world units), each a trajectory of its own.
 
@@ -146,7 +132,7 @@ def split_legs(trajectory: dict, leg_m: float) -> list[dict]:
     xy = np.asarray(trajectory["xy"], dtype=np.float64)
     if leg_m <= 0 or len(xy) < 2:
         return [trajectory]
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s = cumulative_length(xy)
     n = max(1, round(s[-1] / leg_m))
     if n == 1:
         return [trajectory]
@@ -154,10 +140,7 @@ def split_legs(trajectory: dict, leg_m: float) -> list[dict]:
     out = []
     for i in range(n):
         a, b = cuts[i], cuts[i + 1]
-        inner = (s > a) & (s < b)
-        pts = [[np.interp(a, s, xy[:, 0]), np.interp(a, s, xy[:, 1])], *xy[inner].tolist(),
-               [np.interp(b, s, xy[:, 0]), np.interp(b, s, xy[:, 1])]]
-        pts = np.asarray(pts)
+        pts = section(xy, s, a, b)
         out.append({**trajectory, "id": f"{trajectory.get('id', '')}/leg{i:02d}", "xy": pts,
                     "parent_id": trajectory.get("id", ""), "start": pts[0].tolist(), "goal": pts[-1].tolist(),
                     "length_m": float(b - a)})
@@ -172,8 +155,8 @@ def route_frechet_m(
     ``mpu`` (metres per CRS unit) may be passed by callers that already know it.
     """
     step = grid.res
-    a = resample_polyline(cells_to_world(grid, route_cells), step)
-    b = resample_polyline(driven_xy, step)
+    a = resample_by_arclength(cells_to_world(grid, route_cells), step)
+    b = resample_by_arclength(driven_xy, step)
     return float(frechet(a, b)) * (metres_per_unit(grid) if mpu is None else mpu)
 
 

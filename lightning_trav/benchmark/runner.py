@@ -35,7 +35,7 @@ from lightning_trav.benchmark.protocol import (
 )
 from lightning_trav.benchmark.stats import best_baseline, summarize
 from lightning_trav.data.scene import Scene, load_scene
-from lightning_trav.data.traces import directness
+from lightning_trav.geo.polyline import directness
 from lightning_trav.output_dirs import safe_join
 
 BUILTIN_METHODS = ("learned", "geometric", "geometric_insample", "height", "uniform", "priors")

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import polyline_length, segment_lengths
 
 
 def path_length(cells: np.ndarray, res: float) -> float:
@@ -15,7 +16,7 @@ def path_length(cells: np.ndarray, res: float) -> float:
     p = np.asarray(cells, dtype=np.float64)
     if len(p) < 2:
         return 0.0
-    return float(np.hypot(*np.diff(p, axis=0).T).sum() * res)
+    return polyline_length(p) * res
 
 
 def path_mean_cost(cost: np.ndarray, cells: np.ndarray) -> float:
@@ -44,7 +45,7 @@ def path_mean_cost(cost: np.ndarray, cells: np.ndarray) -> float:
     v = c[r, k]
     if len(q) == 1:
         return float(v[0])
-    seg = np.hypot(*np.diff(q, axis=0).T)
+    seg = segment_lengths(q)
     mid = 0.5 * (v[:-1] + v[1:])
     ok = np.isfinite(mid) & (seg > 0)
     if not ok.any():

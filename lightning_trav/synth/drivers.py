@@ -17,11 +17,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from lightning_trav.geo.polyline import cumulative_length, polyline_length
 from lightning_trav.planning import astar, snap_to_traversable
 from lightning_trav.synth.geometry import (
     cells_to_polyline,
     distance_to,
-    polyline_length,
     smooth_walk,
 )
 from lightning_trav.synth.noise import fbm
@@ -101,7 +101,7 @@ def _lead(rng: np.random.Generator, p: np.ndarray, side: int, length: float) -> 
 
 
 def _truncate(xy: np.ndarray, max_len: float) -> np.ndarray:
-    d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    d = cumulative_length(xy)
     if d[-1] <= max_len:
         return xy
     k = int(np.searchsorted(d, max_len))

@@ -6,20 +6,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 from shapely.geometry import LineString
 
-
-def polyline_length(xy: np.ndarray) -> float:
-    """Length of an (N, 2) polyline."""
-    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
-
-
-def resample(xy: np.ndarray, step: float) -> np.ndarray:
-    """Points every ``step`` metres along the polyline (ends kept)."""
-    d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
-    if d[-1] <= 0:
-        return xy[:1].copy()
-    n = max(int(np.ceil(d[-1] / step)), 1)
-    s = np.linspace(0.0, d[-1], n + 1)
-    return np.stack([np.interp(s, d, xy[:, 0]), np.interp(s, d, xy[:, 1])], axis=1)
+from lightning_trav.geo.polyline import resample_by_arclength
 
 
 def chaikin(xy: np.ndarray, iterations: int = 3) -> np.ndarray:
@@ -72,7 +59,7 @@ def rasterise_lines(lines: list[np.ndarray], shape: tuple[int, int], res: float)
     for i, xy in enumerate(lines):
         if len(xy) < 1:
             continue
-        p = resample(xy, res * 0.4) if len(xy) > 1 else xy
+        p = resample_by_arclength(xy, res * 0.4) if len(xy) > 1 else xy
         r = np.floor(p[:, 1] / res).astype(np.int64)
         c = np.floor(p[:, 0] / res).astype(np.int64)
         ok = (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])

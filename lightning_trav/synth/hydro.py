@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lightning_trav.synth.geometry import nearest_line, offset_polyline, resample, smooth_walk
+from lightning_trav.geo.polyline import resample_by_arclength
+from lightning_trav.synth.geometry import nearest_line, offset_polyline, smooth_walk
 
 
 @dataclass
@@ -150,7 +151,7 @@ def carve_ditches(
     for xy, edge in zip(lines, edges):
         width, depth = float(rng.uniform(1.4, 2.2)), float(rng.uniform(0.6, 1.1))
         off = np.sign(edge) * (abs(edge) + 0.5 + width / 2.0)
-        side = offset_polyline(resample(xy, 1.0), off)
+        side = offset_polyline(resample_by_arclength(xy, 1.0), off)
         # Crossings every 30-90 m: the ditch is split into runs with 5-9 m gaps.
         s, n = int(rng.integers(0, 10)), len(side)
         while s < n:

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lightning_trav.geo.polyline import resample_by_arclength, segment_lengths
 from lightning_trav.synth.drivers import Driver
-from lightning_trav.synth.geometry import offset_polyline, resample
+from lightning_trav.synth.geometry import offset_polyline
 
 HZ = 1.0
 
@@ -75,12 +76,12 @@ def drive(
         t = np.arange(n, dtype=float) / HZ
         return Fixes(t, true + gps_error(rng, n, drv.gps_sigma_m, drv.gps_tau_s), true, [])
     walking = kind == "walking"
-    p = resample(xy, 1.0)
+    p = resample_by_arclength(xy, 1.0)
     if not walking and len(p) > 3:
         wander = _moving_average(rng.standard_normal(len(p)), 30) * 1.5
         p = offset_polyline(p, drv.lateral_offset_m + 0.3 * wander)
     v = speed_profile(rng, p, cost_at(p), drv, walking)
-    ds = np.hypot(*np.diff(p, axis=0).T)
+    ds = segment_lengths(p)
     t_node = np.r_[0.0, np.cumsum(ds / (0.5 * (v[1:] + v[:-1])))]
     stops = []
     if not walking and rng.random() < stop_prob and len(p) > 200:

@@ -10,13 +10,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lightning_trav.geo.polyline import polyline_length
 from lightning_trav.planning import astar, snap_to_traversable
 from lightning_trav.synth.geometry import (
     block_mean,
     cells_to_polyline,
     distance_to,
     nearest_line,
-    polyline_length,
     rasterise_lines,
 )
 from lightning_trav.synth.noise import smooth_noise, to_unit
@@ -105,7 +105,7 @@ def _snap_to_edge(xy: np.ndarray, size: float, entry: np.ndarray | None) -> np.n
     return xy
 
 
-def build_network(
+def build_road_network(
     rng: np.random.Generator, slope: np.ndarray, water: np.ndarray, stream: np.ndarray, res: float, size: float
 ) -> Network:
     """Plan the road, tracks and paths over a ``res`` grid (slope in degrees, masks bool)."""

@@ -22,6 +22,7 @@ from tqdm import tqdm
 from lightning_trav import InputError, __version__
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import polyline_length
 from lightning_trav.geo.raster_io import write_geotiff
 from lightning_trav.synth.config import MODALITY_DIRS, TRUTH_DIR, SynthConfig, scene_id
 from lightning_trav.synth.cost import stem_density, stem_mask, surface_cost, true_cost
@@ -29,7 +30,6 @@ from lightning_trav.synth.drivers import RoutePlanner
 from lightning_trav.synth.geometry import (
     block_max,
     block_mean,
-    polyline_length,
     sample_bilinear,
 )
 from lightning_trav.synth.hydro import carve_ditches, make_water, ring_mask
@@ -37,7 +37,7 @@ from lightning_trav.synth.lidar_sim import simulate
 from lightning_trav.synth.motion import drive
 from lightning_trav.synth.render import Sun, render_rgb
 from lightning_trav.synth.terrain import base_height, carve_pits
-from lightning_trav.synth.tracks import build_network, coarse_slope, way_rasters
+from lightning_trav.synth.tracks import build_road_network, coarse_slope, way_rasters
 from lightning_trav.synth.vegetation import TCONIFER, grow, stamp_crowns
 from lightning_trav.synth.writers import (
     iso_times,
@@ -90,7 +90,7 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
     height = base_height(rng["terrain"], shape, res)
     hyd = make_water(rng["water"], height, res, size)
     stream_w = hyd.water & (hyd.channel_depth > 0.05)
-    net = build_network(rng["tracks"], coarse_slope(height, res, f), block_mean(hyd.water.astype(float), f) > 0.5,
+    net = build_road_network(rng["tracks"], coarse_slope(height, res, f), block_mean(hyd.water.astype(float), f) > 0.5,
                         block_max(stream_w, f), cfg.truth_res, size)
     ways = net.ways
     way_dist, way_idx = way_rasters(ways, shape, res)

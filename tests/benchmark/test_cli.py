@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from lightning_trav.benchmark.cli import cli
-from lightning_trav.benchmark.protocol import ROW_COLUMNS, resample_polyline
+from lightning_trav.benchmark.protocol import ROW_COLUMNS
 from lightning_trav.benchmark.stats import SUMMARY_COLUMNS
 from lightning_trav.data.scene import load_scene
 from lightning_trav.data.splits import scene_split
+from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.geo.raster_io import write_geotiff
 from lightning_trav.planning import frechet
 
@@ -72,8 +73,8 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
     by_row = {(r["trajectory_id"], r["method"]): r for r in rows if r["scene"] == sid}
     for f in chosen:
         p = f["properties"]
-        a = resample_polyline(np.array(f["geometry"]["coordinates"]), 1.0)
-        b = resample_polyline(driven[p["trajectory_id"]], 1.0)
+        a = resample_by_arclength(np.array(f["geometry"]["coordinates"]), 1.0)
+        b = resample_by_arclength(driven[p["trajectory_id"]], 1.0)
         row = by_row[(p["trajectory_id"], p["method"])]
         assert frechet(a, b) == pytest.approx(float(row["d_frechet_m"]), rel=1e-6, abs=1e-9)
         assert int(row["chosen_index"]) == p["candidate_index"]

@@ -13,10 +13,11 @@ import pytest
 
 from lightning_trav.benchmark import runner
 from lightning_trav.benchmark.cli import cli
-from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory, resample_polyline
+from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
 from lightning_trav.data.scene import load_scene
 from lightning_trav.data.splits import split_ids
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.planning import frechet, plan_routes
 
 FAST = ("--sweep-step", "0.5")  # 21 weightings instead of 126: the tests check what is read, not the optimum
@@ -120,8 +121,8 @@ def test_every_method_gets_k_candidates_and_d_f1_is_candidate_0(tmp_path, prepar
         assert first
         for f in first:
             p = f["properties"]
-            d = frechet(resample_polyline(np.asarray(f["geometry"]["coordinates"]), 1.0),
-                        resample_polyline(driven[p["trajectory_id"]], 1.0))
+            d = frechet(resample_by_arclength(np.asarray(f["geometry"]["coordinates"]), 1.0),
+                        resample_by_arclength(driven[p["trajectory_id"]], 1.0))
             row = by[(p["trajectory_id"], p["method"])]
             assert float(row["d_frechet_1_m"]) == pytest.approx(d, rel=1e-6, abs=1e-9)
             assert float(row["d_frechet_1_m"]) >= float(row["d_frechet_m"]) - 1e-9

@@ -14,11 +14,11 @@ from lightning_trav.benchmark.protocol import (
     STATUS_UNREACHABLE,
     PlanSettings,
     evaluate_trajectory,
-    resample_polyline,
     route_frechet_m,
     route_metrics,
 )
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.planning import cells_to_world
 
 RES = 2.0  # metres per cell: every distance below is checked in metres, not cells
@@ -66,7 +66,7 @@ def test_sparse_gps_fixes_do_not_inflate_frechet():
     dense = cells_to_world(grid, straight)
     sparse = dense[::10]
     assert route_frechet_m(grid, straight, sparse) == pytest.approx(0.0, abs=1e-9)
-    pts = resample_polyline(sparse, RES)
+    pts = resample_by_arclength(sparse, RES)
     assert len(pts) == 21 and np.allclose(pts, dense)
 
 

@@ -12,7 +12,6 @@ from rasterio.crs import CRS
 
 from deploy.waypoints import (
     elevation_at,
-    resample_polyline,
     route_waypoints,
     utm_crs_of,
     write_gpx,
@@ -21,6 +20,7 @@ from deploy.waypoints import (
 )
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, transformer
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.geo.polyline import resample_by_chord
 
 
 def test_utm_wgs84_round_trip_under_1mm() -> None:
@@ -35,7 +35,7 @@ def test_utm_wgs84_round_trip_under_1mm() -> None:
 
 def test_resample_spacing_exact_and_endpoints_kept() -> None:
     xy = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 25.0]])  # 55 m, one corner
-    pts = resample_polyline(xy, 10.0)
+    pts = resample_by_chord(xy, 10.0)
     assert np.allclose(pts[0], xy[0]) and np.allclose(pts[-1], xy[-1])
     assert np.allclose(pts[1:4], [[10, 0], [20, 0], [30, 0]])
     # after the corner: the point on the second leg 10 m (straight line) from (30, 0)
@@ -44,11 +44,11 @@ def test_resample_spacing_exact_and_endpoints_kept() -> None:
     assert len(pts) == 7 and np.allclose(gaps[:-1], 10.0) and 0 < gaps[-1] <= 10.0
     # a staircase (8-connected grid route): chords, not arc length, are the spacing
     stair = np.cumsum(np.tile([[1.0, 0.0], [1.0, 1.0]], (40, 1)), axis=0)
-    g = np.hypot(*np.diff(resample_polyline(stair, 3.0), axis=0).T)
+    g = np.hypot(*np.diff(resample_by_chord(stair, 3.0), axis=0).T)
     assert np.allclose(g[:-1], 3.0) and g[-1] <= 3.0
     # duplicate points and a zero-length route do not break it
-    assert len(resample_polyline(np.array([[0.0, 0], [0, 0], [0, 5.0]]), 2.0)) == 4
-    assert len(resample_polyline(np.array([[1.0, 1.0], [1.0, 1.0]]), 2.0)) == 2
+    assert len(resample_by_chord(np.array([[0.0, 0], [0, 0], [0, 5.0]]), 2.0)) == 4
+    assert len(resample_by_chord(np.array([[1.0, 1.0], [1.0, 1.0]]), 2.0)) == 2
 
 
 def test_route_waypoints_spacing_in_metres_on_a_feet_grid() -> None:
