@@ -49,6 +49,7 @@ from rasterio.features import rasterize
 from shapely.geometry.base import BaseGeometry
 
 from lightning_trav import InputError
+from lightning_trav.data.runs import true_runs
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 
@@ -252,12 +253,6 @@ def _read_ogr(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmF
     return out
 
 
-def _true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) ranges of the True runs of a boolean array."""
-    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
-
-
 def _read_osmium(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> OsmFeatures:
     import osmium
 
@@ -268,7 +263,8 @@ def _read_osmium(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> O
     def overlaps(xy: np.ndarray) -> bool:
         if bb is None:
             return True
-        return not (xy[:, 0].max() < bb[0] or xy[:, 0].min() > bb[2] or xy[:, 1].max() < bb[1] or xy[:, 1].min() > bb[3])
+        return not (xy[:, 0].max() < bb[0] or xy[:, 0].min() > bb[2]
+                    or xy[:, 1].max() < bb[1] or xy[:, 1].min() > bb[3])
 
     area_filter = osmium.filter.KeyFilter("natural", "landuse", "water", "waterway")
     try:
@@ -289,7 +285,7 @@ def _read_osmium(path: Path, crs: CRS, bounds: tuple | None, margin: float) -> O
                 xy = np.array([(loc.lon, loc.lat) if v else (np.nan, np.nan) for loc, v in zip(locs, ok)],
                               dtype=np.float64).reshape(-1, 2)
                 # a way cut by the extract's border keeps its runs of located nodes
-                for s, e in _true_runs(ok):
+                for s, e in true_runs(ok):
                     if e - s >= 2 and overlaps(xy[s:e]):
                         lines_ll.append((xy[s:e], tags))
             elif obj.is_area() and is_water_area(tags):
