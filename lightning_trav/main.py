@@ -24,7 +24,7 @@ from lightning_trav.cli_errors import run_cli
 # Subcommands that are not Lightning's, dispatched before LightningCLI (module, function).
 SUBCOMMANDS = {
     "synth": ("lightning_trav.synth.cli", "cli"),
-    "prepare": ("lightning_trav.data.prepare", "cli"),
+    "prepare": ("lightning_trav.data.prepare_cli", "cli"),
     "benchmark": ("lightning_trav.benchmark.cli", "cli"),
 }
 

@@ -12,7 +12,8 @@ from affine import Affine
 from pyproj import Transformer
 from rasterio.crs import CRS
 
-from lightning_trav.data.prepare import cli, find_scenes
+from lightning_trav.data.prepare_cli import cli
+from lightning_trav.data.prepare_sources import find_scenes
 from lightning_trav.data.scene import list_scenes, load_scene
 from lightning_trav.synth.writers import iso_times, write_gpkg, write_kml
 from tests.data.test_imagery import write_tif

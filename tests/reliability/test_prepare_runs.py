@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from lightning_trav.data import prepare as prep
-from lightning_trav.data.prepare import cli
+from lightning_trav.data import prepare_scene, prepare_steps
+from lightning_trav.data.prepare_cli import cli
 from lightning_trav.data.prepare_workers import run_jobs
 from lightning_trav.data.scene import list_scenes, load_scene, read_meta
 from tests.reliability.raw_scenes import prepare_args, write_raw_scene
@@ -90,14 +90,14 @@ def test_an_unexpected_exception_in_one_scene_is_a_bug_with_its_traceback(tmp_pa
     raw, out = tmp_path / "raw", tmp_path / "scenes"
     write_raw_scene(raw, "a", 0)
     write_raw_scene(raw, "b", 1)
-    real = prep.build_scene
+    real = prepare_scene.build_scene
 
     def flaky(scene_id, *args, **kw):
         if scene_id == "a":
             raise ZeroDivisionError("a bug")
         return real(scene_id, *args, **kw)
 
-    monkeypatch.setattr(prep, "build_scene", flaky)
+    monkeypatch.setattr(prepare_scene, "build_scene", flaky)
     assert cli(prepare_args(raw, out)) == 1
     err = capsys.readouterr().err
     assert "bug: scene a failed with an unexpected exception" in err and "Traceback" in err
@@ -112,7 +112,7 @@ def test_a_full_disk_is_one_error_line_per_scene(tmp_path, capsys, monkeypatch):
     def full(path, *a, **kw):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
-    monkeypatch.setattr(prep, "write_geotiff", full)
+    monkeypatch.setattr(prepare_steps, "write_geotiff", full)
     assert cli(prepare_args(raw, out)) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
     assert len(err) == 1 and err[0].endswith("/height.tif: No space left on device")

@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from lightning_trav.data.prepare import cli
+from lightning_trav.data.prepare_cli import cli
 from lightning_trav.data.scene import load_scene
 from tests.reliability.raw_scenes import prepare_args, write_raw_scene
 
