@@ -96,15 +96,15 @@ def _rgb_bands(src: rasterio.DatasetReader) -> list[int]:
 def check_covers(info: ImageryInfo, crs, extent: tuple[float, float, float, float], tol_px: float = 1.0) -> None:
     """Raise InputError unless the raster covers ``extent`` (left, bottom, right, top in ``crs``)."""
     try:
-        l, b, r, t = transform_bounds(crs, info.crs, *extent, densify_pts=21)
+        x0, y0, x1, y1 = transform_bounds(crs, info.crs, *extent, densify_pts=21)
     except Exception as exc:  # noqa: BLE001 - GDAL/PROJ raise many types
         raise InputError(f"{info.path}: cannot transform the LiDAR extent into the imagery CRS ({exc})") from None
     L, B, R, T = info.bounds
     tol = tol_px * max(abs(R - L) / info.width, abs(T - B) / info.height)
-    if l < L - tol or b < B - tol or r > R + tol or t > T + tol:
+    if x0 < L - tol or y0 < B - tol or x1 > R + tol or y1 > T + tol:
         raise InputError(
             f"{info.path}: imagery does not cover the LiDAR extent (imagery {L:.1f},{B:.1f},{R:.1f},{T:.1f} vs "
-            f"LiDAR {l:.1f},{b:.1f},{r:.1f},{t:.1f} in the imagery CRS)"
+            f"LiDAR {x0:.1f},{y0:.1f},{x1:.1f},{y1:.1f} in the imagery CRS)"
         )
 
 

@@ -234,7 +234,8 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
         if not (np.isfinite(lon[0]) and np.isfinite(lat[0]) and abs(lat[0]) <= 90):
             raise InputError(f"{path}: CRS cannot be transformed to WGS84 (centre maps to {lon[0]}, {lat[0]})")
         aou = hsrc.area_of_use
-        if aou is not None and not (aou.west - 5 <= lon[0] <= aou.east + 5 and aou.south - 5 <= lat[0] <= aou.north + 5):
+        near = aou is None or (aou.west - 5 <= lon[0] <= aou.east + 5 and aou.south - 5 <= lat[0] <= aou.north + 5)
+        if not near:
             raise InputError(f"{path}: points centre on lon {lon[0]:.2f}, lat {lat[0]:.2f}, far outside the area of "
                              f"{hsrc.name!r} (wrong CRS? pass --lidar-crs)")
         dst = utm_crs_for(float(lon[0]), float(lat[0]))

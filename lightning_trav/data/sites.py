@@ -88,7 +88,8 @@ def cluster_sites(centres: dict[str, tuple[float, float]], radius_km: float = DE
     for lab in np.unique(label):
         members = label == lab
         # Mean of unit vectors: a site straddling the antimeridian keeps a sensible centre.
-        mlon = math.degrees(math.atan2(np.sin(np.radians(lon[members])).mean(), np.cos(np.radians(lon[members])).mean()))
+        rad = np.radians(lon[members])
+        mlon = math.degrees(math.atan2(np.sin(rad).mean(), np.cos(rad).mean()))
         name = f"site_{lat[members].mean():.2f}_{mlon:.2f}"
         for i in np.flatnonzero(members):
             out[ids[i]] = name
@@ -110,8 +111,10 @@ def assign_sites(
     grids: dict[str, dict], sites_file: dict[str, str] | None = None, radius_km: float = DEFAULT_SITE_RADIUS_KM,
     source: str = "--sites",
 ) -> dict[str, str]:
-    """Scene id -> site: from the sites file's mapping when given (every scene must be in it),
-    else by clustering the centres of ``grids`` (scene id -> ``SceneGrid.to_dict()``).
+    """Scene id -> site: from the sites file's mapping when given, else by clustering scene centres.
+
+    With ``sites_file`` every scene must be in it; otherwise the centres of ``grids`` (scene id
+    -> ``SceneGrid.to_dict()``) are clustered.
     """
     if sites_file is not None:
         missing = sorted(set(grids) - set(sites_file))

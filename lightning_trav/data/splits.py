@@ -3,8 +3,9 @@
 Every scene goes to exactly one split. Scenes whose footprints intersect (same CRS, overlapping
 bounds in ``index.json``) are grouped and assigned together, so no ground is shared between
 training and evaluation; every site (``data/sites.py``) with three or more such groups puts
-groups in train, val and test, so each test site has training scenes of its own. A split file is JSON ``{"train": [ids], "val": [ids], "test": [ids]}``;
-``benchmark --split test`` reads the same file through :func:`scene_split`.
+groups in train, val and test, so each test site has training scenes of its own. A split file
+is JSON ``{"train": [ids], "val": [ids], "test": [ids]}``; ``benchmark --split test`` reads the
+same file through :func:`scene_split`.
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ SPLITS = ("train", "val", "test")
 
 def _allocate(groups: list[list[str]], val_fraction: float, test_fraction: float,
               rng: np.random.Generator) -> dict[str, list[list[str]]]:
-    """Groups to test / val / train by a random permutation: with three or more groups, test and
-    val get at least one each and train keeps the rest; with two, one goes to val and none to
-    test; with one, everything is training data.
+    """Groups to test / val / train by a random permutation.
+
+    With three or more groups, test and val get at least one each and train keeps the rest; with
+    two, one goes to val and none to test; with one, everything is training data.
     """
     order = rng.permutation(len(groups))
     n = len(groups)

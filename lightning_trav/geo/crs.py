@@ -23,8 +23,10 @@ def _area_of_use(epsg: int) -> tuple[float, float, float, float] | None:
 
 
 def utm_crs_for(lon: float, lat: float, datum: str = "NAD83") -> CRS:
-    """The UTM CRS holding (lon, lat): NAD83 (EPSG:269xx) inside that zone's EPSG area of use
-    (Canada, USA, Puerto Rico), else WGS84 (EPSG:326xx north / 327xx south of the equator).
+    """The UTM CRS holding (lon, lat), NAD83 where that datum's zone applies, else WGS84.
+
+    NAD83 (EPSG:269xx) inside that zone's EPSG area of use (Canada, USA, Puerto Rico), else WGS84
+    (EPSG:326xx north / 327xx south of the equator).
     """
     zone, north = utm_zone_for(lon, lat)
     if datum == "NAD83" and north and 1 <= zone <= 23:

@@ -1,5 +1,7 @@
-"""GeoJSON as GIS tools expect it (RFC 7946: WGS84 lon/lat, no ``crs`` member), with the projected
-original kept in a sibling ``<stem>_utm.geojson`` (no torch).
+"""GeoJSON as GIS tools expect it (RFC 7946: WGS84 lon/lat), the projected original kept beside it.
+
+The lon/lat file has no ``crs`` member; the scene-CRS original goes to a sibling
+``<stem>_utm.geojson`` (no torch).
 
 Writers build one FeatureCollection in the scene CRS (exact metres, what the project's readers use)
 and call :func:`write_geojson_lonlat`, which writes both files atomically.

@@ -79,7 +79,8 @@ class SceneGrid:
     @classmethod
     def from_transform(cls, crs: CRS, transform: Affine, width: int, height: int) -> SceneGrid:
         """Grid from a north-up rasterio transform with square cells."""
-        if abs(transform.b) > 1e-12 or abs(transform.d) > 1e-12 or abs(transform.a + transform.e) > 1e-9 * abs(transform.a):
+        rotated = abs(transform.b) > 1e-12 or abs(transform.d) > 1e-12
+        if rotated or abs(transform.a + transform.e) > 1e-9 * abs(transform.a):
             raise ValueError(f"transform is not north-up with square cells: {tuple(transform)[:6]}")
         return cls(CRS.from_user_input(crs), transform.c, transform.f, transform.a, int(width), int(height))
 

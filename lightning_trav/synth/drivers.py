@@ -1,5 +1,7 @@
-"""Drivers: who goes where, on which route. Each plans on the hidden true cost seen through
-their own noise (a perturbed cost and their own preference weights).
+"""Drivers: who goes where, on which route.
+
+Each plans on the hidden true cost seen through their own noise (a perturbed cost and their own
+preference weights).
 
 Popular origin-destination pairs are driven by many drivers: their routes, planned on mildly
 perturbed costs, pile up in one dense corridor. A few drivers between the same ends avoid that

@@ -145,8 +145,9 @@ def carve_ditches(
     rng: np.random.Generator, height: np.ndarray, res: float, hyd: Hydro, lines: list[np.ndarray],
     edges: list[float],
 ) -> None:
-    """Dig dry roadside ditches beside ``lines``, outside a way edge at signed ``edges`` (half
-    widths, sign = side), with crossing gaps (culverts, field entrances).
+    """Dig dry roadside ditches beside ``lines``, with crossing gaps (culverts, field entrances).
+
+    Each ditch lies outside a way edge at signed ``edges`` (half widths, sign = side).
     """
     for xy, edge in zip(lines, edges):
         width, depth = float(rng.uniform(1.4, 2.2)), float(rng.uniform(0.6, 1.1))

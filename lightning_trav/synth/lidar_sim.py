@@ -39,7 +39,8 @@ class Points:
         return len(self.x)
 
 
-def pulses(rng: np.random.Generator, size: float, density: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+def pulses(rng: np.random.Generator, size: float,
+           density: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """Pulse positions (local m), their flight line, and its cross-track offset; strips N-S or E-W."""
     ns = bool(rng.random() < 0.5)
     n_lines = int(np.ceil((size + SWATH_M) / LINE_SPACING_M)) + 1
@@ -91,7 +92,8 @@ def simulate(
     on_water = wl > g - 0.01
     refl, sh, gr = at(reflectance), at(shrub_height), at(grass_height)
     c = BilinearSampler(chm.shape, chm_res, x, y)(chm)
-    ci = np.clip((y / chm_res).astype(np.int64), 0, chm.shape[0] - 1), np.clip((x / chm_res).astype(np.int64), 0, chm.shape[1] - 1)
+    ci = (np.clip((y / chm_res).astype(np.int64), 0, chm.shape[0] - 1),
+          np.clip((x / chm_res).astype(np.int64), 0, chm.shape[1] - 1))
     con = conifer_at[ci]  # -1 open, 0 broadleaf, 1 conifer
     tree = (c > 1.5) & (rng.random(n) < 0.94)  # a few pulses slip through the crown edge untouched
     shrub = ~tree & (sh > 0.3) & (rng.random(n) < 0.8)
@@ -139,7 +141,10 @@ def simulate(
     t_line = line_k[pi] * 600.0 + along / AIRCRAFT_MPS  # strips 10 min apart
     scan = np.clip(off_k[pi] / (SWATH_M / 2) * MAX_SCAN_DEG, -MAX_SCAN_DEG, MAX_SCAN_DEG)
     order = np.lexsort((rn, t_line))
-    sel = lambda a: a[order]
+
+    def sel(a: np.ndarray) -> np.ndarray:
+        return a[order]
+
     return Points(
         x=sel(px), y=sel(py), z=sel(zz),
         intensity=np.clip(sel(inten), 1, 65535).astype(np.uint16),

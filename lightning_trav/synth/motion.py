@@ -48,7 +48,8 @@ def gps_error(rng: np.random.Generator, n: int, sigma: float, tau: float) -> np.
     return e + rng.standard_normal((n, 2)) * 0.25
 
 
-def speed_profile(rng: np.random.Generator, p: np.ndarray, cost_at: np.ndarray, drv: Driver, walking: bool) -> np.ndarray:
+def speed_profile(rng: np.random.Generator, p: np.ndarray, cost_at: np.ndarray, drv: Driver,
+                  walking: bool) -> np.ndarray:
     """Speed (m/s) at each 1 m-spaced point of ``p``."""
     n = len(p)
     if walking:

@@ -1,6 +1,8 @@
-"""RGB orthophoto rendering, consistent with the truth: bare soil on tracks, gravel on the road,
-meadow greens and dry patches, shrub blotches, sunlit/shaded tree crowns with cast shadows,
-dark water, damp ditches, raw soil in pits, hillshade from the terrain, sensor blur and noise.
+"""RGB orthophoto rendering, consistent with the truth.
+
+Bare soil on tracks, gravel on the road, meadow greens and dry patches, shrub blotches,
+sunlit/shaded tree crowns with cast shadows, dark water, damp ditches, raw soil in pits,
+hillshade from the terrain, sensor blur and noise.
 """
 
 from __future__ import annotations
@@ -95,7 +97,10 @@ def render_rgb(
     """
     shape = chm.shape
     up = {k: upsample_to(v.astype(np.float64), base_res, shape, img_res) for k, v in fields.items()}
-    tex = lambda s: smooth_noise(rng, shape, img_res, s)
+
+    def tex(scale: float) -> np.ndarray:
+        return smooth_noise(rng, shape, img_res, scale)
+
     dry = np.clip(up["dryness"] + 0.15 * tex(3.0), 0, 1)
     img = GRASS_GREEN * (1 - dry[..., None]) + GRASS_DRY * dry[..., None]
     img *= (1 + 0.07 * tex(1.0) + 0.05 * rng.standard_normal(shape))[..., None]  # tufts

@@ -61,7 +61,8 @@ def carve_pits(
         r0, c0 = divmod(i, shape[1])
         radius = float(rng.uniform(2.5, 7.0))
         half = int((radius * 1.8 + 2) / res)
-        ra, rb, ca, cb = max(r0 - half, 0), min(r0 + half + 1, shape[0]), max(c0 - half, 0), min(c0 + half + 1, shape[1])
+        ra, rb = max(r0 - half, 0), min(r0 + half + 1, shape[0])
+        ca, cb = max(c0 - half, 0), min(c0 + half + 1, shape[1])
         if keep_out[ra:rb, ca:cb].any():
             continue
         pit = Pit((c0 + 0.5) * res, (r0 + 0.5) * res, radius, float(rng.uniform(1.3, 3.0)),
@@ -72,7 +73,8 @@ def carve_pits(
         u, v = (dx * ca_ + dy * sa) / pit.aspect, -dx * sa + dy * ca_
         r = np.hypot(u, v)
         theta = np.arctan2(v, u)
-        edge = radius * (1 + 0.12 * np.sin(3 * theta + rng.uniform(0, 6.3)) + 0.06 * np.sin(5 * theta + rng.uniform(0, 6.3)))
+        edge = radius * (1 + 0.12 * np.sin(3 * theta + rng.uniform(0, 6.3))
+                         + 0.06 * np.sin(5 * theta + rng.uniform(0, 6.3)))
         wall = rng.uniform(0.35, 0.8)  # horizontal run of the wall: 1.3-3 m deep over < 1 m = steep
         d = pit.depth * np.clip((edge - r) / wall, 0.0, 1.0)
         rim = 0.25 * np.clip(1.0 - np.abs(r - edge - 1.0) / 1.0, 0.0, 1.0) * (r > edge)  # spoil heap

@@ -137,7 +137,8 @@ def build_road_network(
 
     def add(cells: np.ndarray, kind: str, endpoints: tuple[int, int]) -> None:
         if kind == "road":
-            highway, grade, width, mapped = str(rng.choice(["unclassified", "service"])), None, rng.uniform(4.5, 6.0), True
+            highway, grade, mapped = str(rng.choice(["unclassified", "service"])), None, True
+            width = rng.uniform(4.5, 6.0)
         elif kind == "track":
             grade = str(rng.choice(TRACK_GRADES, p=[0.1, 0.25, 0.3, 0.2, 0.15]))
             highway, width, mapped = "track", rng.uniform(2.8, 3.6), bool(rng.random() < 0.4)

@@ -145,9 +145,10 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
     if ways:
         kv = np.array([REFLECTANCE[w.surface_key] for w in ways])[np.maximum(way_idx, 0)]
         refl = np.where(way_dist <= half, kv, refl)
-    return {"cfg": cfg, "index": index, "rng": rng, "height": height, "hyd": hyd, "net": net, "ways": ways, "way_dist": way_dist,
-                "way_idx": way_idx, "pits": pits, "pit_depth": pit_depth, "veg": veg, "chm_f": chm_f, "top_f": top_f, "cost": cost,
-                "water_level": water_level, "reflectance": refl, "shape": shape}
+    return {"cfg": cfg, "index": index, "rng": rng, "height": height, "hyd": hyd, "net": net, "ways": ways,
+            "way_dist": way_dist, "way_idx": way_idx, "pits": pits, "pit_depth": pit_depth, "veg": veg,
+            "chm_f": chm_f, "top_f": top_f, "cost": cost, "water_level": water_level, "reflectance": refl,
+            "shape": shape}
 
 
 def _to_world(grid: SceneGrid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +252,8 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
     sun = Sun(float(rr.uniform(135, 225)), float(rr.uniform(45, 65)))
     rgb = render_rgb(rr, fields, cfg.base_res, w["ways"], w["veg"].trees, w["chm_f"], w["top_f"], cfg.img_res, sun)
     # --- LiDAR
-    conifer = np.where(w["top_f"] >= 0, w["veg"].trees[np.maximum(w["top_f"], 0), TCONIFER] if len(w["veg"].trees) else 0, -1)
+    trees = w["veg"].trees
+    conifer = np.where(w["top_f"] >= 0, trees[np.maximum(w["top_f"], 0), TCONIFER] if len(trees) else 0, -1)
     pts = simulate(rng["lidar"], cfg.size_m, cfg.density, cfg.base_res, w["height"], w["water_level"],
                    w["reflectance"], w["veg"].shrub_height, w["veg"].grass_height, w["chm_f"], cfg.img_res, conifer)
     # --- write (modalities first, truth last)
@@ -283,8 +285,8 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         "local_frame": "x east, y south of the scene's top-left corner (metres)",
         "nodes": {"entries": w["net"].entries.round(2).tolist(), "hubs": w["net"].hubs.round(2).tolist()},
         "od_pairs": od_pairs, "traces": truth_traces, "ways": ways_d,
-        "waterways": [{"kind": s.kind, "width_m": round(s.width, 2), "depth_m": round(s.depth, 2), "mapped_in_osm": s.mapped}
-                      for s in w["hyd"].streams + w["hyd"].ditches],
+        "waterways": [{"kind": s.kind, "width_m": round(s.width, 2), "depth_m": round(s.depth, 2),
+                       "mapped_in_osm": s.mapped} for s in w["hyd"].streams + w["hyd"].ditches],
         "lakes": [{"level_m": round(lk.level, 2), "mapped_in_osm": lk.mapped} for lk in w["hyd"].lakes],
         "pits": [p.to_dict() for p in w["pits"]], "n_trees": len(w["veg"].trees),
         "sun": {"azimuth": sun.azimuth, "elevation": sun.elevation},

@@ -96,7 +96,8 @@ def write_kml(path: str | Path, name: str, traces: list[dict]) -> Path:
     for tr in traces:
         out.append(f"<Placemark><name>{escape(tr['id'])}</name><gx:Track><altitudeMode>absolute</altitudeMode>")
         out.extend(f"<when>{w}</when>" for w in tr["time"])
-        out.extend(f"<gx:coord>{lo:.7f} {la:.7f} {el:.2f}</gx:coord>" for lo, la, el in zip(tr["lon"], tr["lat"], tr["ele"]))
+        coords = zip(tr["lon"], tr["lat"], tr["ele"])
+        out.extend(f"<gx:coord>{lo:.7f} {la:.7f} {el:.2f}</gx:coord>" for lo, la, el in coords)
         out.append("</gx:Track></Placemark>")
     out.append("</Document></kml>")
     return _write_text(path, "\n".join(out) + "\n")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import rasterio
@@ -14,17 +12,9 @@ from rasterio.crs import CRS
 from lightning_trav import InputError
 from lightning_trav.data.imagery import check_covers, coverage_mask, imagery_info, warp_imagery
 from lightning_trav.geo.grid import SceneGrid
+from tests.helpers.raw_data import write_tif
 
 UTM10 = CRS.from_epsg(26910)
-
-
-def write_tif(path: Path, arr: np.ndarray, crs, transform: Affine, **kw) -> Path:
-    """A GeoTIFF (B, H, W)."""
-    arr = arr[None] if arr.ndim == 2 else arr
-    with rasterio.open(path, "w", driver="GTiff", width=arr.shape[2], height=arr.shape[1], count=arr.shape[0],
-                       dtype=arr.dtype.name, crs=crs, transform=transform, **kw) as dst:
-        dst.write(arr)
-    return path
 
 
 def pattern(h: int, w: int) -> np.ndarray:

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
-import laspy
 import numpy as np
 import pytest
 from pyproj import CRS as PCRS
@@ -16,27 +14,9 @@ from lightning_trav import InputError
 from lightning_trav.data.lidar import choose_g_res, point_density, read_lidar
 from lightning_trav.data.lidar_raster import rasterize_points
 from lightning_trav.geo.grid import SceneGrid
+from tests.helpers.raw_data import write_las
 
 UTM10 = CRS.from_epsg(26910)
-
-
-def write_las(path: Path, x, y, z, intensity=None, crs=26910, classification=None, version="1.4",
-              point_format=6) -> Path:
-    """A real LAS/LAZ file (format by suffix) with a CRS in the header (WKT for 1.4, GeoTIFF keys before)."""
-    n = len(x)
-    header = laspy.LasHeader(version=version, point_format=point_format)
-    header.scales = np.array([0.001, 0.001, 0.001])
-    header.offsets = np.array([np.floor(np.min(x)), np.floor(np.min(y)), np.floor(np.min(z))])
-    if crs is not None:
-        header.add_crs(PCRS.from_user_input(crs))
-    las = laspy.LasData(header)
-    las.x, las.y, las.z = np.asarray(x), np.asarray(y), np.asarray(z)
-    las.intensity = np.asarray(intensity if intensity is not None else np.full(n, 1000), np.uint16)
-    las.classification = np.asarray(classification if classification is not None else np.full(n, 2), np.uint8)
-    las.return_number = np.ones(n, np.uint8)
-    las.number_of_returns = np.ones(n, np.uint8)
-    las.write(path)
-    return path
 
 
 def plane_points(n, size, slope_deg, azimuth_deg=30.0, seed=0, x0=500_000.0, y0=4_000_000.0):

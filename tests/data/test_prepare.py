@@ -7,58 +7,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import shapely
 from affine import Affine
-from pyproj import Transformer
-from rasterio.crs import CRS
 
 from lightning_trav.data.prepare_cli import cli
 from lightning_trav.data.prepare_sources import find_scenes
 from lightning_trav.data.scene import list_scenes, load_scene
-from lightning_trav.synth.writers import iso_times, write_gpkg, write_kml
-from tests.data.test_imagery import write_tif
-from tests.data.test_lidar import write_las
+from tests.helpers.raw_data import UTM10, scene_origin, write_las, write_raw_scene, write_tif
 
-UTM10 = CRS.from_epsg(26910)
 SIZE = 240.0
-
-
-def _origin(k: int) -> tuple[float, float]:
-    return 494_100.0 + 1200.0 * k, 4_877_100.0  # multiples of the 2 m G_res
+SPACING_M = 1200.0  # between scene origins, a multiple of the 2 m G_res
 
 
 def write_scene(raw: Path, sid: str, k: int, osm: bool = True, traces: str | None = "drive", seed: int = 0) -> None:
-    """A 240 m square scene: LAZ (5 pts/m2, a 10 deg ramp), 0.5 m GeoTIFF, OSM GPKG, KML trace."""
-    rng = np.random.default_rng(seed + k)
-    x0, y0 = _origin(k)
-    n = int(5 * SIZE * SIZE)
-    x = x0 + rng.uniform(0, SIZE, n)
-    y = y0 + rng.uniform(0, SIZE, n)
-    z = 100.0 + np.tan(np.radians(10.0)) * (x - x0)
-    (raw / "pointcloud").mkdir(parents=True, exist_ok=True)
-    write_las(raw / "pointcloud" / f"{sid}.laz", x, y, z, intensity=rng.integers(100, 4000, n))
-    (raw / "geotiff").mkdir(parents=True, exist_ok=True)
-    img = rng.integers(0, 255, (3, 520, 520), dtype=np.uint8)
-    write_tif(raw / "geotiff" / f"{sid}.tif", img, UTM10, Affine(0.5, 0, x0 - 10, 0, -0.5, y0 + SIZE + 10))
-    to_ll = Transformer.from_crs(UTM10, 4326, always_xy=True)
-    yroad = y0 + SIZE / 2
-    if osm:
-        (raw / "OSM").mkdir(parents=True, exist_ok=True)
-        lo, la = to_ll.transform([x0 - 20, x0 + SIZE + 20], [yroad, yroad])
-        road = shapely.LineString(np.column_stack([lo, la]))
-        write_gpkg(raw / "OSM" / f"{sid}.gpkg", {"lines": {
-            "geometry": [road], "fields": {"highway": ["track"], "tracktype": ["grade2"], "waterway": [None]},
-            "crs": "EPSG:4326", "type": "LineString"}})
-    if traces:
-        (raw / "trajectories").mkdir(parents=True, exist_ok=True)
-        speed = 8.0 if traces == "drive" else 1.2  # m/s: vehicle or walking
-        t = np.arange(0, (SIZE + 40) / speed, 1.0)
-        tx = x0 - 20 + speed * t
-        ty = yroad + 20.0 * np.sin(tx / 25.0) + rng.normal(0, 0.5, t.size)  # part of it off the mapped track
-        lo, la = to_ll.transform(tx, ty)
-        write_kml(raw / "trajectories" / f"{sid}.kml", sid, [
-            {"id": f"{sid}-t0", "lon": lo, "lat": la, "ele": np.full(t.size, 100.0),
-             "time": iso_times(np.datetime64("2023-05-01T10:00:00"), t)}])
+    """A 240 m square scene: LAZ (5 pts/m2, a 10 deg ramp), 0.5 m GeoTIFF, OSM GPKG, a KML trace off the track."""
+    write_raw_scene(raw, sid, k, SIZE, spacing_m=SPACING_M, slope=np.tan(np.radians(10.0)), osm=osm,
+                    traces=traces is not None, speed=8.0 if traces == "drive" else 1.2,  # m/s: vehicle or walking
+                    trace_m=SIZE + 40, wiggle_m=20.0, seed=seed)
 
 
 @pytest.fixture()
@@ -161,7 +125,7 @@ def test_bad_inputs_fail_cleanly(tmp_path, capsys):
     _assert_failed(raw, out, capsys, f"error: {laz}: empty file")
     # no CRS in the header: an error unless --lidar-crs names it
     rng = np.random.default_rng(0)
-    x0, y0 = _origin(0)
+    x0, y0 = scene_origin(0, SPACING_M)
     n = 50_000
     write_las(laz, x0 + rng.uniform(0, SIZE, n), y0 + rng.uniform(0, SIZE, n), np.full(n, 5.0), crs=None)
     _assert_failed(raw, out, capsys, "no CRS in the LAS header")

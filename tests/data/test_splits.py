@@ -103,7 +103,8 @@ def test_every_site_with_three_groups_is_in_every_split() -> None:
     # site A: 6 scenes, two of them overlapping (one group); site B: 3 scenes; C, D: one scene each
     entries = [{"id": f"a{i}", "bounds": (100.0 * i, 0, 100.0 * i + 50, 50), "crs": "EPSG:32610"} for i in range(6)]
     entries[1]["bounds"] = (20.0, 20.0, 70.0, 70.0)  # overlaps a0
-    entries += [{"id": f"b{i}", "bounds": (100.0 * i, 1000, 100.0 * i + 50, 1050), "crs": "EPSG:32610"} for i in range(3)]
+    entries += [{"id": f"b{i}", "bounds": (100.0 * i, 1000, 100.0 * i + 50, 1050), "crs": "EPSG:32610"}
+                for i in range(3)]
     entries += [{"id": c, "bounds": (5000.0 + k, 0, 5001.0 + k, 1), "crs": "EPSG:32610"} for k, c in enumerate("cd")]
     sites = {e["id"]: e["id"][0].upper() for e in entries}
     groups = footprint_groups(entries)

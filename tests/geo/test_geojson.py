@@ -21,8 +21,10 @@ def collection() -> dict:
     return {"type": "FeatureCollection", "features": [
         {"type": "Feature", "properties": {"id": "t0", "length_m": 300.0, "start": line[0], "goal": line[-1]},
          "geometry": {"type": "LineString", "coordinates": line}},
-        {"type": "Feature", "properties": {"id": "p"}, "geometry": {"type": "Point", "coordinates": [400_050.0, 5_000_020.0, 12.5]}},
-        {"type": "Feature", "properties": {"id": "poly"}, "geometry": {"type": "Polygon", "coordinates": [ring_a, ring_b]}},
+        {"type": "Feature", "properties": {"id": "p"},
+         "geometry": {"type": "Point", "coordinates": [400_050.0, 5_000_020.0, 12.5]}},
+        {"type": "Feature", "properties": {"id": "poly"},
+         "geometry": {"type": "Polygon", "coordinates": [ring_a, ring_b]}},
     ]}
 
 

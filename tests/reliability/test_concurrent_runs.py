@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from lightning_trav.output_dirs import LOCK_NAME, folder_lock, remove_stale_partials, staged_dir
-from tests.reliability.raw_scenes import prepare_args, start_cli, write_raw_scene
+from tests.helpers.raw_data import write_raw_scene
+from tests.reliability.cli_process import prepare_args, start_cli
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -104,7 +105,8 @@ def test_benchmark_into_a_busy_results_folder_exits_2(tmp_path, prepared_scenes,
         rc = cli(["--scenes", str(prepared_scenes), "--split", "all", "--methods", "uniform", "--out", str(out),
                   "--no-figures", "--no-progress"])
     assert rc == 2
-    assert f"error: {out}: another benchmark run (pid {os.getpid()}) is writing into this folder" in capsys.readouterr().err
+    want = f"error: {out}: another benchmark run (pid {os.getpid()}) is writing into this folder"
+    assert want in capsys.readouterr().err
     assert not out.exists()
 
 

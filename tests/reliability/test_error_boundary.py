@@ -46,7 +46,8 @@ def test_fit_with_an_index_entry_without_path(tmp_path, scenes, capsys):
     del doc["scenes"][1]["path"]
     (scenes / "index.json").write_text(json.dumps(doc))
     rc, err = _fit(capsys, tmp_path, scenes)
-    assert rc == 2 and _error_line(err) == f"error: {scenes / 'index.json'}: entry 1 has no 'path' (rerun `prepare` to rewrite the index)"
+    want = f"error: {scenes / 'index.json'}: entry 1 has no 'path' (rerun `prepare` to rewrite the index)"
+    assert rc == 2 and _error_line(err) == want
 
 
 def test_fit_with_a_truncated_geotiff_or_trajectories(tmp_path, scenes, capsys):
@@ -68,7 +69,8 @@ def test_fit_with_a_bad_ckpt_path(tmp_path, scenes, capsys):
     torch.save({"state_dict": {}, "obj": Pickled()}, pickled)
     rc, err = _fit(capsys, tmp_path, scenes, "--ckpt_path", pickled)
     assert rc == 2
-    assert _error_line(err).startswith(f"error: {pickled}: checkpoint holds pickled objects that weights_only loading refuses")
+    want = f"error: {pickled}: checkpoint holds pickled objects that weights_only loading refuses"
+    assert _error_line(err).startswith(want)
 
 
 def test_ckpt_path_checks(tmp_path):
@@ -96,7 +98,8 @@ def test_export_out_naming_a_folder(tmp_path, capsys):
     assert "checkpoint not found" in _error_line(capsys.readouterr().err)
     (tmp_path / "dir.onnx").mkdir()
     assert cli(["--ckpt", str(tmp_path / "x.ckpt"), "--out", str(tmp_path / "dir.onnx")]) == 2
-    assert _error_line(capsys.readouterr().err) == f"error: {tmp_path / 'dir.onnx'}: --out names a folder; give the .onnx file to write"
+    want = f"error: {tmp_path / 'dir.onnx'}: --out names a folder; give the .onnx file to write"
+    assert _error_line(capsys.readouterr().err) == want
 
 
 def test_onboard_out_naming_a_file(tmp_path, capsys):

@@ -10,7 +10,8 @@ import psutil
 import pytest
 
 from lightning_trav.data.scene import list_scenes
-from tests.reliability.raw_scenes import prepare_args, start_cli, write_raw_scene
+from tests.helpers.raw_data import write_raw_scene
+from tests.reliability.cli_process import prepare_args, start_cli
 
 pytestmark = pytest.mark.timeout(150)
 

@@ -15,7 +15,8 @@ from lightning_trav.data import prepare_scene, prepare_steps
 from lightning_trav.data.prepare_cli import cli
 from lightning_trav.data.prepare_workers import run_jobs
 from lightning_trav.data.scene import list_scenes, load_scene, read_meta
-from tests.reliability.raw_scenes import prepare_args, write_raw_scene
+from tests.helpers.raw_data import write_raw_scene
+from tests.reliability.cli_process import prepare_args
 
 pytestmark = pytest.mark.timeout(120)
 

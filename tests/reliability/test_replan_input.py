@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _pose_goal() -> list[bytes]:
     (px, py), (gx, gy) = world(20, 2), world(20, 57)
-    return [json.dumps({"type": "pose", "x": px, "y": py}).encode(), json.dumps({"type": "goal", "x": gx, "y": gy}).encode()]
+    return [json.dumps({"type": "pose", "x": px, "y": py}).encode(),
+            json.dumps({"type": "goal", "x": gx, "y": gy}).encode()]
 
 
 def _serve_bytes(data: bytes, planner: Replanner | None = None) -> list[dict]:

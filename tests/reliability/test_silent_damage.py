@@ -1,5 +1,6 @@
-"""Case 8: float imagery with NaN pixels, an OSM file for another area (the costmap CRS case is in
-test_replan_input.py).
+"""Case 8: float imagery with NaN pixels, an OSM file for another area.
+
+The costmap CRS case is in test_replan_input.py.
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ import pytest
 
 from lightning_trav.data.prepare_cli import cli
 from lightning_trav.data.scene import load_scene
-from tests.reliability.raw_scenes import prepare_args, write_raw_scene
+from tests.helpers.raw_data import write_raw_scene
+from tests.reliability.cli_process import prepare_args
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -130,7 +130,8 @@ def test_laz_is_las14_with_returns_classes_intensity_crs(world: Path) -> None:
     rn, nr = np.asarray(las.return_number), np.asarray(las.number_of_returns)
     assert ((rn >= 1) & (rn <= nr)).all() and nr.max() >= 3
     # Trees: canopy first returns above ground last returns of the same pulses.
-    assert np.median(np.asarray(las.z)[(cls == 5) & (rn == 1)]) > np.median(np.asarray(las.z)[(cls == 2) & (rn == nr) & (nr > 1)])
+    z = np.asarray(las.z)
+    assert np.median(z[(cls == 5) & (rn == 1)]) > np.median(z[(cls == 2) & (rn == nr) & (nr > 1)])
     assert ((cls == 2) & (nr > 1) & (rn == nr)).sum() > 100  # ground seen through the canopy
     inten = np.asarray(las.intensity).astype(float)
     ground_single = inten[(cls == 2) & (nr == 1)]
@@ -245,7 +246,8 @@ def test_deterministic_per_seed_and_independent_of_workers(world: Path, tmp_path
         assert list(a[2]) == list(b[2]) and all(np.array_equal(x, y) for x, y in zip(a[3], b[3]))
     other = tmp_path / "other"
     generate_world(SynthConfig(n_scenes=1, seed=SEED + 1, size_m=SIZE, density=DENSITY), other, progress=False)
-    with rasterio.open(other / "truth" / "synth000_cost.tif") as s1, rasterio.open(world / "truth" / "synth000_cost.tif") as s2:
+    cost = "truth/synth000_cost.tif"
+    with rasterio.open(other / cost) as s1, rasterio.open(world / cost) as s2:
         assert not np.array_equal(s1.read(1), s2.read(1))
 
 
