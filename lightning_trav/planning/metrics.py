@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.geo.polyline import polyline_length, segment_lengths
+from lightning_trav.geo.polyline import segment_lengths
 
 
 def path_length(cells: np.ndarray, res: float) -> float:
@@ -16,7 +16,7 @@ def path_length(cells: np.ndarray, res: float) -> float:
     p = np.asarray(cells, dtype=np.float64)
     if len(p) < 2:
         return 0.0
-    return polyline_length(p) * res
+    return float(segment_lengths(p).sum() * res)
 
 
 def path_mean_cost(cost: np.ndarray, cells: np.ndarray) -> float:
