@@ -44,7 +44,6 @@ def _worker_init(threads: int) -> None:
     warnings.simplefilter("ignore", category=RuntimeWarning)
 
 
-
 def _serial_jobs(jobs: list[tuple[str, tuple]]):
     """The in-process counterpart of ``prepare_workers.run_jobs``: one outcome per scene."""
     from lightning_trav.cli_errors import user_error
@@ -58,7 +57,6 @@ def _serial_jobs(jobs: list[tuple[str, tuple]]):
         except Exception as exc:  # noqa: BLE001 - isolated per scene, reported with its traceback
             msg = user_error(exc)
             yield Outcome(key, error=msg) if msg is not None else Outcome(key, bug=traceback.format_exc())
-
 
 
 @dataclass

@@ -150,7 +150,6 @@ def test_activity_classification() -> None:
         assert [k.name for k in kept] == ["ride"] and [d["name"] for d in dropped] == ["walk"], shift
 
 
-
 @pytest.mark.real
 def test_real_gpx_car_kept_hikes_dropped(real_data: Path) -> None:
     gpx = real_data / "gpx"
