@@ -30,6 +30,7 @@ from scipy import ndimage
 from lightning_trav import InputError
 from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
 from lightning_trav.data.scene import Scene
+from lightning_trav.runtime.constraints import ConstraintMasks, apply_masks
 
 GEOMETRIC_FEATURES = ("slope", "ruggedness", "step", "vegetation", "off_way", "water")
 SLOPE_SCALE_RAD = math.radians(45.0)
@@ -161,12 +162,16 @@ def simplex_grid(n: int, step: float) -> np.ndarray:
 
 @dataclass
 class SiteTrajectories:
-    """What the sweep needs from one scene of a site: its features, grid and trajectories."""
+    """What the sweep needs from one scene of a site: its features, grid, trajectories and the
+    hard-constraint masks the scored costmap will carry (None: none), so the weights are tuned
+    on the map they are scored on.
+    """
 
     scene_id: str
     features: np.ndarray
     grid: object
     trajectories: list[dict]
+    masks: ConstraintMasks | None = None
 
 
 @dataclass
@@ -214,6 +219,8 @@ def sweep_scores(
         j = 0
         for d in data:
             cost = blend(d.features, weightings[i])
+            if d.masks is not None:
+                cost = apply_masks(cost, d.masks)
             for t in d.trajectories:
                 r = evaluate_trajectory(cost, d.grid, t, tune, metrics=False)
                 scores[i, j] = r.d_frechet_m if r.ok else UNREACHABLE_PENALTY_M

@@ -19,6 +19,7 @@ from lightning_trav.output_dirs import (
     staged_dir,
 )
 from lightning_trav.planning import MODES
+from lightning_trav.runtime.constraints import Constraints, add_constraint_args, constraints_from_args
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--corridor-radius", type=float, default=15.0, help="endpoint radius (m) of corridor groups")
     p.add_argument("--corridor-frechet", type=float, default=12.0, help="Frechet (m) separating two corridors")
     p.add_argument("--corridor-min-dense", type=int, default=3, help="traces a dense corridor needs")
+    add_constraint_args(p, "the first --model's recorded thresholds, else the defaults; docs/constraints.md")
     p.add_argument("--out", type=Path, default=Path("benchmark_results"), help="results folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -121,9 +123,17 @@ def main(args: argparse.Namespace) -> int:
         tune_root = args.tune_scenes or args.scenes
         tune_file = args.tune_split_file or (args.split_file if args.tune_scenes is None else None)
         tune_dirs = _scene_dirs(tune_root, args.tune_split, tune_file, args.seed)
+    # One set of thresholds for every method (the same evidence for all); by default the first
+    # model's own, so a model is scored with the constraints the robot will apply to it.
+    base, source = Constraints(), "defaults"
+    for lc in learned:
+        if lc.constraints is not None:
+            base, source = lc.constraints, f"model {lc.path}"
+            break
+    constraints = constraints_from_args(args, base)
     settings = PlanSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
                             snap_radius_m=args.snap_radius)
-    config = RunConfig(settings=settings, sweep_step=args.sweep_step, tune_k=args.tune_k,
+    config = RunConfig(settings=settings, constraints=constraints, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,
                        endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,
                        corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m, min_directness=args.min_directness,
@@ -132,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
                 "tune_scenes": str(args.tune_scenes or args.scenes), "tune_in_sample": bool(args.tune_in_sample),
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
                 "models": list(args.model), "costmaps": list(args.costmap),
-                "oracle_costmaps": list(args.oracle_costmap)}
+                "oracle_costmaps": list(args.oracle_costmap), "constraints_base": source}
     # one run per results folder; written into a staging folder that replaces it only when complete
     out = args.out.resolve()
     with folder_lock(out.parent / f".{out.name}{LOCK_NAME}", args.out, "benchmark"):
@@ -148,7 +158,7 @@ def main(args: argparse.Namespace) -> int:
     from lightning_trav.benchmark.report import summary_markdown, weights_markdown
 
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)",
-                           best_1=result.best_baseline_1))
+                           best_1=result.best_baseline_1, constraints=result.constraints))
     print(weights_markdown({"geometric": result.weights, "geometric_insample": result.weights_in_sample}))
     for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
         if extra:

@@ -17,6 +17,7 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import build_lidar_stack
 from lightning_trav.data.scene import Scene
 from lightning_trav.inference import tiled_predict
+from lightning_trav.runtime.constraints import Constraints, cost_from_traversability
 
 DEFAULT_TILE = 512
 DEFAULT_OVERLAP = 64
@@ -46,6 +47,7 @@ class LearnedCostmap:
         self.overlap = int(overlap)
         self._run: Callable | None = None
         self._info: dict = {}
+        self._constraints: Constraints | None = None
 
     def load(self) -> None:
         """Load the model now (the CLI does, so a bad file fails before the long sweep)."""
@@ -62,16 +64,20 @@ class LearnedCostmap:
             self._run = sess.traversability
             self._info = {"image_scale": int(m.image_scale), "tile": int(m.tile),
                           "fixed_tile": bool(m.fixed_tile), "multiple": int(m.multiple)}
+            if m.constraints:
+                self._constraints = Constraints.from_dict(m.constraints, f"{self.path}: metadata constraints")
             return
         import torch
 
         from lightning_trav.models.network import network_from_checkpoint
 
         try:
-            net, _ = network_from_checkpoint(self.path)
+            net, hparams = network_from_checkpoint(self.path)
         except (RuntimeError, KeyError, OSError, ValueError) as exc:
             raise InputError(f"{self.path}: cannot load the checkpoint ({str(exc).splitlines()[0][:160]})") from None
         net = net.eval().cpu()
+        if (hparams or {}).get("constraints"):
+            self._constraints = Constraints.from_dict(hparams["constraints"], f"{self.path}: hparams constraints")
 
         def run(image: np.ndarray, lidar: np.ndarray) -> np.ndarray:
             with torch.inference_mode():
@@ -82,6 +88,12 @@ class LearnedCostmap:
         self._run = run
         self._info = {"image_scale": int(getattr(net, "image_scale", 1)), "tile": int(fixed or DEFAULT_TILE),
                       "fixed_tile": fixed is not None, "multiple": int(getattr(net, "size_multiple", 32))}
+
+    @property
+    def constraints(self) -> Constraints | None:
+        """The hard-constraint thresholds the model records (ONNX metadata or checkpoint hparams), if any."""
+        self._load()
+        return self._constraints
 
     def _imagery(self, scene: Scene, scale: int) -> np.ndarray:
         """Scene imagery at ``scale`` pixels per LiDAR cell (uint8 untouched when it matches)."""
@@ -109,6 +121,5 @@ class LearnedCostmap:
         )
 
     def costmap(self, scene: Scene) -> np.ndarray:
-        """Cost = 1 - T as float64 (so T of 1e-8 stays below lethal instead of rounding to 1)."""
-        t = self.traversability(scene).astype(np.float64)
-        return np.clip(1.0 - t, 0.0, 1.0)
+        """Cost = 1 - T as float64, before the hard constraints (the runner applies them to every method)."""
+        return cost_from_traversability(self.traversability(scene))

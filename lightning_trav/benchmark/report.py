@@ -91,7 +91,16 @@ def _fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
-def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None) -> str:
+def constraints_line(constraints: dict | None) -> str:
+    """One Markdown line naming the hard-constraint thresholds the planner's costs were built with."""
+    if not constraints:
+        return ""
+    kv = ", ".join(f"{k} {v}" for k, v in constraints.items() if k != "applied_to")
+    return f"Hard constraints ({constraints.get('applied_to', 'every method')}): {kv}."
+
+
+def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None,
+                     constraints: dict | None = None) -> str:
     """The table as Markdown: d_F@1 and d_F@K (mean +- std), each with its win rate and Wilcoxon p
     against its best baseline, the candidates per query, r_c and r_d.
     """
@@ -100,6 +109,7 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
         "",
         (f"d_F@1: the cheapest candidate (the route the robot drives); d_F@K: the closest of the K candidates. "
         f"Reference baseline (Wilcoxon): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
+        *([constraints_line(constraints)] if constraints else []),
         "",
         "| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | d_F@K (m) | win@K | p@K | r_c | r_d |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -143,7 +153,7 @@ def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict,
     """table.md, table.csv and (last) table.json."""
     weights = {"geometric": extra.get("geometric_weights") or {},
                "geometric_insample": extra.get("geometric_insample_weights") or {}}
-    md = summary_markdown(summary, best, best_1=best_1)
+    md = summary_markdown(summary, best, best_1=best_1, constraints=extra.get("constraints"))
     w_md = weights_markdown({k: v for k, v in weights.items() if v})
     write_text(out / "table.md", md + ("\n" + w_md if w_md else ""))
     write_text(out / "table.csv", csv_text(SUMMARY_COLUMNS, summary))

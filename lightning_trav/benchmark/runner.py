@@ -37,6 +37,7 @@ from lightning_trav.benchmark.stats import best_baseline, summarize
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.data.traces import directness
 from lightning_trav.output_dirs import safe_join
+from lightning_trav.runtime.constraints import Constraints, apply_masks, constraint_masks
 
 BUILTIN_METHODS = ("learned", "geometric", "geometric_insample", "height", "uniform", "priors")
 
@@ -50,11 +51,31 @@ class Method:
     costmap: Callable[[Scene], np.ndarray]
 
 
+# A known true cost is scored as it is: the constraints are an estimate of what it already holds.
+UNCONSTRAINED_KINDS = ("oracle",)
+
+
+def planner_cost(m: Method, scene: Scene, constraints: Constraints) -> np.ndarray:
+    """The cost the planner sees for method ``m`` on ``scene``: its costmap under the hard constraints.
+
+    Every method but an oracle gets the same evidence (OSM water, slope, steps, LiDAR holes), so
+    the table compares what each costmap adds to it; the robot builds its map the same way
+    (``lightning_trav.runtime.constraints``).
+    """
+    c = np.asarray(m.costmap(scene))
+    if c.shape != scene.grid.shape:
+        raise InputError(f"{scene.path}: costmap '{m.name}' has shape {c.shape}, scene grid is {scene.grid.shape}")
+    if m.kind in UNCONSTRAINED_KINDS:
+        return c
+    return apply_masks(c, constraint_masks(scene.rasters, constraints))
+
+
 @dataclass
 class RunConfig:
     """Options of one run that do not depend on the scenes."""
 
     settings: PlanSettings = field(default_factory=PlanSettings)
+    constraints: Constraints = field(default_factory=Constraints)
     sweep_step: float = 0.25
     tune_k: int = 1
     figures: bool = True
@@ -82,11 +103,13 @@ class BenchmarkResult:
     agreement_summary: list[dict]
     best_baseline_1: str | None = None  # reference of the d_F@1 columns
     weights_in_sample: dict[str, dict] = field(default_factory=dict)
+    constraints: dict = field(default_factory=dict)  # the thresholds applied (table.json "constraints")
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
-    """The start -> goal queries of a scene: its goal-directed trajectories (or their legs with
-    ``leg_m``), straight start-goal distance >= ``min_directness`` x driven length.
+    """The start -> goal queries of a scene: its goal-directed trajectories (or legs with ``leg_m``).
+
+    Goal-directed: straight start-goal distance >= ``min_directness`` x driven length.
     """
     legs = [leg for t in scene.trajectories for leg in split_legs(t, config.leg_m)]
     return [leg for leg in legs if len(leg["xy"]) >= 2 and directness(leg["xy"]) >= config.min_directness]
@@ -103,7 +126,7 @@ def cap_trajectories(data: list[SiteTrajectories], n_max: int, seed: int = 0) ->
         mine = [t for j, t in enumerate(d.trajectories, start=i) if j in keep]
         i += len(d.trajectories)
         if mine:
-            out.append(SiteTrajectories(d.scene_id, d.features, d.grid, mine))
+            out.append(SiteTrajectories(d.scene_id, d.features, d.grid, mine, d.masks))
     return out
 
 
@@ -113,7 +136,8 @@ TUNED_IN_SAMPLE = "in-sample: the evaluated trajectories (optimistic)"
 
 
 def _tuning_data(scene: Scene, config: RunConfig) -> SiteTrajectories:
-    return SiteTrajectories(scene.scene_id, geometric_features(scene), scene.grid, queries(scene, config))
+    return SiteTrajectories(scene.scene_id, geometric_features(scene), scene.grid, queries(scene, config),
+                            constraint_masks(scene.rasters, config.constraints))
 
 
 def _sweep(site: str, data: list[SiteTrajectories], config: RunConfig) -> SweepResult:
@@ -247,12 +271,7 @@ def run_benchmark(
     for scene in scenes:
         if need_rgb:
             scene = load_scene(scene.path, with_rgb=True)
-        costmaps = {}
-        for m in methods:
-            c = np.asarray(m.costmap(scene))
-            if c.shape != scene.grid.shape:
-                raise InputError(f"{scene.path}: costmap '{m.name}' has shape {c.shape}, scene grid is {scene.grid.shape}")
-            costmaps[m.name] = c
+        costmaps = {m.name: planner_cost(m, scene, config.constraints) for m in methods}
         scene_rows = []
         for t in per_scene[scene.scene_id]:
             for m in methods:
@@ -290,11 +309,13 @@ def run_benchmark(
         report.write_text(out / "oracle_agreement.csv", report.csv_text(agree.AGREEMENT_COLUMNS, a_rows))
     if config.figures:
         report.plot_d_frechet(out / "figures" / "d_frechet.png", rows, list(kinds))
+    constraints_doc = {**config.constraints.to_dict(), "applied_to": "every method but oracles"}
     w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}
     w_in_doc = {site: {**sw.to_dict(), "tuned_on_kind": how_in.get(site, "")} for site, sw in w_in.items()}
     extra = {
         "best_baseline_1": best_1,
         "settings": asdict(config.settings),
+        "constraints": constraints_doc,
         "sweep": {"step": config.sweep_step, "tune_k": config.tune_k, "features": list(GEOMETRIC_FEATURES),
                   "max_trajectories_per_site": config.tune_max_trajectories, "seconds": tune_s},
         "leg_m": config.leg_m,
@@ -309,7 +330,7 @@ def run_benchmark(
         "status_counts": _status_counts(rows),
     }
     report.write_summary(out, summary, best, extra, best_1)
-    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary, best_1, w_in_doc)
+    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary, best_1, w_in_doc, constraints_doc)
 
 
 def _status_counts(rows: list[TrajectoryResult]) -> dict[str, dict[str, int]]:

@@ -35,6 +35,9 @@ class ModelMeta:
     version: str = ""  # lightning_trav version that exported the model
     parity_max_abs_diff: float | None = None  # measured vs torch on CPU at export
     reduced_precision_max_abs_diff: float | None = None  # vs the fp32 graph (fp16/int8 only)
+    # hard-constraint thresholds (lightning_trav.runtime.constraints.Constraints.to_dict); {}: the
+    # defaults (a model exported before they were recorded)
+    constraints: dict = field(default_factory=dict)
     inputs: list[str] = field(default_factory=lambda: list(INPUT_NAMES))
     outputs: list[str] = field(default_factory=lambda: list(OUTPUT_NAMES))
     format: str = FORMAT

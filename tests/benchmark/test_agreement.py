@@ -62,7 +62,9 @@ def test_benchmark_scores_methods_against_the_oracle(tmp_path, prepared_scenes, 
                       sc.grid, nodata=np.nan)
     out = tmp_path / "res"
     rc = cli(["--scenes", str(prepared_scenes), "--split", "test", "--out", str(out), "--no-progress",
-              "--no-figures", "--methods", "height", "uniform", "--oracle-costmap", f"truth={tmp_path}/{{scene}}_cost.tif"])
+              "--no-figures", "--methods", "height", "uniform",
+              "--oracle-costmap", f"truth={tmp_path}/{{scene}}_cost.tif", "--no-constraints"])
+    # (--no-constraints: uniform stays constant, no evidence-lethal cells)
     assert rc == 0
     printed = capsys.readouterr().out
     assert "Agreement with the true cost" in printed and "| height | truth |" in printed
@@ -70,5 +72,6 @@ def test_benchmark_scores_methods_against_the_oracle(tmp_path, prepared_scenes, 
     by = {r["method"]: r for r in doc["oracle_agreement"]}
     assert set(by) == {"height", "uniform"}  # the oracle is not scored against itself
     assert by["uniform"]["spearman"] is None  # a constant map has no rank correlation (NaN -> null)
+    assert doc["constraints"]["water"] is False and doc["constraints"]["max_slope_deg"] is None
     assert by["height"]["n_scenes"] == len(test_ids) and 0.0 <= by["height"]["mae"] <= 1.0
     assert (out / "oracle_agreement.csv").read_text().startswith("scene,method,oracle,n_cells,mae,spearman")

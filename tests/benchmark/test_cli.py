@@ -15,6 +15,7 @@ from lightning_trav.data.scene import load_scene
 from lightning_trav.data.splits import scene_split
 from lightning_trav.geo.raster_io import write_geotiff
 from lightning_trav.planning import frechet
+from lightning_trav.runtime.constraints import Constraints
 
 
 def _external(tmp_path, root) -> str:
@@ -79,6 +80,9 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
         assert int(row["chosen_index"]) == p["candidate_index"]
     md = (out / "table.md").read_text()
     assert "| method |" in md and "±" in md
+    # the hard constraints the planner's costs were built with are recorded with the table
+    assert {k: v for k, v in doc["constraints"].items() if k != "applied_to"} == Constraints().to_dict()
+    assert doc["run"]["constraints_base"] == "defaults" and "Hard constraints (every method but oracles)" in md
 
 
 def test_learned_onnx_model(tmp_path, prepared_scenes):
