@@ -11,14 +11,16 @@
   centre. Start and goal on lethal terrain are snapped to the nearest traversable cell within
   ``--snap-radius`` metres; beyond it, an error.
 * Inference is tiled (``lightning_trav.inference.tiled_predict``) at the model's tile unless
-  ``--tile`` says otherwise; cost C = 1 - T; routes from the shared planner
-  (``lightning_trav.planning.plan_routes``).
+  ``--tile`` says otherwise; cost C = 1 - T under the hard constraints
+  (``lightning_trav.runtime.constraints``: the thresholds in the model's metadata, the defaults
+  for a model that records none, each overridable by a flag; docs/constraints.md), exactly as
+  the benchmark builds it; routes from the shared planner (``lightning_trav.planning.plan_routes``).
 * Writes into DIR (each file atomically, all only after planning succeeded): ``route.geojson``
   (lon/lat: every alternative + the chosen route's waypoints), ``route.gpx`` (every alternative as its
   own route, elevation from the height raster), ``route.csv`` (UTM
   easting/northing at full precision, zone, EPSG), ``costmap.tif`` (float32) and
-  ``costmap_nav2.tif`` (uint8 nav2 coding; 255 where the scene has no LiDAR), ``routes.png``,
-  ``summary.json``.
+  ``costmap_nav2.tif`` (uint8 nav2 coding: 254 lethal, 255 unknown, from the constraints),
+  ``routes.png``, ``summary.json`` (with the constraints applied and where they came from).
 * ``--jsonl`` then serves replanning messages on stdin/stdout (see ``deploy.replan``) on the
   same costmap, without running the network again; the human-readable report goes to stderr.
 """
@@ -55,8 +57,15 @@ from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import tiled_predict
+from lightning_trav.runtime.constraints import (
+    Constraints,
+    add_constraint_args,
+    constraints_from_args,
+    learned_planner_cost,
+)
 from lightning_trav.runtime.costmap_io import write_costmaps
 from lightning_trav.runtime.session import ModelSession
+from lightning_trav.runtime.tiling import tile_and_overlap
 
 
 def parse_pair(text: str, what: str) -> tuple[float, float]:
@@ -159,12 +168,31 @@ def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap
     check_scene_matches(scene, session, allow_res_mismatch)
     image = imagery_at_scale(scene.rgb, scene.meta.img_factor, m.image_scale, str(scene.path))
     lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
-    t = m.tile if (m.fixed_tile or tile is None) else int(tile)
-    if m.fixed_tile and tile is not None and int(tile) != m.tile:
-        raise InputError(f"{session.path}: model is fixed to {m.tile}x{m.tile} tiles; --tile {tile} is not possible")
-    ov = max(m.multiple, t // 8) if overlap is None else int(overlap)
+    t, ov = tile_and_overlap(m.tile, m.fixed_tile, tile, overlap, str(session.path))
     return tiled_predict(session.traversability, image, lidar, m.image_scale, tile=t, overlap=ov,
                          fixed_tile=m.fixed_tile, multiple=m.multiple, progress=progress)
+
+
+def model_constraints(session: ModelSession, args: argparse.Namespace | None = None) -> tuple[Constraints, str]:
+    """The thresholds to apply and where they came from: the model's metadata (the defaults for a
+    model that records none), with the constraint flags in ``args`` over them.
+    """
+    recorded = session.meta.constraints
+    base = Constraints.from_dict(recorded, f"{session.path}: metadata constraints") if recorded else Constraints()
+    source = "model metadata" if recorded else "defaults (the model records none)"
+    if args is None:
+        return base, source
+    c = constraints_from_args(args, base)
+    return c, source if c == base else f"{source}, overridden by flags"
+
+
+def scene_cost(session: ModelSession, scene: Scene, constraints: Constraints, tile: int | None = None,
+               overlap: int | None = None, progress: bool = False, allow_res_mismatch: bool = False) -> np.ndarray:
+    """The planner's cost of a scene: 1 - T of the model under the hard constraints (float64)."""
+    trav = predict_scene(session, scene, tile, overlap, progress=progress, allow_res_mismatch=allow_res_mismatch)
+    # float64 like the benchmark's learned costmap, so both plan on the same values (the float32
+    # GeoTIFF rounds cells with T < 6e-8 to 1.0 = lethal; a robot reading it sees them as such).
+    return learned_planner_cost(trav, scene.rasters, constraints)
 
 
 def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], start, goal) -> Path:
@@ -223,15 +251,20 @@ def staged_outputs(out: Path) -> Iterator[Path]:
 
 def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: ModelSession, cost: np.ndarray,
                   planner: Replanner, routes: list[Route], start_cell, goal_cell, t_inf: float, t_plan: float,
-                  frame: MapFrame | None = None) -> None:
-    """Every output file of one onboard run into ``stage``."""
+                  frame: MapFrame | None = None, constraints: tuple[Constraints, str] | None = None) -> None:
+    """Every output file of one onboard run into ``stage``.
+
+    The Nav2 codes come from the constrained cost itself: lethal cells (cost 1) are 254 / 100,
+    unknown ones (NaN) 255 / -1, so the maps say exactly what the planner refuses.
+    """
     chosen = routes[0].waypoints
-    unknown = ~scene.rasters["valid"].astype(bool)
     inscribed = args.inscribed_radius / planner.res_m
-    write_costmaps(stage, cost, scene.grid, unknown=unknown, inscribed_cells=inscribed,
-                   tags={"model": Path(args.model).name, "config_hash": session.meta.training_config_hash})
+    c, c_source = constraints or (Constraints(), "defaults")
+    tags = {"model": Path(args.model).name, "config_hash": session.meta.training_config_hash,
+            "constraints": json.dumps(c.to_dict())}
+    write_costmaps(stage, cost, scene.grid, lethal=planner.lethal, inscribed_cells=inscribed, tags=tags)
     if frame is not None:
-        write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal, unknown=unknown)
+        write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal)
     geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
     write_routes_geojson(stage / "route.geojson", geo_routes, chosen)
     height = scene.rasters["height"]
@@ -246,6 +279,8 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
         "version": lightning_trav.__version__, "utm_epsg": chosen.epsg, "utm_zone": chosen.zone,
         "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
         "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
+        "constraints": c.to_dict(), "constraints_source": c_source,
+        "lethal_cells": int(np.count_nonzero(cost >= planner.lethal)), "unknown_cells": int(np.isnan(cost).sum()),
     }
     if frame is not None:
         summary["map_frame"] = {**frame.to_dict(), "nav2_map": "map.yaml"}
@@ -268,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("distinct", "exact"), default="distinct")
     ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m)")
     ap.add_argument("--tile", type=int, default=None, help="inference tile in LiDAR cells (default: model's)")
-    ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: tile/8)")
+    ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: min(64, tile/4))")
     ap.add_argument("--snap-radius", type=float, default=5.0, help="max snap of start/goal off lethal cells (m)")
     ap.add_argument("--map-origin-utm", help="EASTING,NORTHING of the Nav2 map frame's origin (default: the "
                     "costmap's lower-left corner)")
@@ -276,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
     ap.add_argument("--allow-res-mismatch", action="store_true",
                     help="run on a scene whose cell size differs from the model's training G_res (warning only)")
+    add_constraint_args(ap, "the model's metadata; docs/constraints.md")
     ap.add_argument("--no-png", action="store_true", help="skip the PNG")
     ap.add_argument("--jsonl", action="store_true", help="then serve replanning messages on stdin/stdout")
     return ap
@@ -319,13 +355,11 @@ def run(args: argparse.Namespace) -> int:
         start_cell = (scene.grid.height // 2, scene.grid.width // 2)
     frame = nav2_frame(scene, args.map_origin_utm)
 
+    constraints = model_constraints(session, args)
     t0 = time.perf_counter()
-    trav = predict_scene(session, scene, args.tile, args.overlap, progress=not args.jsonl,
-                         allow_res_mismatch=args.allow_res_mismatch)
+    cost = scene_cost(session, scene, constraints[0], args.tile, args.overlap, progress=not args.jsonl,
+                      allow_res_mismatch=args.allow_res_mismatch)
     t_inf = time.perf_counter() - t0
-    # float64 like the benchmark's learned costmap, so both plan on the same values (the float32
-    # GeoTIFF rounds cells with T < 6e-8 to 1.0 = lethal; a robot reading it sees them as such).
-    cost = np.clip(1.0 - trav.astype(np.float64), 0.0, 1.0)
 
     planner = Replanner(cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
     planner.set_goal_cell(goal_cell)
@@ -337,7 +371,8 @@ def run(args: argparse.Namespace) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     with staged_outputs(out) as stage:
-        write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan, frame)
+        write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan, frame,
+                      constraints)
     chosen = routes[0].waypoints
 
     print(f"scene {scene.scene_id}: {scene.grid.width}x{scene.grid.height} cells at {planner.res_m:.2f} m; "

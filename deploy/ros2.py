@@ -39,6 +39,7 @@ from deploy.replan import Replanner, Route
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import MODES
+from lightning_trav.runtime.constraints import add_constraint_args
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -323,21 +324,26 @@ class PlannerNode(Node):
 
 
 def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None]:
-    """(cost, grid, unknown) from ``--costmap`` or by running ``--model`` over ``--scene``."""
+    """(cost, grid, unknown) from ``--costmap`` or by running ``--model`` over ``--scene``.
+
+    The model's cost is built as ``deploy.onboard`` builds it (the hard constraints of the
+    model's metadata, overridable by the constraint flags): unknown cells are its NaN cells.
+    """
     if args.costmap:
         from lightning_trav.runtime.costmap_io import read_costmap
 
         cost, grid = read_costmap(args.costmap)
         return cost.astype(np.float64), grid, None
-    from deploy.onboard import predict_scene
+    from deploy.onboard import model_constraints, scene_cost
     from lightning_trav.data.scene import load_scene
     from lightning_trav.runtime.session import ModelSession
 
     session = ModelSession(args.model, intra_threads=args.threads)
     scene = load_scene(args.scene)
-    trav = predict_scene(session, scene, args.tile, None, progress=False, allow_res_mismatch=args.allow_res_mismatch)
-    cost = np.clip(1.0 - trav.astype(np.float64), 0.0, 1.0)  # as deploy.onboard plans
-    return cost, scene.grid, ~scene.rasters["valid"].astype(bool)
+    constraints, source = model_constraints(session, args)
+    print(f"hard constraints ({source}): {constraints.to_dict()}", file=sys.stderr)
+    cost = scene_cost(session, scene, constraints, args.tile, None, allow_res_mismatch=args.allow_res_mismatch)
+    return cost, scene.grid, None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -350,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--tile", type=int, default=None, help="inference tile in cells (default: model's)")
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
     ap.add_argument("--allow-res-mismatch", action="store_true", help="run on a scene at another G_res than the model's")
+    add_constraint_args(ap, "the model's metadata (with --model); docs/constraints.md")
     return ap
 
 

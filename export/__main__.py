@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="tile in LiDAR cells recorded for deploy (dynamic models) or required (fixed-tile encoders)")
     ap.add_argument("--exporter", choices=("dynamo", "torchscript"), default="dynamo",
                     help="torch.onnx exporter (default dynamo: see export/onnx_export.py)")
-    ap.add_argument("--g-res", type=float, default=None, help="training LiDAR cell size (m), if not in the checkpoint")
+    ap.add_argument("--g-res", type=float, default=None, help="training LiDAR cell size (m) for a checkpoint that does not record it (checkpoint[\"grid\"])")
     prec = ap.add_mutually_exclusive_group()
     prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
     prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")

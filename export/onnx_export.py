@@ -25,11 +25,12 @@ import torch
 from torch import nn
 
 import lightning_trav
-from export.onnx_validate import parity_check, reduced_precision_error
+from export.onnx_validate import example_inputs, parity_check, reduced_precision_error, reduced_precision_model
 from lightning_trav import InputError
-from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
+from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import round_up
+from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 
 DEFAULT_OPSET = 18
@@ -69,20 +70,6 @@ class ExportResult:
 def size_multiple(net: nn.Module) -> int:
     """H, W multiple the network needs (its fusion stride and patch constraints)."""
     return int(getattr(net, "size_multiple", None) or 16)
-
-
-def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True) -> tuple[torch.Tensor, ...]:
-    """Random image/LiDAR batch of one tile; Gaussian start/goal heatmaps when ``heatmaps``."""
-    g = torch.Generator().manual_seed(seed)
-    image = torch.rand(1, 3, h * s, w * s, generator=g)
-    lidar = torch.rand(1, N_LIDAR_CHANNELS, h, w, generator=g)
-    lidar[:, -1] = 1.0  # valid channel
-    hm = []
-    for frac in ((0.25, 0.3), (0.7, 0.8)):
-        yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
-        d2 = (yy - frac[0] * h) ** 2 + (xx - frac[1] * w) ** 2
-        hm.append((torch.exp(-d2 / 8.0) if heatmaps else torch.zeros(h, w))[None, None])
-    return image, lidar, hm[0], hm[1]
 
 
 def _dynamic_spec(m: int, s: int, max_cells: int = 16384) -> dict:
@@ -132,10 +119,37 @@ def find_g_res(hparams: dict) -> float | None:
     return None
 
 
+RES_TOLERANCE = 0.01  # relative: a flag and the checkpoint agree on a cell size within 1 %
+
+
+def grid_from_checkpoint(grid: dict | None, net: nn.Module, g_res_flag: float | None, source: str) -> dict:
+    """``{"g_res", "img_res"}`` to record: the checkpoint's ``grid`` (what training saw), else the flag.
+
+    A flag that contradicts the checkpoint, or a recorded imagery scale other than the
+    network's, is an InputError naming ``source``: the robot would check scenes against it.
+    """
+    grid = dict(grid or {})
+    g_res = grid.get("g_res")
+    if g_res is not None:
+        if not (isinstance(g_res, (int, float)) and g_res > 0):
+            raise InputError(f"{source}: checkpoint grid g_res {g_res!r} is not a positive number")
+        if g_res_flag is not None and abs(g_res_flag - g_res) > RES_TOLERANCE * g_res:
+            raise InputError(f"{source}: --g-res {g_res_flag:g} contradicts the checkpoint's g_res {g_res:g} m")
+    scale = grid.get("image_scale")
+    if scale is not None and int(scale) != int(net.image_scale):
+        raise InputError(f"{source}: checkpoint grid image_scale {scale} differs from the network's {net.image_scale}")
+    img_res = grid.get("img_res")
+    return {"g_res": float(g_res) if g_res is not None else g_res_flag,
+            "img_res": float(img_res) if isinstance(img_res, (int, float)) and img_res > 0 else None}
+
+
 def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset: int, exporter: str,
-               g_res: float | None) -> ModelMeta:
-    """The metadata of an export of ``net``."""
+               g_res: float | None, img_res: float | None = None) -> ModelMeta:
+    """The metadata of an export of ``net``; the hard constraints are the hparams' ``constraints``
+    (the defaults for a model trained before they were recorded).
+    """
     cfg = _jsonable(hparams)
+    constraints = Constraints.from_dict(hparams.get("constraints") or None, "checkpoint hparams constraints")
     return ModelMeta(
         lidar_channels=list(LIDAR_CHANNELS),
         image_mean=[float(v) for v in net.image_mean.flatten()],
@@ -143,6 +157,7 @@ def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset
         image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),
         tile=int(tile), fixed_tile=not dynamic, multiple=size_multiple(net), opset=int(opset), exporter=exporter,
         training_config_hash=config_hash(cfg), training_config=cfg, version=lightning_trav.__version__,
+        img_res=img_res, constraints=constraints.to_dict(),
     )
 
 
@@ -174,6 +189,7 @@ def export_network(
     tile: int | None = None,
     exporter: str = "dynamo",
     g_res: float | None = None,
+    img_res: float | None = None,
     precision: str | None = None,
     parity_atol: float = PARITY_ATOL,
     log=print,
@@ -191,7 +207,8 @@ def export_network(
     else:
         tile = round_up(int(tile or DEFAULT_TILE), m)
     ex_tile = tile if fixed else min(tile, round_up(64, m))  # dynamic: small example, any size at runtime
-    meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res)
+    meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res,
+                      img_res=img_res)
     with atomic_path(out) as tmp:
         torch_to_onnx(net, tmp, tile=ex_tile, dynamic=dynamic, opset=opset, exporter=exporter)
         model = onnx.load(str(tmp))
@@ -220,8 +237,6 @@ def export_network(
 def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, precision: str,
                             shape: tuple[int, int], log=print) -> tuple[Path, float]:
     """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored."""
-    from export.onnx_validate import reduced_precision_model
-
     path = out.with_name(f"{out.stem}.{precision}{out.suffix}")
     with atomic_path(path) as tmp:
         reduced_precision_model(out, tmp, precision)
@@ -237,12 +252,19 @@ def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, 
     return path, float(err)
 
 
-def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = False, **kw) -> ExportResult:
-    """Rebuild the network of a TravTask checkpoint and export it (see ``export_network``)."""
-    from lightning_trav.models.network import network_from_checkpoint
+def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = False, g_res: float | None = None,
+                      **kw) -> ExportResult:
+    """Rebuild the network of a TravTask checkpoint and export it (see ``export_network``).
+
+    The cell size and imagery resolution come from the checkpoint's ``grid`` record (what
+    training saw); ``g_res`` (the ``--g-res`` flag) is for a checkpoint without one.
+    """
+    from lightning_trav.models.network import _load_checkpoint, network_from_checkpoint
 
     net, hparams = network_from_checkpoint(ckpt, trusted=trusted)
-    return export_network(net, out, hparams, **kw)
+    raw = _load_checkpoint(Path(ckpt), trusted)  # the one checkpoint reader; the grid is not in the hparams
+    grid = grid_from_checkpoint(raw.get("grid") if isinstance(raw, dict) else None, net, g_res, str(ckpt))
+    return export_network(net, out, hparams, g_res=grid["g_res"], img_res=grid["img_res"], **kw)
 
 
 __all__ = ["DEFAULT_OPSET", "ExportError", "ExportResult", "export_checkpoint", "export_network"]

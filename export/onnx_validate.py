@@ -1,4 +1,8 @@
-"""Checks of an exported model: ONNX vs torch parity on the CPU, and reduced-precision variants vs fp32."""
+"""Checks of an exported model: ONNX vs torch parity on the CPU, and reduced-precision variants vs fp32.
+
+It holds the example batch the exporter traces with too, so the exporter imports this module
+and never the other way round.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +13,27 @@ import onnx
 import torch
 from torch import nn
 
+from lightning_trav.data.channels import N_LIDAR_CHANNELS
 from lightning_trav.runtime.session import ModelSession
 
 
-def _random_batch(h: int, w: int, s: int, seed: int):
-    from export.onnx_export import example_inputs
-
-    return example_inputs(h, w, s, seed=seed)
+def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True) -> tuple[torch.Tensor, ...]:
+    """Random image/LiDAR batch of one tile; Gaussian start/goal heatmaps when ``heatmaps``."""
+    g = torch.Generator().manual_seed(seed)
+    image = torch.rand(1, 3, h * s, w * s, generator=g)
+    lidar = torch.rand(1, N_LIDAR_CHANNELS, h, w, generator=g)
+    lidar[:, -1] = 1.0  # valid channel
+    hm = []
+    for frac in ((0.25, 0.3), (0.7, 0.8)):
+        yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+        d2 = (yy - frac[0] * h) ** 2 + (xx - frac[1] * w) ** 2
+        hm.append((torch.exp(-d2 / 8.0) if heatmaps else torch.zeros(h, w))[None, None])
+    return image, lidar, hm[0], hm[1]
 
 
 def parity_check(net: nn.Module, onnx_path: str | Path, h: int, w: int, seed: int = 1) -> tuple[float, float]:
     """Max |onnxruntime - torch| on (traversability, path_logits) for one random h x w batch, on CPU."""
-    image, lidar, start, goal = _random_batch(h, w, int(net.image_scale), seed)
+    image, lidar, start, goal = example_inputs(h, w, int(net.image_scale), seed=seed)
     with torch.no_grad():
         ref = net.eval().cpu()(image, lidar, start, goal)
     sess = ModelSession(onnx_path, graph_opt="all")  # the options deploy runs with
@@ -72,7 +85,7 @@ def reduced_precision_model(src: str | Path, dst: str | Path, precision: str) ->
 
 def reduced_precision_error(fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2) -> float:
     """Max |variant - fp32| on traversability for one random h x w batch under onnxruntime."""
-    image, lidar, start, goal = (t.numpy() for t in _random_batch(h, w, s, seed))
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed))
     ref = ModelSession(fp32_path).run(image, lidar, start, goal)["traversability"]
     # The variant's metadata is written after this measurement: check it as a raw session.
     import onnxruntime as ort

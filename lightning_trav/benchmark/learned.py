@@ -18,9 +18,9 @@ from lightning_trav.data.channels import build_lidar_stack
 from lightning_trav.data.scene import Scene
 from lightning_trav.inference import tiled_predict
 from lightning_trav.runtime.constraints import Constraints, cost_from_traversability
+from lightning_trav.runtime.tiling import tile_and_overlap
 
 DEFAULT_TILE = 512
-DEFAULT_OVERLAP = 64
 
 
 def parse_model_spec(spec: str) -> tuple[str, Path]:
@@ -36,7 +36,7 @@ class LearnedCostmap:
 
     kind = "learned"
 
-    def __init__(self, path: str | Path, name: str = "learned", tile: int | None = None, overlap: int = DEFAULT_OVERLAP):
+    def __init__(self, path: str | Path, name: str = "learned", tile: int | None = None, overlap: int | None = None):
         self.path = Path(path)
         self.name = name
         if self.path.suffix not in (".ckpt", ".onnx"):
@@ -44,7 +44,7 @@ class LearnedCostmap:
         if not self.path.is_file():
             raise InputError(f"{self.path}: model file not found")
         self.tile = tile
-        self.overlap = int(overlap)
+        self.overlap = overlap
         self._run: Callable | None = None
         self._info: dict = {}
         self._constraints: Constraints | None = None
@@ -113,8 +113,9 @@ class LearnedCostmap:
         info = self._info
         image = self._imagery(scene, info["image_scale"])
         lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
-        tile = info["tile"] if info["fixed_tile"] else int(self.tile or info["tile"] or DEFAULT_TILE)
-        overlap = min(self.overlap, tile // 4)
+        asked = None if info["fixed_tile"] else self.tile  # --tile applies to dynamic models only
+        tile, overlap = tile_and_overlap(info["tile"] or DEFAULT_TILE, info["fixed_tile"], asked, self.overlap,
+                                         str(self.path))
         return tiled_predict(
             self._run, image, lidar, info["image_scale"], tile=tile, overlap=overlap,
             fixed_tile=info["fixed_tile"], multiple=info["multiple"], progress=progress,

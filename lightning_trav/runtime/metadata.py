@@ -38,6 +38,7 @@ class ModelMeta:
     # hard-constraint thresholds (lightning_trav.runtime.constraints.Constraints.to_dict); {}: the
     # defaults (a model exported before they were recorded)
     constraints: dict = field(default_factory=dict)
+    img_res: float | None = None  # imagery pixel size (m) at training (g_res / image_scale); None if unknown
     inputs: list[str] = field(default_factory=lambda: list(INPUT_NAMES))
     outputs: list[str] = field(default_factory=lambda: list(OUTPUT_NAMES))
     format: str = FORMAT

@@ -14,10 +14,12 @@ from lightning_trav.runtime.metadata import ModelMeta
 
 def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,
                    g_res: float | None = 1.0, seed: int = 0, opset: int = 18, lethal_water: bool = False,
-                   lidar_channels: list[str] | None = None) -> Path:
+                   lidar_channels: list[str] | None = None, constraints: dict | None = None) -> Path:
     """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal.
 
     ``lethal_water``: T is exactly 0 (cost 1, lethal) on and next to OSM water cells.
+    ``constraints``: the hard-constraint thresholds recorded in the metadata (None: none, as in
+    a model exported before they were).
     """
     rng = np.random.default_rng(seed)
     c = len(LIDAR_CHANNELS)
@@ -55,7 +57,8 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
     model.ir_version = 10
     meta = ModelMeta(lidar_channels=list(lidar_channels or LIDAR_CHANNELS), image_mean=[0.485, 0.456, 0.406], image_std=[0.229, 0.224, 0.225],
                      image_scale=s, g_res=g_res, tile=tile, fixed_tile=fixed_tile, multiple=1, opset=opset,
-                     exporter="onnx.helper", training_config_hash="test", version="test")
+                     exporter="onnx.helper", training_config_hash="test", version="test",
+                     constraints=dict(constraints or {}))
     onnx.helper.set_model_props(model, meta.to_props())
     onnx.checker.check_model(model, full_check=True)
     onnx.save(model, path)

@@ -151,11 +151,14 @@ def test_map_frame_needs_utm() -> None:
 
 
 def test_onboard_writes_the_nav2_map(tiny_model, prepared_scenes, tmp_path) -> None:
+    """Lethal (OSM water) and unknown cells (no LiDAR, ``--no-lidar unknown``) of the constraints,
+    and nothing else, are 100 / -1 in the map and 254 / 255 in the nav2 GeoTIFF.
+    """
     sc = prepared_scenes / "s01"
     g = read_meta(sc).scene_grid
     out = tmp_path / "out"
     assert cli(["--model", str(tiny_model), "--scene", str(sc), "--out", str(out), "--tile", "32", "--no-png",
-                "--map-origin-utm", f"{g.x0 + 7.0!r},{g.y0 - 20.0!r}"]) == 0
+                "--map-origin-utm", f"{g.x0 + 7.0!r},{g.y0 - 20.0!r}", "--no-lidar", "unknown"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     mf = summary["map_frame"]
     assert mf["origin_utm"] == [g.x0 + 7.0, g.y0 - 20.0] and mf["utm_epsg"] == 26910 and mf["nav2_map"] == "map.yaml"
@@ -164,5 +167,17 @@ def test_onboard_writes_the_nav2_map(tiny_model, prepared_scenes, tmp_path) -> N
     assert m["origin"] == (left - (g.x0 + 7.0), bottom - (g.y0 - 20.0), 0.0)
     cost, _ = read_costmap(out / "costmap.tif")
     valid, _ = read_geotiff(sc / "valid.tif")
-    want = cost_to_occupancy(cost.astype(np.float64), unknown=valid == 0)
-    assert np.array_equal(m["data"][::-1], want) and (want == -1).any() == (valid == 0).any()
+    water, _ = read_geotiff(sc / "osm_water.tif")
+    track, _ = read_geotiff(sc / "osm_track.tif")
+    lethal = (water > 0) & (track == 0) & (valid > 0)
+    assert lethal.any() and (valid == 0).any()
+    np.testing.assert_array_equal(np.isnan(cost), valid == 0)
+    want = cost_to_occupancy(cost.astype(np.float64))
+    np.testing.assert_array_equal(m["data"][::-1], want)
+    np.testing.assert_array_equal(want == -1, valid == 0)
+    np.testing.assert_array_equal(want == 100, lethal)
+    codes, _ = read_geotiff(out / "costmap_nav2.tif")
+    np.testing.assert_array_equal(codes == 255, valid == 0)
+    np.testing.assert_array_equal(codes == 254, lethal)
+    assert summary["constraints"]["no_lidar"] == "unknown" and summary["unknown_cells"] == int((valid == 0).sum())
+    assert summary["constraints_source"] == "defaults (the model records none), overridden by flags"

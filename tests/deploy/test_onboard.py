@@ -14,6 +14,7 @@ from deploy.onboard import cli
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.crs import from_wgs84, to_wgs84
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
+from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.costmap_io import read_costmap
 from tests.deploy.onnx_models import make_tiny_onnx
 
@@ -63,7 +64,9 @@ def test_onboard_writes_every_output(tiny_model, prepared_scenes, tmp_path, caps
     assert grid == read_meta(sc).scene_grid and cost.dtype == np.float32 and 0 <= cost.min() and cost.max() <= 1
     codes, _ = read_geotiff(out / "costmap_nav2.tif")
     valid, _ = read_geotiff(sc / "valid.tif")
-    assert codes.dtype == np.uint8 and np.all(codes[valid == 0] == 255) and codes[valid == 1].max() <= 254
+    # default constraints: cells without LiDAR keep their predicted cost (--no-lidar unknown codes them 255)
+    assert codes.dtype == np.uint8 and (valid == 0).any() and codes.max() <= 254
+    assert summary["constraints"] == Constraints().to_dict() and summary["unknown_cells"] == 0
 
 
 def test_default_start_is_scene_centre(tiny_model, prepared_scenes, tmp_path) -> None:
