@@ -80,7 +80,10 @@ def bench_latency(net, onnx_path: Path, repeat: int) -> None:
     s = int(net.image_scale)
     print(f"\n[1] one-tile latency, torch {torch.__version__} ({torch.get_num_threads()} threads) vs onnxruntime "
           f"({sess.session.get_session_options().intra_op_num_threads} intra-op threads), best of {repeat}")
-    print(f"{'tile (cells)':>14} {'imagery px':>12} {'torch eager s':>14} {'onnxruntime s':>14} {'speed-up':>9} {'max|diff|':>10}")
+    print(
+        f"{'tile (cells)':>14} {'imagery px':>12} {'torch eager s':>14} {'onnxruntime s':>14} "
+        f"{'speed-up':>9} {'max|diff|':>10}"
+    )
     for n in (512, 1024):
         image, lidar, start, goal = example_inputs(n, n, s)
         with torch.no_grad():
@@ -89,7 +92,10 @@ def bench_latency(net, onnx_path: Path, repeat: int) -> None:
         feeds = [x.numpy() for x in (image, lidar, start, goal)]
         t_ort = best_of(lambda f=feeds: sess.run(*f), repeat)
         diff = np.abs(sess.run(*feeds)["traversability"] - ref).max()
-        print(f"{n:>9}x{n:<4} {n * s:>7}x{n * s:<4} {t_torch:>14.3f} {t_ort:>14.3f} {t_torch / t_ort:>8.2f}x {diff:>10.1e}")
+        print(
+            f"{n:>9}x{n:<4} {n * s:>7}x{n * s:<4} {t_torch:>14.3f} {t_ort:>14.3f} "
+            f"{t_torch / t_ort:>8.2f}x {diff:>10.1e}"
+        )
 
 
 def terrain(n: int, seed: int = 0) -> np.ndarray:
@@ -106,8 +112,10 @@ def terrain(n: int, seed: int = 0) -> np.ndarray:
 
 
 def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
-    """Corner-to-corner route (the longest search), obstacles dropped on the current best route,
-    replanned from the same pose each time; K = 4 distinct and, for reference, K = 1 (one A*).
+    """Replan timings: a corner-to-corner route (the longest search) with obstacles on it.
+
+    Obstacles are dropped on the current best route and it is replanned from the same pose
+    each time; K = 4 distinct and, for reference, K = 1 (one A*).
     """
     from deploy.replan import Replanner
     from lightning_trav.geo.grid import SceneGrid
@@ -170,8 +178,11 @@ def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
     overlap = tile // 8
     n_tiles = len(tile_starts(area, tile, overlap)) ** 2
     inputs_mb = (rgb.nbytes + lidar.nbytes) / 2**20
-    print(f"\n[3] tiled inference (fresh process, torch not imported: {'torch' not in sys.modules}), onnxruntime, {area}x{area} cells ({area * s}x{area * s} px imagery), tile {tile}, "
-          f"overlap {overlap}: {n_tiles} tiles")
+    print(
+        f"\n[3] tiled inference (fresh process, torch not imported: {'torch' not in sys.modules}), onnxruntime, "
+        f"{area}x{area} cells ({area * s}x{area * s} px imagery), tile {tile}, "
+        f"overlap {overlap}: {n_tiles} tiles"
+    )
     with PeakRSS() as mem:
         t = time.perf_counter()
         out = tiled_predict(sess.traversability, rgb, lidar, s, tile=tile, overlap=overlap, fixed_tile=m.fixed_tile,

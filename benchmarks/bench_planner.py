@@ -8,11 +8,11 @@ Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations by
 tracemalloc), with the search's own arrays stated beside.
 
 Replanning (issue 12's budget: < 1 s per replan at 1024 x 1024, K = 4, distinct mode): per
---replan-sizes, on the ROS 2 node's benchmark map, CPU time of a cold plan (new goal), a warm replan with the pose moved 10 % along
-the best route (same goal: the PlanCache's field serves) and a warm replan after a lethal
-obstacle on the best route, beside the planner of commit --ref-rev (imported from a temporary
-copy of its lightning_trav/planning, no cache) on the same inputs, with a check that both
-return bit-identical routes.
+--replan-sizes, on the ROS 2 node's benchmark map, CPU time of a cold plan (new goal), a warm
+replan with the pose moved 10 % along the best route (same goal: the PlanCache's field serves)
+and a warm replan after a lethal obstacle on the best route, beside the planner of commit
+--ref-rev (imported from a temporary copy of its lightning_trav/planning, no cache) on the same
+inputs, with a check that both return bit-identical routes.
 
     .venv/bin/python benchmarks/bench_planner.py [--size 1024] [--repeat 3] [--seeds 0 1]
     .venv/bin/python benchmarks/bench_planner.py --replan-only [--replan-sizes 1024 4096]
@@ -35,6 +35,7 @@ import psutil
 from scipy.ndimage import gaussian_filter, label
 
 from lightning_trav.planning import (
+    DEFAULT_LENGTH_WEIGHT,
     PlanCache,
     astar,
     dijkstra_field,
@@ -44,7 +45,7 @@ from lightning_trav.planning import (
     yen_k_shortest,
 )
 
-LW = 0.05
+LW = DEFAULT_LENGTH_WEIGHT  # the planners' default, as the benchmark and the robot use it
 BUDGET_S = 1.0  # issue 12: one replan at 1024 x 1024 cells, K = 4
 REF_REV = "1a99dfc"  # the planner before the replanning work (binary heap, no cache)
 

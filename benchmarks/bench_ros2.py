@@ -31,20 +31,20 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 DOMAIN_ID = 1 + os.getpid() % 100
 BUDGET_S = 1.0
 
-import rclpy
-from bench_deploy import terrain
-from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import OccupancyGrid
-from nav_msgs.msg import Path as PathMsg
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2, PointField
+import rclpy  # noqa: E402 - after the environment above: rclpy reads it on import
+from bench_deploy import terrain  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import OccupancyGrid  # noqa: E402
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from deploy.replan import Replanner
-from deploy.ros2 import LATCHED
-from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import snap_to_traversable
-from lightning_trav.runtime.costmap_io import write_costmaps
+from deploy.replan import Replanner  # noqa: E402
+from deploy.ros2 import LATCHED  # noqa: E402
+from lightning_trav.geo.grid import SceneGrid  # noqa: E402
+from lightning_trav.planning import snap_to_traversable  # noqa: E402
+from lightning_trav.runtime.costmap_io import write_costmaps  # noqa: E402
 
 NODE = "/lightning_trav_planner"
 
@@ -61,7 +61,10 @@ def obstacle_msg(x: float, y: float, r: float) -> PointCloud2:
     m = PointCloud2()
     m.header.frame_id = "map"
     m.height, m.width = 1, 1
-    m.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(("x", "y", "radius"))]
+    m.fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+        for i, n in enumerate(("x", "y", "radius"))
+    ]
     m.point_step = m.row_step = 12
     m.data = np.array([x, y, r], np.float32).tobytes()
     return m
@@ -74,7 +77,9 @@ class Client(Node):
         super().__init__("bench_client", context=context)
         self.paths: list[tuple[float, PathMsg]] = []
         self.maps: list[float] = []
-        self.create_subscription(PathMsg, f"{NODE}/path", lambda m: self.paths.append((time.perf_counter(), m)), LATCHED)
+        self.create_subscription(
+            PathMsg, f"{NODE}/path", lambda m: self.paths.append((time.perf_counter(), m)), LATCHED
+        )
         self.create_subscription(OccupancyGrid, "/map", lambda m: self.maps.append(time.perf_counter()), LATCHED)
         self.goal = self.create_publisher(PoseStamped, f"{NODE}/goal", 10)
         self.pose = self.create_publisher(PoseStamped, f"{NODE}/pose", 10)
@@ -112,8 +117,15 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
     out = []
     try:
         t0 = time.perf_counter()
-        spin_until(lambda: client.maps and client.goal.get_subscription_count() and client.obstacles.get_subscription_count()
-                   and client.pose.get_subscription_count(), "the map")
+        spin_until(
+            lambda: (
+                client.maps
+                and client.goal.get_subscription_count()
+                and client.obstacles.get_subscription_count()
+                and client.pose.get_subscription_count()
+            ),
+            "the map",
+        )
         out.append(("start-up -> map received", client.maps[-1] - t0, float("nan"), float("nan")))
 
         def timed(pub, msg, label: str, apply_local) -> None:
@@ -130,7 +142,9 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
             out.append((label, dt, c2.user + c2.system - c.user - c.system, time.perf_counter() - t))
 
         client.pose.publish(pose_msg(*xy(start)))
-        timed(client.goal, pose_msg(*xy(goals[0])), "first goal (numba cache load)", lambda: local.set_goal_cell(goals[0]))
+        timed(
+            client.goal, pose_msg(*xy(goals[0])), "first goal (numba cache load)", lambda: local.set_goal_cell(goals[0])
+        )
         for i in range(repeat):
             g = goals[(i + 1) % 2]
             timed(client.goal, pose_msg(*xy(g)), f"goal {i + 1} -> Path", lambda g=g: local.set_goal_cell(g))
@@ -162,7 +176,10 @@ def main(argv: list[str] | None = None) -> int:
           f"domain {DOMAIN_ID}, loopback; budget {BUDGET_S:.1f} s")
     print("   latency = wall time on this (shared) machine; node cpu s = CPU the node process used meanwhile;")
     print("   planner alone = the same replan by deploy.replan.Replanner in this process, without ROS")
-    print(f"{'cells':>10} {'event':>30} {'latency s':>10} {'node cpu s':>11} {'planner alone s':>16} {'budget s':>9} {'verdict':>8}")
+    print(
+        f"{'cells':>10} {'event':>30} {'latency s':>10} {'node cpu s':>11} {'planner alone s':>16} "
+        f"{'budget s':>9} {'verdict':>8}"
+    )
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for n in args.sizes:
@@ -174,8 +191,11 @@ def main(argv: list[str] | None = None) -> int:
                           f"{BUDGET_S if timed else float('nan'):>9.1f} {verdict:>8}")
                 sel = [r for r in rows if r[0].startswith(("goal ", "obstacle "))]
                 lat, cpu = [r[1] for r in sel], [r[2] for r in sel]
-                print(f"{f'{n}^2':>10} {'median / max (goals, obstacles)':>30} {np.median(lat):>6.3f}/{max(lat):.3f} "
-                      f"{np.median(cpu):>6.3f}/{max(cpu):.3f} {np.median([r[3] for r in sel]):>10.3f}/{max(r[3] for r in sel):.3f}")
+                print(
+                    f"{f'{n}^2':>10} {'median / max (goals, obstacles)':>30} {np.median(lat):>6.3f}/{max(lat):.3f} "
+                    f"{np.median(cpu):>6.3f}/{max(cpu):.3f} "
+                    f"{np.median([r[3] for r in sel]):>10.3f}/{max(r[3] for r in sel):.3f}"
+                )
     finally:
         rclpy.shutdown(context=context)
     return 0

@@ -30,6 +30,7 @@ from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path
+from lightning_trav.planning.costs import LETHAL
 
 OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN = 0, 100, -1
 PGM_UNKNOWN = 255  # what map_saver writes for unknown in raw mode; > 100 loads as -1
@@ -83,7 +84,7 @@ def map_frame_for(grid: SceneGrid, origin_utm: tuple[float, float] | None = None
     return MapFrame(grid.crs, e0, n0)
 
 
-def cost_to_occupancy(cost: np.ndarray, *, lethal: float = 1.0, unknown: np.ndarray | None = None) -> np.ndarray:
+def cost_to_occupancy(cost: np.ndarray, *, lethal: float = LETHAL, unknown: np.ndarray | None = None) -> np.ndarray:
     """int8 occupancy (grid row order, north first): 0 free, 1..99 scaled, 100 lethal, -1 unknown."""
     c = np.asarray(cost, dtype=np.float64)
     finite = np.isfinite(c)
@@ -139,7 +140,7 @@ def map_yaml_text(grid: SceneGrid, frame: MapFrame, image: str, *, lethal: float
     return "\n".join(lines)
 
 
-def write_nav2_map(out_dir: str | Path, cost: np.ndarray, grid: SceneGrid, frame: MapFrame, *, lethal: float = 1.0,
+def write_nav2_map(out_dir: str | Path, cost: np.ndarray, grid: SceneGrid, frame: MapFrame, *, lethal: float = LETHAL,
                    unknown: np.ndarray | None = None, stem: str = "map") -> tuple[Path, Path]:
     """Write ``<stem>.yaml`` + ``<stem>.pgm`` for map_server (each atomically); their paths."""
     out_dir = Path(out_dir)

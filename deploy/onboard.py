@@ -41,8 +41,10 @@ from pathlib import Path
 import numpy as np
 
 import lightning_trav
+from deploy.imagery import imagery_at_scale
 from deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
-from deploy.replan import Replanner, Route, check_projected, position_to_cell, serve
+from deploy.replan import serve
+from deploy.replanner import DEFAULT_SPACING_M, Replanner, Route, check_projected, position_to_cell
 from deploy.waypoints import (
     elevation_at,
     utm_crs_of,
@@ -57,6 +59,7 @@ from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import tiled_predict
+from lightning_trav.planning import DEFAULTS, MODES
 from lightning_trav.runtime.constraints import (
     Constraints,
     add_constraint_args,
@@ -79,56 +82,6 @@ def parse_pair(text: str, what: str) -> tuple[float, float]:
     return a, b
 
 
-def _bilinear_axis(n_src: int, n_out: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Source indices and weights of a bilinear resize to ``n_out`` (torch, align_corners=False)."""
-    src = np.maximum((np.arange(n_out) + 0.5) * (n_src / n_out) - 0.5, 0.0)
-    i0 = np.minimum(np.floor(src).astype(np.int64), n_src - 1)
-    i1 = np.minimum(i0 + 1, n_src - 1)
-    return i0, i1, (src - i0).astype(np.float32)
-
-
-def _area_axis(x: np.ndarray, n_out: int, axis: int) -> np.ndarray:
-    """Adaptive average pooling along ``axis`` (torch ``mode='area'``: bins floor(i n/m) ..
-    ceil((i+1) n/m)), via cumulative sums so that any ratio costs O(n) memory.
-    """
-    n = x.shape[axis]
-    i = np.arange(n_out)
-    a = (i * n) // n_out
-    b = -((-(i + 1) * n) // n_out)
-    cs = np.cumsum(x, axis=axis, dtype=np.float64)
-    cs = np.concatenate([np.zeros_like(np.take(cs, [0], axis=axis)), cs], axis=axis)
-    shape = [1] * x.ndim
-    shape[axis] = n_out
-    out = (np.take(cs, b, axis=axis) - np.take(cs, a, axis=axis)) / (b - a).reshape(shape)
-    return out.astype(np.float32)
-
-
-def _bilinear_resize_axis(x: np.ndarray, n_out: int, axis: int) -> np.ndarray:
-    i0, i1, wt = _bilinear_axis(x.shape[axis], n_out)
-    shape = [1] * x.ndim
-    shape[axis] = n_out
-    wt = wt.reshape(shape)
-    return np.take(x, i0, axis=axis) * (1 - wt) + np.take(x, i1, axis=axis) * wt
-
-
-def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source: str) -> np.ndarray:
-    """Scene imagery at the model's ``image_scale`` px per cell, resampled as training does
-    (``lightning_trav.data.dataset.resample_imagery``: area mean down, bilinear up, any ratio);
-    float32 [0, 1] when resampled, the uint8 original otherwise (tiled inference scales uint8
-    tiles itself).
-    """
-    if img_factor == image_scale:
-        return rgb
-    if img_factor <= 0 or image_scale <= 0:
-        raise InputError(f"{source}: invalid imagery scale {img_factor} px per cell (model: {image_scale})")
-    x = rgb.astype(np.float32) / np.float32(255.0)
-    h, w = x.shape[1:]
-    out_h, out_w = h // img_factor * image_scale, w // img_factor * image_scale
-    if image_scale < img_factor:  # training decides by the row count: area when shrinking
-        return _area_axis(_area_axis(x, out_h, 1), out_w, 2)
-    return _bilinear_resize_axis(_bilinear_resize_axis(x, out_h, 1), out_w, 2).astype(np.float32)
-
-
 def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch: bool = False) -> None:
     """InputError when the scene's grid or channels do not match the model's metadata.
 
@@ -137,7 +90,9 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
     """
     m = session.meta
     if list(m.lidar_channels) != list(LIDAR_CHANNELS):
-        raise InputError(f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}")
+        raise InputError(
+            f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}"
+        )
     g_res_m = scene.grid.res * linear_unit_to_metres(scene.grid.crs)
     if m.g_res is not None and abs(g_res_m - m.g_res) > 0.01 * m.g_res:
         msg = f"{scene.path}: scene cell size {g_res_m:.3f} m differs from the model's G_res {m.g_res:.3f} m"
@@ -147,8 +102,9 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
 
 
 def trajectory_endpoints(scene: Scene) -> tuple[tuple[int, int], tuple[int, int]]:
-    """(start, goal) cells of the scene's longest recorded trajectory: the default mission, which
-    lets the planned route be compared with how a human drove it.
+    """(start, goal) cells of the scene's longest recorded trajectory: the default mission.
+
+    It lets the planned route be compared with how a human drove it.
     """
     trajs = [t for t in scene.trajectories if len(t["xy"]) >= 2]
     if not trajs:
@@ -174,8 +130,10 @@ def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap
 
 
 def model_constraints(session: ModelSession, args: argparse.Namespace | None = None) -> tuple[Constraints, str]:
-    """The thresholds to apply and where they came from: the model's metadata (the defaults for a
-    model that records none), with the constraint flags in ``args`` over them.
+    """The hard-constraint thresholds to apply and where they came from.
+
+    The model's metadata (the defaults for a model that records none), with the constraint
+    flags in ``args`` over them.
     """
     recorded = session.meta.constraints
     base = Constraints.from_dict(recorded, f"{session.path}: metadata constraints") if recorded else Constraints()
@@ -234,8 +192,10 @@ def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], 
 
 @contextlib.contextmanager
 def staged_outputs(out: Path) -> Iterator[Path]:
-    """A hidden folder inside ``out`` to write into; its files move into ``out`` only if the
-    block succeeds (so a failure never leaves a partial set), readable per the umask.
+    """A hidden folder inside ``out`` to write into, moved into ``out`` only on success.
+
+    Its files move into ``out`` only if the block succeeds (so a failure never leaves a partial
+    set), readable per the umask.
     """
     stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
     try:
@@ -265,7 +225,9 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
     write_costmaps(stage, cost, scene.grid, lethal=planner.lethal, inscribed_cells=inscribed, tags=tags)
     if frame is not None:
         write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal)
-    geo_routes = [{"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes]
+    geo_routes = [
+        {"rank": r.rank, **r.summary(), "lonlat": np.stack([r.waypoints.lon, r.waypoints.lat], 1)} for r in routes
+    ]
     write_routes_geojson(stage / "route.geojson", geo_routes, chosen)
     height = scene.rasters["height"]
     write_gpx(stage / "route.gpx", [r.waypoints for r in routes], [f"{scene.scene_id} route {r.rank}" for r in routes],
@@ -279,7 +241,7 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
         "version": lightning_trav.__version__, "utm_epsg": chosen.epsg, "utm_zone": chosen.zone,
         "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
         "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
-        "constraints": c.to_dict(), "constraints_source": c_source,
+        "constraints": c.to_dict(), "constraints_source": c_source, "planner": planner.settings.to_dict(),
         "lethal_cells": int(np.count_nonzero(cost >= planner.lethal)), "unknown_cells": int(np.isnan(cost).sum()),
     }
     if frame is not None:
@@ -289,22 +251,27 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the onboard CLI."""
-    ap = argparse.ArgumentParser(prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model.")
+    ap = argparse.ArgumentParser(
+        prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model."
+    )
     ap.add_argument("--model", required=True, help="ONNX file written by `python -m export`")
     ap.add_argument("--scene", required=True, help="prepared scene folder (output of `prepare`)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--goal", help="goal as LAT,LON (WGS84); default: end of the scene's longest recorded trajectory")
     g.add_argument("--goal-utm", help="goal as EASTING,NORTHING in the scene's UTM zone")
     s = ap.add_mutually_exclusive_group()
-    s.add_argument("--start", help="start as LAT,LON (default: scene centre, or the trajectory's start with the default goal)")
+    s.add_argument(
+        "--start", help="start as LAT,LON (default: scene centre, or the trajectory's start with the default goal)"
+    )
     s.add_argument("--start-utm", help="start as EASTING,NORTHING in the scene's UTM zone")
     ap.add_argument("--out", required=True, help="output folder")
-    ap.add_argument("--k", type=int, default=4, help="number of distinct alternatives")
-    ap.add_argument("--mode", choices=("distinct", "exact"), default="distinct")
-    ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m)")
+    ap.add_argument("--k", type=int, default=DEFAULTS.k, help="number of distinct alternatives")
+    ap.add_argument("--mode", choices=MODES, default=DEFAULTS.mode)
+    ap.add_argument("--spacing", type=float, default=DEFAULT_SPACING_M, help="waypoint spacing (m)")
     ap.add_argument("--tile", type=int, default=None, help="inference tile in LiDAR cells (default: model's)")
     ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: min(64, tile/4))")
-    ap.add_argument("--snap-radius", type=float, default=5.0, help="max snap of start/goal off lethal cells (m)")
+    ap.add_argument("--snap-radius", type=float, default=DEFAULTS.snap_radius_m,
+                    help="max snap of start/goal off lethal cells (m)")
     ap.add_argument("--map-origin-utm", help="EASTING,NORTHING of the Nav2 map frame's origin (default: the "
                     "costmap's lower-left corner)")
     ap.add_argument("--inscribed-radius", type=float, default=0.0, help="robot inscribed radius (m) for nav2 code 253")
@@ -361,7 +328,9 @@ def run(args: argparse.Namespace) -> int:
                       allow_res_mismatch=args.allow_res_mismatch)
     t_inf = time.perf_counter() - t0
 
-    planner = Replanner(cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius)
+    planner = Replanner(
+        cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius
+    )
     planner.set_goal_cell(goal_cell)
     planner.set_pose_cell(start_cell)
     t1 = time.perf_counter()
@@ -379,7 +348,10 @@ def run(args: argparse.Namespace) -> int:
           f"inference {t_inf:.2f} s, planning {t_plan:.2f} s", file=log)
     print(f"{'route':>5} {'length_m':>10} {'mean_cost':>10} {'cost_per_m':>11} {'waypoints':>9}", file=log)
     for r in routes:
-        print(f"{r.rank:>5} {r.length_m:>10.1f} {r.mean_cost:>10.4f} {r.cost_per_m:>11.4f} {len(r.waypoints):>9}", file=log)
+        print(
+            f"{r.rank:>5} {r.length_m:>10.1f} {r.mean_cost:>10.4f} {r.cost_per_m:>11.4f} {len(r.waypoints):>9}",
+            file=log,
+        )
     print(f"wrote {out}/route.geojson, route.gpx, route.csv (UTM {chosen.zone}, EPSG:{chosen.epsg}), costmap.tif, "
           f"costmap_nav2.tif{'' if frame is None else ', map.yaml + map.pgm (Nav2)'}"
           f"{'' if args.no_png else ', routes.png'}, summary.json", file=log)

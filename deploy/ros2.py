@@ -1,5 +1,7 @@
-"""ROS 2 node: the learned costmap as an OccupancyGrid and K routes as nav_msgs/Path, replanned on
-every goal, pose and obstacle message (no torch; needs the ``ros`` extra: rclpy, ROS 2 Jazzy).
+"""ROS 2 node: the learned costmap as an OccupancyGrid and K routes as nav_msgs/Path.
+
+Routes are replanned on every goal, pose and obstacle message (no torch; needs the ``ros``
+extra: rclpy, ROS 2 Jazzy).
 
 ``python -m deploy.ros2 --model model.onnx --scene SCENES/<id> [--ros-args -p k:=4 ...]`` runs the
 network once over the scene (as ``deploy.onboard``); ``--costmap OUT/costmap.tif`` starts from a
@@ -35,23 +37,23 @@ from std_msgs.msg import ColorRGBA, Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
 from deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
-from deploy.replan import Replanner, Route
+from deploy.replanner import DEFAULT_SPACING_M, Replanner, Route
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import MODES
+from lightning_trav.planning import DEFAULTS, MODES
 from lightning_trav.runtime.constraints import add_constraint_args
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 PARAMETERS: dict[str, Any] = {  # name -> default; read once at start-up
     "frame_id": "map",
-    "k": 4,
-    "mode": "distinct",
-    "spacing": 10.0,  # waypoint spacing along each Path (m)
-    "lethal": 1.0,  # cost at or above which a cell is impassable (and 100 in the OccupancyGrid)
+    "k": DEFAULTS.k,
+    "mode": DEFAULTS.mode,
+    "spacing": DEFAULT_SPACING_M,  # waypoint spacing along each Path (m)
+    "lethal": DEFAULTS.lethal,  # cost at or above which a cell is impassable (and 100 in the OccupancyGrid)
     "obstacle_cost": float("nan"),  # cost burnt in for obstacles; NaN = lethal
     "obstacle_radius": 1.0,  # (m) for PointCloud2 points without a 'radius' field
-    "snap_radius": 5.0,  # (m) max snap of pose/goal off lethal cells
+    "snap_radius": DEFAULTS.snap_radius_m,  # (m) max snap of pose/goal off lethal cells
     "replan_distance": 1.0,  # (m) a new pose replans once the robot moved this far from the last plan's pose
     "map_origin_easting": float("nan"),  # UTM origin of the map frame; NaN = costmap's lower-left corner
     "map_origin_northing": float("nan"),
@@ -146,7 +148,9 @@ class PlannerNode(Node):
 
         self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
         self.path_pub = self.create_publisher(Path, "~/path", LATCHED)
-        self.alt_pubs = [self.create_publisher(Path, f"~/alternatives/path_{i}", LATCHED) for i in range(1, self.planner.k)]
+        self.alt_pubs = [
+            self.create_publisher(Path, f"~/alternatives/path_{i}", LATCHED) for i in range(1, self.planner.k)
+        ]
         self.markers_pub = self.create_publisher(MarkerArray, "~/routes", LATCHED)
         self.create_subscription(PoseStamped, "~/goal", self.on_goal, COMMANDS)
         self.create_subscription(NavSatFix, "~/goal_fix", self.on_goal_fix, COMMANDS)
@@ -157,8 +161,10 @@ class PlannerNode(Node):
         self.publish_map()
         h, w = grid.shape
         self.get_logger().info(
-            f"costmap {w}x{h} cells at {self.planner.res_m:.2f} m in frame '{self.frame_id}' = UTM EPSG:{self.frame.epsg} "
-            f"- ({self.frame.origin_e!r}, {self.frame.origin_n!r}); k={self.planner.k}, spacing {self.planner.spacing_m} m")
+            f"costmap {w}x{h} cells at {self.planner.res_m:.2f} m in frame '{self.frame_id}' = "
+            f"UTM EPSG:{self.frame.epsg} - ({self.frame.origin_e!r}, {self.frame.origin_n!r}); "
+            f"k={self.planner.k}, spacing {self.planner.spacing_m} m"
+        )
 
     def _parameter(self, name: str, default: Any) -> Any:
         """A start-up parameter cast to its default's type (``-p spacing:=2`` is fine for a float)."""
@@ -348,14 +354,18 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
 
 def build_parser() -> argparse.ArgumentParser:
     """Arguments before ``--ros-args`` (ROS parameters follow it: ``-p k:=4``)."""
-    ap = argparse.ArgumentParser(prog="python -m deploy.ros2", description="ROS 2 route planner on the learned costmap.")
+    ap = argparse.ArgumentParser(
+        prog="python -m deploy.ros2", description="ROS 2 route planner on the learned costmap."
+    )
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--costmap", help="costmap.tif written by deploy.onboard")
     src.add_argument("--model", help="ONNX model (with --scene): run the network once over the scene")
     ap.add_argument("--scene", help="prepared scene folder (with --model)")
     ap.add_argument("--tile", type=int, default=None, help="inference tile in cells (default: model's)")
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
-    ap.add_argument("--allow-res-mismatch", action="store_true", help="run on a scene at another G_res than the model's")
+    ap.add_argument(
+        "--allow-res-mismatch", action="store_true", help="run on a scene at another G_res than the model's"
+    )
     add_constraint_args(ap, "the model's metadata (with --model); docs/constraints.md")
     return ap
 

@@ -1,5 +1,6 @@
-"""Routes as waypoints: grid cells -> scene CRS -> UTM -> WGS84, resampled at a fixed spacing,
-and the GeoJSON / GPX / CSV writers (no torch).
+"""Routes as waypoints and their GeoJSON / GPX / CSV writers (no torch).
+
+Grid cells -> scene CRS -> UTM -> WGS84, resampled at a fixed spacing.
 """
 
 from __future__ import annotations
@@ -123,8 +124,9 @@ def write_waypoints_csv(path: str | Path, wp: Waypoints) -> Path:
 
 
 def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints) -> Path:
-    """GeoJSON (RFC 7946, lon/lat): every alternative as a LineString, the chosen route's waypoints
-    as Points. ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties.
+    """GeoJSON (RFC 7946, lon/lat): every alternative as a LineString, the chosen one's waypoints as Points.
+
+    ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties.
     """
     feats = []
     for r in routes:
@@ -142,8 +144,9 @@ def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints
 
 
 def elevation_at(wp: Waypoints, grid: SceneGrid, height: np.ndarray) -> np.ndarray:
-    """Height (m, the LiDAR's vertical datum) of the cell under each waypoint; NaN off the grid or
-    where the scene has no LiDAR.
+    """Height (m, the LiDAR's vertical datum) of the cell under each waypoint.
+
+    NaN off the grid or where the scene has no LiDAR.
     """
     x, y = transformer(wp.utm_crs, grid.crs).transform(wp.easting, wp.northing)
     r, c = grid.world_to_cell(np.asarray(x), np.asarray(y))
@@ -155,8 +158,9 @@ def elevation_at(wp: Waypoints, grid: SceneGrid, height: np.ndarray) -> np.ndarr
 
 def write_gpx(path: str | Path, routes: list[Waypoints], names: list[str], *, descriptions: list[str] | None = None,
               elevations: list[np.ndarray | None] | None = None) -> Path:
-    """GPX 1.1 with every route as its own <rte> of <rtept> (lat/lon, 9 decimals ~ 0.1 mm), best
-    first, each point with <ele> where its elevation is known.
+    """GPX 1.1 with every route as its own <rte> of <rtept>, best first.
+
+    Lat/lon with 9 decimals (~ 0.1 mm), each point with <ele> where its elevation is known.
     """
     now = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     lines = [
@@ -172,7 +176,9 @@ def write_gpx(path: str | Path, routes: list[Waypoints], names: list[str], *, de
         ele = None if elevations is None else elevations[k]
         for i in range(len(wp)):
             e = "" if ele is None or not np.isfinite(ele[i]) else f"<ele>{ele[i]:.3f}</ele>"
-            lines.append(f'    <rtept lat="{wp.lat[i]:.9f}" lon="{wp.lon[i]:.9f}">{e}<name>R{k}WP{i:03d}</name></rtept>')
+            lines.append(
+                f'    <rtept lat="{wp.lat[i]:.9f}" lon="{wp.lon[i]:.9f}">{e}<name>R{k}WP{i:03d}</name></rtept>'
+            )
         lines.append("  </rte>")
     lines += ["</gpx>", ""]
     with atomic_path(path) as tmp:

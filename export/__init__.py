@@ -1,0 +1,1 @@
+"""Checkpoint -> ONNX: export, parity and reduced-precision checks (torch)."""

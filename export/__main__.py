@@ -20,11 +20,18 @@ def build_parser() -> argparse.ArgumentParser:
                     help="tile in LiDAR cells recorded for deploy (dynamic models) or required (fixed-tile encoders)")
     ap.add_argument("--exporter", choices=("dynamo", "torchscript"), default="dynamo",
                     help="torch.onnx exporter (default dynamo: see export/onnx_export.py)")
-    ap.add_argument("--g-res", type=float, default=None, help="training LiDAR cell size (m) for a checkpoint that does not record it (checkpoint[\"grid\"])")
+    ap.add_argument(
+        "--g-res",
+        type=float,
+        default=None,
+        help='training LiDAR cell size (m) for a checkpoint that does not record it (checkpoint["grid"])',
+    )
     prec = ap.add_mutually_exclusive_group()
     prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
     prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")
-    ap.add_argument("--trusted", action="store_true", help="allow pickled objects in the checkpoint (trusted files only)")
+    ap.add_argument(
+        "--trusted", action="store_true", help="allow pickled objects in the checkpoint (trusted files only)"
+    )
     return ap
 
 
@@ -43,8 +50,11 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     m = res.meta
-    print(f"wrote {res.path} (opset {m.opset}, {m.exporter}, {'fixed ' + str(m.tile) + ' tile' if m.fixed_tile else 'dynamic H/W, tile ' + str(m.tile)}, "
-          f"x{m.multiple}, config {m.training_config_hash[:12]})")
+    print(
+        f"wrote {res.path} (opset {m.opset}, {m.exporter}, "
+        f"{'fixed ' + str(m.tile) + ' tile' if m.fixed_tile else 'dynamic H/W, tile ' + str(m.tile)}, "
+        f"x{m.multiple}, config {m.training_config_hash[:12]})"
+    )
     if res.variant_path:
         print(f"wrote {res.variant_path} (max|diff| vs fp32 {res.variant_max_abs_diff:.2e})")
     return 0

@@ -145,8 +145,10 @@ def grid_from_checkpoint(grid: dict | None, net: nn.Module, g_res_flag: float | 
 
 def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset: int, exporter: str,
                g_res: float | None, img_res: float | None = None) -> ModelMeta:
-    """The metadata of an export of ``net``; the hard constraints are the hparams' ``constraints``
-    (the defaults for a model trained before they were recorded).
+    """The metadata of an export of ``net``.
+
+    The hard constraints are the hparams' ``constraints`` (the defaults for a model trained
+    before they were recorded).
     """
     cfg = _jsonable(hparams)
     constraints = Constraints.from_dict(hparams.get("constraints") or None, "checkpoint hparams constraints")
@@ -177,7 +179,10 @@ def set_metadata(model: onnx.ModelProto, meta: ModelMeta) -> None:
     onnx.helper.set_model_props(model, meta.to_props())
     model.producer_name = "lightning_trav"
     model.producer_version = lightning_trav.__version__
-    model.doc_string = "lightning_trav traversability network: image (1,3,H*s,W*s) RGB in [0,1], lidar (1,C,H,W) -> traversability, path_logits"
+    model.doc_string = (
+        "lightning_trav traversability network: image (1,3,H*s,W*s) RGB in [0,1], lidar (1,C,H,W) "
+        "-> traversability, path_logits"
+    )
 
 
 def export_network(
@@ -202,7 +207,9 @@ def export_network(
     dynamic = not fixed
     if fixed:
         if tile is not None and int(tile) != int(fixed):
-            raise InputError(f"--tile {tile}: the encoder needs fixed {fixed}x{fixed} tiles (RoPE); omit --tile or pass {fixed}")
+            raise InputError(
+                f"--tile {tile}: the encoder needs fixed {fixed}x{fixed} tiles (RoPE); omit --tile or pass {fixed}"
+            )
         tile = int(fixed)
     else:
         tile = round_up(int(tile or DEFAULT_TILE), m)
@@ -230,7 +237,9 @@ def export_network(
         onnx.save(model, str(tmp))
     result = ExportResult(out, meta, float(d_t), float(d_p), (ph, pw))
     if precision in ("fp16", "int8"):
-        result.variant_path, result.variant_max_abs_diff = write_reduced_precision(out, model, meta, precision, (ph, pw), log)
+        result.variant_path, result.variant_max_abs_diff = write_reduced_precision(
+            out, model, meta, precision, (ph, pw), log
+        )
     return result
 
 

@@ -25,7 +25,9 @@ def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True)
     lidar[:, -1] = 1.0  # valid channel
     hm = []
     for frac in ((0.25, 0.3), (0.7, 0.8)):
-        yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+        yy, xx = torch.meshgrid(
+            torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij"
+        )
         d2 = (yy - frac[0] * h) ** 2 + (xx - frac[1] * w) ** 2
         hm.append((torch.exp(-d2 / 8.0) if heatmaps else torch.zeros(h, w))[None, None])
     return image, lidar, hm[0], hm[1]
@@ -78,12 +80,16 @@ def reduced_precision_model(src: str | Path, dst: str | Path, precision: str) ->
         from onnxruntime.quantization import QuantType, quantize_dynamic
 
         # Dynamic quantisation: int8 weights, activations quantised at run time (no calibration set).
-        quantize_dynamic(str(src), str(dst), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul", "Conv", "Gemm"])
+        quantize_dynamic(
+            str(src), str(dst), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul", "Conv", "Gemm"]
+        )
     else:
         raise ValueError(f"precision must be fp16 or int8, got {precision!r}")
 
 
-def reduced_precision_error(fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2) -> float:
+def reduced_precision_error(
+    fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2
+) -> float:
     """Max |variant - fp32| on traversability for one random h x w batch under onnxruntime."""
     image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed))
     ref = ModelSession(fp32_path).run(image, lidar, start, goal)["traversability"]

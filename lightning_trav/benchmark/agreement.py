@@ -13,10 +13,12 @@ import math
 import numpy as np
 from scipy.stats import spearmanr
 
+from lightning_trav.planning.costs import LETHAL
+
 AGREEMENT_COLUMNS = ("scene", "method", "oracle", "n_cells", "mae", "spearman", "cost_on_lethal")
 
 
-def agreement(cost: np.ndarray, truth: np.ndarray, lethal: float = 1.0) -> dict:
+def agreement(cost: np.ndarray, truth: np.ndarray, lethal: float = LETHAL) -> dict:
     """MAE and Spearman rho of ``cost`` vs ``truth`` on passable cells; mean cost on lethal ones."""
     both = np.isfinite(cost) & np.isfinite(truth)
     ok = both & (truth < lethal)

@@ -1,5 +1,7 @@
-"""Baseline costmaps: normalised height, a hand-designed geometric blend tuned per site, uniform,
-and the loss's own LiDAR priors as a costmap (``priors_costmap``, an ablation row).
+"""Baseline costmaps: height, a geometric blend tuned per site, uniform, and the LiDAR priors.
+
+Normalised height, a hand-designed geometric blend tuned per site, uniform, and the loss's own
+LiDAR priors as a costmap (``priors_costmap``, an ablation row).
 
 The geometric costmap is the weighted sum of six terrain features, each mapped to [0, 1] with a
 fixed physical scale (so one weight means the same on every site):
@@ -28,8 +30,9 @@ import numpy as np
 from scipy import ndimage
 
 from lightning_trav import InputError
-from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
+from lightning_trav.benchmark.protocol import evaluate_trajectory
 from lightning_trav.data.scene import Scene
+from lightning_trav.planning import PlannerSettings
 from lightning_trav.runtime.constraints import ConstraintMasks, apply_masks
 
 GEOMETRIC_FEATURES = ("slope", "ruggedness", "step", "vegetation", "off_way", "water")
@@ -68,9 +71,10 @@ def uniform_costmap(scene: Scene) -> np.ndarray:
 
 
 def priors_costmap(scene: Scene) -> np.ndarray:
-    """1 - the loss's LiDAR priors (intensity, slope, height gradient) averaged with their
-    default weights: per cell, the T that minimises those three terms, so what the priors
-    alone say before any learning. Where the height prior is masked (next to a LiDAR hole, on
+    """1 - the loss's LiDAR priors (intensity, slope, height gradient) averaged with their weights.
+
+    Per cell, the T that minimises those three terms at their default weights, so what the
+    priors alone say before any learning. Where the height prior is masked (next to a LiDAR hole, on
     the last row and column) it drops out of the average, as it does from the loss. The height
     prior's 95th percentile is the whole scene's (training takes it per crop), and the loss's
     per-term mask normalisation is ignored. LiDAR holes take the nearest valid cell's cost.
@@ -162,9 +166,10 @@ def simplex_grid(n: int, step: float) -> np.ndarray:
 
 @dataclass
 class SiteTrajectories:
-    """What the sweep needs from one scene of a site: its features, grid, trajectories and the
-    hard-constraint masks the scored costmap will carry (None: none), so the weights are tuned
-    on the map they are scored on.
+    """What the sweep needs from one scene of a site: features, grid, trajectories, constraint masks.
+
+    The masks are those the scored costmap will carry (None: none), so the weights are tuned on
+    the map they are scored on.
     """
 
     scene_id: str
@@ -199,7 +204,7 @@ class SweepResult:
 
 
 def sweep_scores(
-    data: list[SiteTrajectories], weightings: np.ndarray, settings: PlanSettings, tune_k: int = 1,
+    data: list[SiteTrajectories], weightings: np.ndarray, settings: PlannerSettings, tune_k: int = 1,
     progress: bool = False, desc: str = "sweep",
 ) -> np.ndarray:
     """(M, N) d_F (m) of each of M weightings on each of the N trajectories of ``data``, in order.
@@ -231,7 +236,7 @@ def sweep_scores(
 def sweep_weights(
     site: str,
     data: list[SiteTrajectories],
-    settings: PlanSettings,
+    settings: PlannerSettings,
     step: float = 0.25,
     tune_k: int = 1,
     progress: bool = False,
@@ -251,7 +256,8 @@ def sweep_weights(
 
 
 def site_of(scene: Scene) -> str:
-    """The site a scene belongs to: the one prepare recorded (``meta.site``; ``meta.extra['site']``
-    in older scenes), else the scene is a site of its own.
+    """The site a scene belongs to: the one prepare recorded, else the scene is a site of its own.
+
+    ``meta.site``; ``meta.extra['site']`` in older scenes.
     """
     return str(scene.meta.site or scene.meta.extra.get("site") or scene.meta.scene_id)

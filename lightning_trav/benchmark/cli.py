@@ -8,7 +8,6 @@ from pathlib import Path
 
 from lightning_trav import InputError
 from lightning_trav.benchmark.external import parse_costmap_spec
-from lightning_trav.benchmark.protocol import PlanSettings
 from lightning_trav.benchmark.runner import BUILTIN_METHODS, RunConfig, run_benchmark
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.output_dirs import (
@@ -18,7 +17,7 @@ from lightning_trav.output_dirs import (
     remove_stale_partials,
     staged_dir,
 )
-from lightning_trav.planning import MODES
+from lightning_trav.planning import DEFAULTS, MODES, PlannerSettings
 from lightning_trav.runtime.constraints import Constraints, add_constraint_args, constraints_from_args
 
 
@@ -43,12 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", nargs="*", default=None, choices=BUILTIN_METHODS,
                    help="built-in methods to score (default: learned if --model, geometric, height, "
                    "uniform); give none to score only --costmap files")
-    p.add_argument("--k", type=int, default=4, help="candidate routes per trajectory (default 4)")
-    p.add_argument("--mode", default="distinct", choices=MODES, help="candidate planner (default distinct)")
-    p.add_argument("--length-weight", type=float, default=0.05, help="planner length term per cell")
-    p.add_argument("--lethal", type=float, default=1.0, help="cost at or above which a cell is impassable")
-    p.add_argument("--snap-radius", type=float, default=5.0,
-                   help="metres an endpoint may move to the nearest traversable cell (default 5)")
+    d = DEFAULTS
+    p.add_argument("--k", type=int, default=d.k, help=f"candidate routes per trajectory (default {d.k})")
+    p.add_argument("--mode", default=d.mode, choices=MODES, help=f"candidate planner (default {d.mode})")
+    p.add_argument("--length-weight", type=float, default=d.length_weight,
+                   help=f"planner length term per cell (default {d.length_weight})")
+    p.add_argument("--lethal", type=float, default=d.lethal,
+                   help=f"cost at or above which a cell is impassable (default {d.lethal})")
+    p.add_argument("--snap-radius", type=float, default=d.snap_radius_m,
+                   help=f"metres an endpoint may move to the nearest traversable cell (default {d.snap_radius_m:g})")
     p.add_argument("--tune-split", default="train",
                    help="split whose trajectories tune the geometric weights: each site on its own scenes there, "
                    "a site without any on all of them ('global'); evaluated scenes are never read (default train)")
@@ -131,7 +133,7 @@ def main(args: argparse.Namespace) -> int:
             base, source = lc.constraints, f"model {lc.path}"
             break
     constraints = constraints_from_args(args, base)
-    settings = PlanSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
+    settings = PlannerSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
                             snap_radius_m=args.snap_radius)
     config = RunConfig(settings=settings, constraints=constraints, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,

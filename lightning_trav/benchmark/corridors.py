@@ -62,8 +62,9 @@ class CorridorPair:
 
 
 def anchors(trajectories: list[dict], radius: float, min_support: int = 1) -> np.ndarray:
-    """(M, 2) centres of the trajectories' end points, greedily merged within ``radius``;
-    only centres where at least ``min_support`` end points fall (places trips start or end).
+    """(M, 2) centres of the trajectories' end points, greedily merged within ``radius``.
+
+    Only centres where at least ``min_support`` end points fall (places trips start or end).
     """
     ends = [np.asarray(t["xy"], np.float64)[[0, -1]] for t in trajectories if len(t["xy"]) >= 2]
     if not ends:
@@ -207,8 +208,9 @@ def corridor_rows(pairs: list[CorridorPair], method: str, cost: np.ndarray, grid
 
 
 def corridor_summary(rows: list[dict], reference: str | None = None) -> list[dict]:
-    """Per method: mean +- std (and standard error) of T_dense, T_sparse and Delta, the share of
-    pairs with Delta > 0, and with ``reference`` (a method name) the paired difference
+    """Per method: mean +- std (and standard error) of T_dense, T_sparse and Delta.
+
+    Also the share of pairs with Delta > 0, and with ``reference`` (a method name) the paired difference
     Delta - Delta_reference over the pairs both scored: its mean, standard error and the share
     of pairs where the method's Delta is larger. Pairing removes the pair-to-pair spread (some
     alternatives are much worse than others for every costmap), which dominates the std.

@@ -2,8 +2,9 @@
 
 One GeoTIFF per scene (``{scene}`` in the pattern is replaced by the scene id; a pattern without
 it names one file covering every scene). Values are costs: float in [0, 1] (>= 1 lethal, NaN or
-the nodata value impassable), or uint8 in the nav2 coding (0 free .. 252 traversable, 253 inscribed and
-254 lethal -> lethal, 255 unknown -> impassable; decoded by lightning_trav.runtime.costmap_io). A file on another CRS, resolution or extent is
+the nodata value impassable), or uint8 in the nav2 coding (0 free .. 252 traversable, 253
+inscribed and 254 lethal -> lethal, 255 unknown -> impassable; decoded by
+lightning_trav.runtime.costmap_io). A file on another CRS, resolution or extent is
 reprojected onto the scene grid with rasterio.warp: averaged when it is finer than the scene
 (cost of the whole cell), bilinear when coarser. Scene cells it does not cover are impassable.
 """
@@ -52,7 +53,9 @@ def parse_costmap_spec(spec: str) -> ExternalSpec:
 def _same_grid(src: rasterio.DatasetReader, grid: SceneGrid) -> bool:
     if src.crs is None or src.crs != grid.crs or (src.height, src.width) != grid.shape:
         return False
-    return all(abs(a - b) <= 1e-6 * max(1.0, abs(b)) for a, b in zip(tuple(src.transform)[:6], tuple(grid.transform)[:6]))
+    return all(
+        abs(a - b) <= 1e-6 * max(1.0, abs(b)) for a, b in zip(tuple(src.transform)[:6], tuple(grid.transform)[:6])
+    )
 
 
 def _to_cost(arr: np.ndarray, nodata, path: Path) -> np.ndarray:

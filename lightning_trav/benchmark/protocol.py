@@ -35,14 +35,15 @@ from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import (
-    Path,
+    GridPath,
+    PlannerSettings,
     astar,
     cells_to_world,
     distinct_alternatives,
     frechet,
     path_length,
     path_mean_cost,
-    plan_routes,
+    plan_with,
     snap_to_traversable,
     world_to_cells,
     yen_k_shortest,
@@ -54,15 +55,8 @@ STATUS_SNAP_FAILED = "snap_failed"
 STATUS_DEGENERATE = "degenerate"  # start and goal snap to the same cell, or < 2 points
 
 
-@dataclass(frozen=True)
-class PlanSettings:
-    """Planner and protocol options shared by every method of one benchmark run."""
-
-    k: int = 4
-    mode: str = "distinct"
-    length_weight: float = 0.05
-    lethal: float = 1.0
-    snap_radius_m: float = 5.0
+# The benchmark plans with the robot's settings object: one source for every planner default.
+PlanSettings = PlannerSettings
 
 
 @dataclass
@@ -225,8 +219,8 @@ FILL_PLANNER = {"buffer": 2.0, "max_overlap": 1.0, "max_stretch": 1.0, "refine_r
 
 
 def fill_candidates(
-    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], routes: list[Path], settings: PlanSettings
-) -> list[Path]:
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], routes: list[GridPath], settings: PlanSettings
+) -> list[GridPath]:
     """``routes`` followed by the next-best routes not already among them, up to K.
 
     The next-best routes are those the distinct planner's re-planning finds with its criteria
@@ -240,15 +234,16 @@ def fill_candidates(
     have = {np.asarray(p.cells, np.int64).tobytes() for p in routes}
     out = list(routes)
 
-    def take(paths: list[Path]) -> None:
+    def take(paths: list[GridPath]) -> None:
         for p in sorted(paths, key=lambda p: p.cost):
             key = np.asarray(p.cells, np.int64).tobytes()
             if len(out) < settings.k and key not in have:
                 have.add(key)
                 out.append(p)
 
-    kw = {"length_weight": settings.length_weight, "lethal": settings.lethal}
-    take(distinct_alternatives(cost, start, goal, settings.k + 1, **kw, **FILL_PLANNER))
+    kw = settings.search_kw()
+    fill = {**settings.distinct_kw(), **FILL_PLANNER}
+    take(distinct_alternatives(cost, start, goal, settings.k + 1, **fill))
     if len(out) < settings.k:
         take(yen_k_shortest(cost, start, goal, settings.k + len(out), **kw))
     return out[: len(routes)] + sorted(out[len(routes) :], key=lambda p: p.cost)
@@ -285,8 +280,9 @@ def evaluate_trajectory(
     method: str = "",
     metrics: bool = True,
 ) -> TrajectoryResult:
-    """Plan exactly K candidates between a trajectory's endpoints (cheapest first, filled by
-    :func:`fill_candidates`), keep the one closest to the drive; d_F@1 is candidate 0's.
+    """Plan exactly K candidates between a trajectory's endpoints, keep the one closest to the drive.
+
+    Candidates come cheapest first, filled by :func:`fill_candidates`; d_F@1 is candidate 0's.
 
     ``metrics=False`` stops after d_F (the weight sweep needs nothing else).
     """
@@ -310,13 +306,10 @@ def evaluate_trajectory(
         return res
     t0 = time.perf_counter()
     if settings.k == 1:  # the optimum alone (the weight sweep): A* is exact and ~3x cheaper than Yen
-        best = astar(cost, start, goal, length_weight=settings.length_weight, lethal=settings.lethal)
+        best = astar(cost, start, goal, **settings.search_kw())
         routes = [] if best is None else [best]
     else:
-        routes = plan_routes(
-            cost, start, goal, k=settings.k, mode=settings.mode,
-            length_weight=settings.length_weight, lethal=settings.lethal,
-        )
+        routes = plan_with(cost, start, goal, settings)
     if not routes:
         res.planning_time_s = time.perf_counter() - t0
         res.status, res.error = STATUS_UNREACHABLE, f"no route from {start} to {goal} (row, col)"

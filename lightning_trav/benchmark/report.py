@@ -101,8 +101,9 @@ def constraints_line(constraints: dict | None) -> str:
 
 def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None,
                      constraints: dict | None = None) -> str:
-    """The table as Markdown: d_F@1 and d_F@K (mean +- std), each with its win rate and Wilcoxon p
-    against its best baseline, the candidates per query, r_c and r_d.
+    """The table as Markdown: d_F@1 and d_F@K (mean +- std), candidates per query, r_c and r_d.
+
+    Each d_F column comes with its win rate and Wilcoxon p against its best baseline.
     """
     lines = [
         f"# {title}",
@@ -213,7 +214,9 @@ def routes_geojson(scene_id: str, grid: SceneGrid, trajectories: list[dict], row
     return {"type": "FeatureCollection", "name": f"{scene_id}_routes", "crs": _crs_member(grid), "features": feats}
 
 
-def write_routes_geojson(path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]) -> Path:
+def write_routes_geojson(
+    path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]
+) -> Path:
     """routes/<scene>.geojson in lon/lat (RFC 7946) and routes/<scene>_utm.geojson in the scene CRS."""
     return write_geojson_lonlat(path, routes_geojson(scene_id, grid, trajectories, rows), grid.crs)[0]
 
@@ -237,12 +240,12 @@ def plot_scene(
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.2 * nrow), squeeze=False)
-    l, b, r_, t = grid.bounds
+    left, b, r_, t = grid.bounds
     for ax in axes.flat[n:]:
         ax.axis("off")
     for ax, (method, cost) in zip(axes.flat, costmaps.items()):
         step = max(1, math.ceil(max(cost.shape) / FIGURE_MAX_CELLS))
-        im = ax.imshow(cost[::step, ::step], cmap="inferno", vmin=0.0, vmax=1.0, extent=(l, r_, b, t),
+        im = ax.imshow(cost[::step, ::step], cmap="inferno", vmin=0.0, vmax=1.0, extent=(left, r_, b, t),
                        interpolation="nearest")
         for tr in trajectories:
             xy = np.asarray(tr["xy"])

@@ -28,7 +28,6 @@ from lightning_trav.benchmark.baselines import (
 )
 from lightning_trav.benchmark.external import ExternalSpec, external_costmap
 from lightning_trav.benchmark.protocol import (
-    PlanSettings,
     TrajectoryResult,
     evaluate_trajectory,
     split_legs,
@@ -37,6 +36,7 @@ from lightning_trav.benchmark.stats import best_baseline, summarize
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.data.traces import directness
 from lightning_trav.output_dirs import safe_join
+from lightning_trav.planning import PlannerSettings
 from lightning_trav.runtime.constraints import Constraints, apply_masks, constraint_masks
 
 BUILTIN_METHODS = ("learned", "geometric", "geometric_insample", "height", "uniform", "priors")
@@ -74,7 +74,7 @@ def planner_cost(m: Method, scene: Scene, constraints: Constraints) -> np.ndarra
 class RunConfig:
     """Options of one run that do not depend on the scenes."""
 
-    settings: PlanSettings = field(default_factory=PlanSettings)
+    settings: PlannerSettings = field(default_factory=PlannerSettings)
     constraints: Constraints = field(default_factory=Constraints)
     sweep_step: float = 0.25
     tune_k: int = 1

@@ -57,7 +57,9 @@ def paired_wilcoxon(a: np.ndarray, b: np.ndarray) -> float:
         return float(wilcoxon(a, b, zero_method="wilcox", alternative="two-sided").pvalue)
 
 
-def d_frechet_table(rows: list[TrajectoryResult], metric: str = "d_frechet_m") -> dict[tuple[str, str], dict[str, float]]:
+def d_frechet_table(
+    rows: list[TrajectoryResult], metric: str = "d_frechet_m"
+) -> dict[tuple[str, str], dict[str, float]]:
     """(scene, trajectory id) -> {method: d_F} over rows with status ok (``metric``: d_F@K or d_F@1)."""
     out: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
     for r in rows:
@@ -103,8 +105,9 @@ def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
 
 
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
-    """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K
-    (the d_F@1 columns are paired against ``best_baseline(rows, kinds, "d_frechet_1_m")``).
+    """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K.
+
+    The d_F@1 columns are paired against ``best_baseline(rows, kinds, "d_frechet_1_m")``.
     """
     methods = list(kinds)
     refs = {m: best_baseline(rows, kinds, m) for m in ("d_frechet_m", "d_frechet_1_m")}

@@ -28,8 +28,9 @@ from lightning_trav.planning.grid_search import (
     check_costmap,
     run_search,
 )
-from lightning_trav.planning.path import Path, path_cost, traversal_weights
+from lightning_trav.planning.path import GridPath, path_cost, traversal_weights
 from lightning_trav.planning.plan_cache import PlanCache
+from lightning_trav.planning.settings import DEFAULTS
 
 
 def overlap_share(a: np.ndarray, b: np.ndarray, buffer: float) -> float:
@@ -53,16 +54,19 @@ def max_pairwise_overlap(routes: list[np.ndarray], buffer: float) -> float:
 
 
 def are_distinct(routes: list, buffer: float = 8.0, max_overlap: float = 0.5) -> bool:
-    """The distinctness criterion: for every pair, each route has at most ``max_overlap`` of its
-    cells within ``buffer`` cells of the other. Accepts ``Path`` objects or (N, 2) cell arrays.
+    """The distinctness criterion, for every pair of routes.
+
+    Each route has at most ``max_overlap`` of its cells within ``buffer`` cells of the other.
+    Accepts ``GridPath`` objects or (N, 2) cell arrays.
     """
-    cells = [r.cells if isinstance(r, Path) else np.asarray(r) for r in routes]
+    cells = [r.cells if isinstance(r, GridPath) else np.asarray(r) for r in routes]
     return max_pairwise_overlap(cells, buffer) <= max_overlap
 
 
-def _distinct_from(kept: list[Path], cells: np.ndarray, buffer: float, max_overlap: float) -> bool:
-    """``are_distinct([*kept, cells])`` for routes ``kept`` that already pass it among themselves:
-    only the pairs with the new route are measured.
+def _distinct_from(kept: list[GridPath], cells: np.ndarray, buffer: float, max_overlap: float) -> bool:
+    """``are_distinct([*kept, cells])`` for routes ``kept`` that already pass it among themselves.
+
+    Only the pairs with the new route are measured.
     """
     return all(
         overlap_share(cells, p.cells, buffer) <= max_overlap and overlap_share(p.cells, cells, buffer) <= max_overlap
@@ -127,19 +131,21 @@ def distinct_alternatives(
     goal: tuple[int, int],
     k: int = 4,
     *,
-    length_weight: float = 0.05,
-    lethal: float = 1.0,
-    buffer: float = 8.0,
-    max_overlap: float = 0.5,
-    max_stretch: float = 0.5,
-    penalty: float = 0.1,
-    penalty_radius: float | None = None,
-    tries: int = 4,
-    refine_radius: float | None = None,
+    length_weight: float = DEFAULTS.length_weight,
+    lethal: float = DEFAULTS.lethal,
+    buffer: float = DEFAULTS.buffer,
+    max_overlap: float = DEFAULTS.max_overlap,
+    max_stretch: float = DEFAULTS.max_stretch,
+    penalty: float = DEFAULTS.penalty,
+    penalty_radius: float | None = DEFAULTS.penalty_radius,
+    tries: int = DEFAULTS.tries,
+    refine_radius: float | None = DEFAULTS.refine_radius,
     cache: PlanCache | None = None,
-) -> list[Path]:
-    """Up to ``k`` routes, the optimum first, that pass :func:`are_distinct` (``buffer``,
-    ``max_overlap``) pairwise, each with TRUE cost <= (1 + ``max_stretch``) x optimum.
+) -> list[GridPath]:
+    """Up to ``k`` routes, the optimum first, pairwise distinct and each competitive.
+
+    Pairwise they pass :func:`are_distinct` (``buffer``, ``max_overlap``), and each has TRUE
+    cost <= (1 + ``max_stretch``) x optimum.
 
     ``penalty`` (cost per cell of length, added at a kept route and decaying to 0 at
     ``penalty_radius``, default 2 x ``buffer``) doubles up to ``tries`` times when a re-planned
@@ -147,7 +153,7 @@ def distinct_alternatives(
     a corridor of ``refine_radius`` cells around it (default ``buffer`` / 2), which undoes the
     penalty's push away from the shared ends. Fewer than ``k`` routes means no further
     competitive distinct route was found. Routes come in increasing TRUE (unpenalised) cost,
-    which ``Path.cost`` holds. ``cache``: a :class:`PlanCache` kept across replans (same
+    which ``GridPath.cost`` holds. ``cache``: a :class:`PlanCache` kept across replans (same
     routes as without it, faster towards a goal already planned for).
     """
     c = check_costmap(cost, length_weight)
@@ -166,7 +172,7 @@ def distinct_alternatives(
     if not np.isfinite(to_goal[si]):
         return []
     best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)
-    kept = [Path(best, path_cost(c, best, length_weight=length_weight, lethal=lethal))]
+    kept = [GridPath(best, path_cost(c, best, length_weight=length_weight, lethal=lethal))]
     if si == ti:
         return kept
     limit = (1.0 + max_stretch) * kept[0].cost
@@ -196,7 +202,7 @@ def distinct_alternatives(
             true_cost = path_cost(c, cells, length_weight=length_weight, lethal=lethal)
             if true_cost > limit:
                 break  # any further distinct route costs more than the stretch bound allows
-            kept.append(Path(cells, true_cost))
+            kept.append(GridPath(cells, true_cost))
             _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
             left = tries
     finally:  # the buffers go back all 0 for the next plan, in time proportional to the routes

@@ -14,7 +14,8 @@ import numpy as np
 from numba import njit
 
 from lightning_trav import InputError
-from lightning_trav.planning.path import Path, path_cost, traversal_weights
+from lightning_trav.planning.path import GridPath, path_cost, traversal_weights
+from lightning_trav.planning.settings import DEFAULTS
 
 # Neighbour order: the bit d of a "banned" mask refers to direction d.
 _DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
@@ -262,7 +263,7 @@ def run_search(
     source: int,
     goal: int = -1,
     *,
-    length_weight: float = 0.05,
+    length_weight: float = DEFAULTS.length_weight,
     hmode: int = H_NONE,
     hscale: float = 0.0,
     hfield: np.ndarray | None = None,
@@ -339,9 +340,9 @@ def astar(
     start: tuple[int, int],
     goal: tuple[int, int],
     *,
-    length_weight: float = 0.05,
-    lethal: float = 1.0,
-) -> Path | None:
+    length_weight: float = DEFAULTS.length_weight,
+    lethal: float = DEFAULTS.lethal,
+) -> GridPath | None:
     """Optimal 8-connected route from ``start`` to ``goal`` (row, col); None if unreachable.
 
     Octile heuristic scaled by the cheapest per-cell step cost, hence consistent: the route is
@@ -361,11 +362,15 @@ def astar(
     if not np.isfinite(g[ti]):
         return None
     cells = cells_of(_trace(parent, si, ti), width)
-    return Path(cells, path_cost(c, cells, length_weight=length_weight, lethal=lethal))
+    return GridPath(cells, path_cost(c, cells, length_weight=length_weight, lethal=lethal))
 
 
 def dijkstra_field(
-    cost: np.ndarray, source: tuple[int, int], *, length_weight: float = 0.05, lethal: float = 1.0
+    cost: np.ndarray,
+    source: tuple[int, int],
+    *,
+    length_weight: float = DEFAULTS.length_weight,
+    lethal: float = DEFAULTS.lethal,
 ) -> np.ndarray:
     """Cost (cell units) from ``source`` to every cell, float64 (H, W), ``inf`` where unreachable.
 
@@ -376,33 +381,3 @@ def dijkstra_field(
     w = traversal_weights(c, lethal)
     g, _, _ = run_search(w, c.shape, s[0] * c.shape[1] + s[1], -1, length_weight=length_weight)
     return g.reshape(c.shape)
-
-
-def snap_to_traversable(
-    cost: np.ndarray, cell: tuple[int, int], radius: float, lethal: float = 1.0, *, name: str = "costmap"
-) -> tuple[int, int]:
-    """Nearest traversable cell (Euclidean, in cells) within ``radius`` of ``cell``.
-
-    Raises ``InputError`` naming ``name`` when ``cell`` is off the grid or nothing traversable
-    lies within ``radius``. Ties go to the smallest (row, col).
-    """
-    c = np.asarray(cost)
-    h, wd = c.shape
-    r0, c0 = int(cell[0]), int(cell[1])
-    if not (0 <= r0 < h and 0 <= c0 < wd):
-        raise InputError(f"{name}: cell ({r0}, {c0}) is outside the {h}x{wd} grid")
-    v = c[r0, c0]
-    if v < lethal:
-        return r0, c0
-    k = math.floor(radius)
-    ra, rb = max(0, r0 - k), min(h, r0 + k + 1)
-    ca, cb = max(0, c0 - k), min(wd, c0 + k + 1)
-    win = c[ra:rb, ca:cb]
-    rr, cc = np.mgrid[ra:rb, ca:cb]
-    d2 = (rr - r0) ** 2 + (cc - c0) ** 2
-    ok = (win < lethal) & (d2 <= radius * radius)
-    if not ok.any():
-        raise InputError(f"{name}: no traversable cell within {radius:g} cells of ({r0}, {c0})")
-    d2 = np.where(ok, d2, np.iinfo(np.int64).max)
-    i = int(np.argmin(d2))  # row-major argmin: ties resolve to the smallest (row, col)
-    return int(rr.flat[i]), int(cc.flat[i])

@@ -7,11 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lightning_trav.planning.settings import DEFAULTS
+
 SQRT2 = math.sqrt(2.0)
 
 
 @dataclass(eq=False)  # arrays inside: compare cells explicitly
-class Path:
+class GridPath:
     """A grid route: ``cells`` int64 (N, 2) row/col from start to goal, ``cost`` in cell units."""
 
     cells: np.ndarray
@@ -21,7 +23,7 @@ class Path:
         return int(self.cells.shape[0])
 
 
-def traversal_weights(cost: np.ndarray, lethal: float = 1.0) -> np.ndarray:
+def traversal_weights(cost: np.ndarray, lethal: float = DEFAULTS.lethal) -> np.ndarray:
     """Flat float64 cell weights for the search: the cost, with ``inf`` where impassable."""
     c = np.asarray(cost)
     w = c.astype(np.float64).ravel()  # always a copy: searches mutate it (Yen blocks root nodes)
@@ -30,7 +32,11 @@ def traversal_weights(cost: np.ndarray, lethal: float = 1.0) -> np.ndarray:
 
 
 def path_cost(
-    cost: np.ndarray, cells: np.ndarray, *, length_weight: float = 0.05, lethal: float = 1.0
+    cost: np.ndarray,
+    cells: np.ndarray,
+    *,
+    length_weight: float = DEFAULTS.length_weight,
+    lethal: float = DEFAULTS.lethal,
 ) -> float:
     """Planner objective of a route: sum over steps of ``(0.5*(c_u+c_v) + length_weight) * step``.
 

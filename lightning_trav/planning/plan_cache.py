@@ -145,8 +145,9 @@ class PlanCache:
     def goal_field(
         self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """(cost-to-go, goal-rooted tree, hmax): the field a cold plan would compute, bounded at
-        ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``.
+        """(cost-to-go, goal-rooted tree, hmax): the field a cold plan would compute.
+
+        Bounded at ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``.
         """
         self.buffers(shape)
         key = (goal, float(length_weight))

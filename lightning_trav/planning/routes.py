@@ -6,11 +6,10 @@ import numpy as np
 
 from lightning_trav import InputError
 from lightning_trav.planning.alternatives import distinct_alternatives
-from lightning_trav.planning.path import Path
+from lightning_trav.planning.path import GridPath
 from lightning_trav.planning.plan_cache import PlanCache
+from lightning_trav.planning.settings import MODES, PlannerSettings
 from lightning_trav.planning.yen import yen_k_shortest
-
-MODES = ("distinct", "exact")
 
 
 def plan_routes(
@@ -22,7 +21,7 @@ def plan_routes(
     *,
     cache: PlanCache | None = None,
     **kw,
-) -> list[Path]:
+) -> list[GridPath]:
     """Up to ``k`` routes, cheapest first: ``distinct`` alternatives (default) or ``exact`` Yen.
 
     ``kw`` goes to the chosen planner (``length_weight``, ``lethal``; for ``distinct`` also
@@ -35,3 +34,11 @@ def plan_routes(
     if mode == "exact":
         return yen_k_shortest(cost, start, goal, k, **kw)
     raise InputError(f"plan_routes: unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+
+
+def plan_with(
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int], settings: PlannerSettings,
+    cache: PlanCache | None = None,
+) -> list[GridPath]:
+    """:func:`plan_routes` with every option from one :class:`PlannerSettings`."""
+    return plan_routes(cost, start, goal, settings.k, settings.mode, cache=cache, **settings.mode_kw())

@@ -16,7 +16,8 @@ from lightning_trav.planning.grid_search import (
     direction_of,
     run_search,
 )
-from lightning_trav.planning.path import Path, path_cost, traversal_weights
+from lightning_trav.planning.path import GridPath, path_cost, traversal_weights
+from lightning_trav.planning.settings import DEFAULTS
 
 
 def _common_prefix(a: np.ndarray, b: np.ndarray) -> int:
@@ -32,9 +33,9 @@ def yen_k_shortest(
     goal: tuple[int, int],
     k: int = 4,
     *,
-    length_weight: float = 0.05,
-    lethal: float = 1.0,
-) -> list[Path]:
+    length_weight: float = DEFAULTS.length_weight,
+    lethal: float = DEFAULTS.lethal,
+) -> list[GridPath]:
     """The ``k`` cheapest loopless routes in increasing cost (fewer if fewer exist), exact.
 
     Spur searches are A* guided by the exact cost-to-go of the unrestricted graph (one
@@ -98,4 +99,4 @@ def yen_k_shortest(
         rc, _, key = heapq.heappop(candidates)
         routes.append(store.pop(key))
         costs.append(rc)
-    return [Path(cells_of(r, width), float(cst)) for r, cst in zip(routes, costs)]
+    return [GridPath(cells_of(r, width), float(cst)) for r, cst in zip(routes, costs)]

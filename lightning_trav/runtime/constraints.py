@@ -26,8 +26,9 @@ import numpy as np
 from scipy.ndimage import binary_dilation, maximum_filter, minimum_filter
 
 from lightning_trav import InputError
+from lightning_trav.planning.costs import LETHAL
 
-LETHAL_COST = 1.0  # the planners' default ``lethal``: cost at or above it is impassable
+LETHAL_COST = LETHAL  # what a lethal cell costs: the planners' default ``lethal`` (planning/costs.py)
 UNKNOWN_POLICIES = ("free", "unknown", "lethal")
 WAY_MASKS = ("osm_road", "osm_track", "osm_path")
 

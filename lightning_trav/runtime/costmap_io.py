@@ -14,13 +14,14 @@ from scipy.ndimage import distance_transform_edt
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
+from lightning_trav.planning.costs import LETHAL
 
 NAV2_FREE, NAV2_INSCRIBED, NAV2_LETHAL, NAV2_UNKNOWN = 0, 253, 254, 255
 NAV2_MAX_TRAVERSABLE = 252
 
 
 def cost_to_nav2(
-    cost: np.ndarray, *, lethal: float = 1.0, unknown: np.ndarray | None = None, inscribed_cells: float = 0.0
+    cost: np.ndarray, *, lethal: float = LETHAL, unknown: np.ndarray | None = None, inscribed_cells: float = 0.0
 ) -> np.ndarray:
     """uint8 nav2 coding of a float cost grid: (0, lethal) -> 1..252, NaN / ``unknown`` -> 255."""
     c = np.asarray(cost, dtype=np.float64)  # lethal exactly as the planner sees it
@@ -49,12 +50,13 @@ def nav2_to_cost(codes: np.ndarray) -> np.ndarray:
 
 
 def write_costmaps(
-    out_dir: str | Path, cost: np.ndarray, grid: SceneGrid, *, lethal: float = 1.0,
+    out_dir: str | Path, cost: np.ndarray, grid: SceneGrid, *, lethal: float = LETHAL,
     unknown: np.ndarray | None = None, inscribed_cells: float = 0.0, stem: str = "costmap",
     tags: dict | None = None,
 ) -> tuple[Path, Path]:
-    """Write ``<stem>.tif`` (float32, NaN nodata) and ``<stem>_nav2.tif`` (uint8) atomically, as
-    Cloud-Optimised GeoTIFFs (tiled, overviews).
+    """Write ``<stem>.tif`` (float32, NaN nodata) and ``<stem>_nav2.tif`` (uint8) atomically.
+
+    Both are Cloud-Optimised GeoTIFFs (tiled, overviews).
 
     ``unknown`` (e.g. cells without LiDAR) is coded 255 in the nav2 map only: the float map keeps
     the model's cost there, which is what the planner uses.

@@ -19,7 +19,9 @@ GRAPH_OPT = {
 }
 
 
-def session_options(intra_threads: int | None = None, inter_threads: int = 1, graph_opt: str = "all") -> ort.SessionOptions:
+def session_options(
+    intra_threads: int | None = None, inter_threads: int = 1, graph_opt: str = "all"
+) -> ort.SessionOptions:
     """SessionOptions with every knob set explicitly (defaults: all cores, sequential, full optimisation)."""
     so = ort.SessionOptions()
     so.intra_op_num_threads = int(intra_threads or os.cpu_count() or 1)
@@ -49,10 +51,14 @@ class ModelSession:
             raise InputError(f"{self.path}: model file not found")
         missing = [p for p in providers if p not in ort.get_available_providers()]
         if missing:
-            raise InputError(f"{self.path}: execution provider(s) {missing} not available; have {ort.get_available_providers()}")
+            raise InputError(
+                f"{self.path}: execution provider(s) {missing} not available; have {ort.get_available_providers()}"
+            )
         try:
             self.session = ort.InferenceSession(
-                str(self.path), sess_options=session_options(intra_threads, inter_threads, graph_opt), providers=list(providers)
+                str(self.path),
+                sess_options=session_options(intra_threads, inter_threads, graph_opt),
+                providers=list(providers),
             )
         except Exception as exc:  # noqa: BLE001 - onnxruntime raises Fail/InvalidProtobuf/... for corrupt files
             msg = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
@@ -76,7 +82,8 @@ class ModelSession:
         m = self.meta
         if lidar.ndim != 4 or lidar.shape[1] != len(m.lidar_channels):
             raise InputError(
-                f"{self.path}: lidar input has shape {lidar.shape}; the model expects (B, {len(m.lidar_channels)}, H, W) "
+                f"{self.path}: lidar input has shape {lidar.shape}; "
+                f"the model expects (B, {len(m.lidar_channels)}, H, W) "
                 f"with channels {m.lidar_channels}"
             )
         h, w = lidar.shape[2:]
@@ -90,7 +97,9 @@ class ModelSession:
         if h % m.multiple or w % m.multiple:
             raise InputError(f"{self.path}: tile {h}x{w} is not a multiple of the model stride {m.multiple}")
 
-    def run(self, image: np.ndarray, lidar: np.ndarray, start: np.ndarray | None = None, goal: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def run(
+        self, image: np.ndarray, lidar: np.ndarray, start: np.ndarray | None = None, goal: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         """All outputs for one batch; missing start/goal heatmaps are zeros (no route conditioning)."""
         self.check_inputs(image, lidar)
         b, _, h, w = lidar.shape

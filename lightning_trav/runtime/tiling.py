@@ -9,8 +9,10 @@ MAX_DEFAULT_OVERLAP = 64  # cells: seams blend over this much at most, whatever 
 
 def tile_and_overlap(model_tile: int, fixed_tile: bool, tile: int | None = None, overlap: int | None = None,
                      source: str = "model") -> tuple[int, int]:
-    """(tile, overlap) in LiDAR cells: the model's tile unless ``tile`` is asked for (a fixed-tile
-    model accepts only its own), and ``min(64, tile // 4)`` cells of overlap unless ``overlap`` is.
+    """(tile, overlap) in LiDAR cells of a whole-scene inference.
+
+    The model's tile unless ``tile`` is asked for (a fixed-tile model accepts only its own), and
+    ``min(64, tile // 4)`` cells of overlap unless ``overlap`` is.
 
     The benchmark and ``deploy.onboard`` both call this, so a model's costmap is the same array
     in both (tiles blend at their seams, so another overlap gives other values there).

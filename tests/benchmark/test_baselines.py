@@ -25,11 +25,10 @@ from lightning_trav.benchmark.baselines import (
     sweep_weights,
     terrain_ruggedness,
 )
-from lightning_trav.benchmark.protocol import PlanSettings
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import astar, cells_to_world
+from lightning_trav.planning import PlannerSettings, astar, cells_to_world
 
 
 def test_horn_slope_of_a_plane():
@@ -136,7 +135,7 @@ def _site(seed: int, true_w: np.ndarray, n_traj: int = 6, size: int = 40) -> Sit
 def test_sweep_recovers_the_true_weights(true_w):
     true_w = np.asarray(true_w)
     data = [_site(1, true_w), _site(2, true_w, n_traj=3)]  # a site of two scenes
-    res = sweep_weights("site", data, PlanSettings(length_weight=0.05), step=0.25, tune_k=1)
+    res = sweep_weights("site", data, PlannerSettings(length_weight=0.05), step=0.25, tune_k=1)
     assert res.n_trajectories == 9 and len(res.grid) == 126
     i_true = int(np.flatnonzero(np.all(np.isclose(res.grid, true_w), axis=1))[0])
     assert res.scores[i_true] == pytest.approx(0.0, abs=1e-9)  # the drives are its optimal routes

@@ -10,10 +10,10 @@ import pytest
 from rasterio.crs import CRS
 
 from lightning_trav import InputError
-from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
+from lightning_trav.benchmark.protocol import evaluate_trajectory
 from lightning_trav.benchmark.runner import Method, planner_cost
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import cells_to_world
+from lightning_trav.planning import PlannerSettings, cells_to_world
 from lightning_trav.runtime.constraints import (
     NO_CONSTRAINTS,
     Constraints,
@@ -67,7 +67,7 @@ def test_one_cell_stream_is_lethal_and_routes_never_cross_it():
     np.testing.assert_array_equal(cost[~expected], np.float32(0.2))
     # start above-right of the stream, goal below-left: the only way over is the culvert
     q = _query(scene, (2, 30), (30, 2))
-    res = evaluate_trajectory(cost, scene.grid, q, PlanSettings(k=4))
+    res = evaluate_trajectory(cost, scene.grid, q, PlannerSettings(k=4))
     assert res.ok and res.n_candidates == 4
     lethal = cost >= 1.0
     for cells in res.candidates:
@@ -80,7 +80,7 @@ def test_one_cell_stream_is_lethal_and_routes_never_cross_it():
         assert over.any() and (cells[over, 0] == CROSSING[0]).all()  # over the water on the culvert only
     # the raw cost's route squeezes diagonally between two stream cells, far from the culvert:
     # what the closing cells stop, even where the stream alone would be lethal
-    raw = evaluate_trajectory(planner_cost(flat, scene, NO_CONSTRAINTS), scene.grid, q, PlanSettings(k=1))
+    raw = evaluate_trajectory(planner_cost(flat, scene, NO_CONSTRAINTS), scene.grid, q, PlannerSettings(k=1))
     a, b = raw.candidates[0][:-1], raw.candidates[0][1:]
     squeeze = stream[a[:, 0], b[:, 1]] & stream[b[:, 0], a[:, 1]]
     assert squeeze.any() and not (a[squeeze, 0] == CROSSING[0]).any()
@@ -90,7 +90,7 @@ def test_without_the_crossing_the_goal_is_unreachable():
     scene = _stream_scene()
     scene.rasters["osm_track"][:] = 0
     cost = constrained_cost(np.full((N, N), 0.2), scene.rasters)
-    res = evaluate_trajectory(cost, scene.grid, _query(scene, (2, 30), (30, 2)), PlanSettings(k=1))
+    res = evaluate_trajectory(cost, scene.grid, _query(scene, (2, 30), (30, 2)), PlannerSettings(k=1))
     assert res.status == "unreachable"
     c = Constraints(water_crossings=False)
     scene.rasters["osm_track"][10, :] = 1

@@ -120,9 +120,11 @@ def test_summary_pairs_methods_against_a_reference():
 
 @pytest.mark.slow
 def test_grouping_matches_the_synthetic_truth(tmp_path):
-    """On the generated default world, every corridor pair found at an origin-destination pair
-    of the generator puts that pair's dense-route drivers in the dense corridor and its
-    avoiders in the sparse one. The truth files are read here only, to check the grouping.
+    """On the generated default world, corridor pairs split drivers as the generator did.
+
+    Every corridor pair found at an origin-destination pair of the generator puts that pair's
+    dense-route drivers in the dense corridor and its avoiders in the sparse one. The truth
+    files are read here only, to check the grouping.
     """
     import json
 

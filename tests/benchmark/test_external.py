@@ -13,10 +13,11 @@ from scipy.ndimage import gaussian_filter
 
 from lightning_trav import InputError
 from lightning_trav.benchmark.external import load_external_costmap, parse_costmap_spec
-from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory
+from lightning_trav.benchmark.protocol import evaluate_trajectory
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
+from lightning_trav.planning import PlannerSettings
 from lightning_trav.runtime.costmap_io import cost_to_nav2
 
 
@@ -27,15 +28,23 @@ def _smooth_cost(shape: tuple[int, int], seed: int = 3) -> np.ndarray:
 
 def _write_reprojected(path, cost: np.ndarray, grid: SceneGrid, dst_crs: CRS, res_factor: float) -> None:
     """The same costmap warped to another CRS at ``res_factor`` times the cell density."""
-    l, b, r, t = grid.bounds
-    tr, w, h = calculate_default_transform(grid.crs, dst_crs, grid.width, grid.height, l, b, r, t)
+    left, b, r, t = grid.bounds
+    tr, w, h = calculate_default_transform(grid.crs, dst_crs, grid.width, grid.height, left, b, r, t)
     w2, h2 = int(w * res_factor), int(h * res_factor)
     tr2 = tr @ Affine.scale(w / w2, h / h2)
     out = np.full((h2, w2), np.nan, np.float32)
     reproject(cost, out, src_transform=grid.transform, src_crs=grid.crs, dst_transform=tr2, dst_crs=dst_crs,
               src_nodata=np.nan, dst_nodata=np.nan, resampling=Resampling.bilinear)
-    profile = {"driver": "GTiff", "width": w2, "height": h2, "count": 1, "dtype": "float32", "crs": dst_crs, "transform": tr2,
-                   "nodata": np.nan}
+    profile = {
+        "driver": "GTiff",
+        "width": w2,
+        "height": h2,
+        "count": 1,
+        "dtype": "float32",
+        "crs": dst_crs,
+        "transform": tr2,
+        "nodata": np.nan,
+    }
     with rasterio.open(path, "w", **profile) as dst:
         dst.write(out, 1)
 
@@ -68,7 +77,7 @@ def test_other_crs_and_resolution_give_the_same_results(tmp_path, scene, dst, fa
     inner = (slice(3, -3), slice(3, -3))  # border cells are partly outside the warped footprint
     assert np.isfinite(back[inner]).all()
     assert np.abs(back[inner] - cost[inner]).max() < 0.05
-    settings = PlanSettings(k=4)
+    settings = PlannerSettings(k=4)
     for t in scene.trajectories:
         a = evaluate_trajectory(cost, grid, t, settings)
         b = evaluate_trajectory(back, grid, t, settings)

@@ -1,5 +1,7 @@
-"""The fair benchmark: tuning never reads an evaluated trajectory unless asked, every method gets K
-candidates, d_F@1 is candidate 0's, and what each site's weights were tuned on is reported.
+"""The fair benchmark: tuning never reads an evaluated trajectory unless asked, K candidates each.
+
+Every method gets K candidates, d_F@1 is candidate 0's, and what each site's weights were tuned
+on is reported.
 """
 
 from __future__ import annotations
@@ -13,11 +15,11 @@ import pytest
 
 from lightning_trav.benchmark import runner
 from lightning_trav.benchmark.cli import cli
-from lightning_trav.benchmark.protocol import PlanSettings, evaluate_trajectory, resample_polyline
+from lightning_trav.benchmark.protocol import evaluate_trajectory, resample_polyline
 from lightning_trav.data.scene import load_scene
 from lightning_trav.data.splits import split_ids
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import frechet, plan_routes
+from lightning_trav.planning import PlannerSettings, frechet, plan_routes
 
 FAST = ("--sweep-step", "0.5")  # 21 weightings instead of 126: the tests check what is read, not the optimum
 
@@ -55,8 +57,24 @@ def test_tuning_never_reads_a_test_trajectory(tmp_path, prepared_scenes, monkeyp
     assert "global: train split of every site" in (out / "table.md").read_text()
     # only the explicit flag reads them, and its row is labelled optimistic
     seen.clear()
-    assert cli(["--scenes", str(prepared_scenes), "--out", str(tmp_path / "res2"), "--no-progress", "--no-figures", *FAST,
-                "--methods", "geometric", "uniform", "--tune-in-sample"]) == 0
+    assert (
+        cli(
+            [
+                "--scenes",
+                str(prepared_scenes),
+                "--out",
+                str(tmp_path / "res2"),
+                "--no-progress",
+                "--no-figures",
+                *FAST,
+                "--methods",
+                "geometric",
+                "uniform",
+                "--tune-in-sample",
+            ]
+        )
+        == 0
+    )
     assert {s for s, _ in seen} & test_ids
     doc = json.loads((tmp_path / "res2" / "table.json").read_text())
     kinds = {m["method"]: m["kind"] for m in doc["methods"]}
@@ -137,7 +155,7 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
     cost[9:12, :] = 0.1
     grid = SceneGrid("EPSG:26910", 0.0, 20.0, 1.0, 40, 20)
     xy = np.array([[0.5, 10.5], [39.5, 10.5]])
-    settings = PlanSettings(k=4, snap_radius_m=1.0)
+    settings = PlannerSettings(k=4, snap_radius_m=1.0)
     assert len(plan_routes(cost, (10, 0), (10, 39), k=4)) == 1
     r = evaluate_trajectory(cost, grid, {"id": "t", "xy": xy}, settings)
     assert r.ok and r.n_distinct == 1 and r.n_candidates == 4 == len({c.tobytes() for c in r.candidates})
@@ -147,8 +165,9 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
 
 
 def test_tuning_on_another_scenes_folder(tmp_path, prepared_scenes, monkeypatch):
-    """An unseen world benchmarked whole (a split file with every scene in test), tuned on the
-    training world's train split; scene ids repeat across the two folders.
+    """An unseen world benchmarked whole, tuned on the training world's train split.
+
+    A split file puts every scene in test; scene ids repeat across the two folders.
     """
     unseen = tmp_path / "unseen"
     shutil.copytree(prepared_scenes, unseen)

@@ -7,11 +7,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from lightning_trav.benchmark.learned import LearnedCostmap, parse_model_spec
-from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
-from lightning_trav.data.scene import load_scene
-from lightning_trav.models.network import HPARAMS_KEY, STATE_PREFIX, build_network
-from tests.helpers.trained_like import spread_weights
+from lightning_trav.benchmark.learned import LearnedCostmap, parse_model_spec  # noqa: E402
+from lightning_trav.data.channels import build_lidar_stack, rgb_to_float  # noqa: E402
+from lightning_trav.data.scene import load_scene  # noqa: E402
+from lightning_trav.models.network import HPARAMS_KEY, STATE_PREFIX, build_network  # noqa: E402
+from tests.helpers.trained_like import spread_weights  # noqa: E402
 
 
 def _checkpoint(path, image_scale: int):

@@ -12,14 +12,13 @@ from lightning_trav.benchmark.protocol import (
     STATUS_OK,
     STATUS_SNAP_FAILED,
     STATUS_UNREACHABLE,
-    PlanSettings,
     evaluate_trajectory,
     resample_polyline,
     route_frechet_m,
     route_metrics,
 )
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import cells_to_world
+from lightning_trav.planning import PlannerSettings, cells_to_world
 
 RES = 2.0  # metres per cell: every distance below is checked in metres, not cells
 
@@ -90,7 +89,7 @@ def test_keeps_the_candidate_closest_to_the_drive():
     drive = [(29, c) for c in range(2, 10)] + [(29 + i, 10 + i) for i in range(1, 22)]
     drive += [(50, c) for c in range(32, 38)] + [(50 - i, 37 + i) for i in range(1, 22)]
     t = _traj(grid, drive)
-    r = evaluate_trajectory(cost, grid, t, PlanSettings(k=4, mode="distinct"), scene="s", method="m")
+    r = evaluate_trajectory(cost, grid, t, PlannerSettings(k=4, mode="distinct"), scene="s", method="m")
     assert r.status == STATUS_OK and r.n_candidates >= 2
     assert r.chosen_index == int(np.argmin(r.candidate_d_frechet_m)) != 0  # not the cheapest route
     chosen = r.candidates[r.chosen_index]
@@ -104,7 +103,7 @@ def test_keeps_the_candidate_closest_to_the_drive():
 def test_endpoint_on_lethal_cell_is_snapped_within_radius():
     grid, cost = _wall_map()
     t = _traj(grid, [(20, 30), (20, 40), (20, 50)])  # starts inside the wall
-    r = evaluate_trajectory(cost, grid, t, PlanSettings(k=1, mode="exact", snap_radius_m=3.0))
+    r = evaluate_trajectory(cost, grid, t, PlannerSettings(k=1, mode="exact", snap_radius_m=3.0))
     assert r.status == STATUS_OK
     assert r.start_snap_m == pytest.approx(RES)  # one cell sideways
     assert r.goal_snap_m == 0.0
@@ -117,10 +116,10 @@ def test_endpoint_too_far_from_traversable_is_recorded():
     cost[:, 27:34] = 1.0  # a 7-cell wide wall: its middle is 4 cells = 8 m from free ground
     cost[8:11, 27:34] = 0.05
     t = _traj(grid, [(25, 30), (25, 50)])
-    r = evaluate_trajectory(cost, grid, t, PlanSettings(k=1, mode="exact", snap_radius_m=6.0))
+    r = evaluate_trajectory(cost, grid, t, PlannerSettings(k=1, mode="exact", snap_radius_m=6.0))
     assert r.status == STATUS_SNAP_FAILED and "start" in r.error
     assert math.isnan(r.d_frechet_m) and r.chosen_index == -1
-    ok = evaluate_trajectory(cost, grid, t, PlanSettings(k=1, mode="exact", snap_radius_m=8.0))
+    ok = evaluate_trajectory(cost, grid, t, PlannerSettings(k=1, mode="exact", snap_radius_m=8.0))
     assert ok.status == STATUS_OK and ok.start_snap_m == pytest.approx(8.0)
 
 
@@ -129,10 +128,10 @@ def test_endpoint_off_the_map():
     x, y = grid.cell_to_world(20, 0)
     rest = cells_to_world(grid, np.array([(20, 5), (20, 10)]))
     near = {"id": "near", "xy": np.vstack([[x - 3 * RES, y], rest])}
-    r = evaluate_trajectory(cost, grid, near, PlanSettings(k=1, mode="exact", snap_radius_m=4 * RES))
+    r = evaluate_trajectory(cost, grid, near, PlannerSettings(k=1, mode="exact", snap_radius_m=4 * RES))
     assert r.status == STATUS_OK and r.start_snap_m == pytest.approx(3 * RES)
     far = {"id": "far", "xy": np.vstack([[x - 50 * RES, y], rest])}
-    r = evaluate_trajectory(cost, grid, far, PlanSettings(k=1, mode="exact", snap_radius_m=4 * RES))
+    r = evaluate_trajectory(cost, grid, far, PlannerSettings(k=1, mode="exact", snap_radius_m=4 * RES))
     assert r.status == STATUS_SNAP_FAILED and "outside the map" in r.error
 
 
@@ -140,7 +139,7 @@ def test_unreachable_goal_is_a_status_not_a_crash():
     grid, cost = _wall_map()
     cost[:, 30] = 1.0  # wall closed
     t = _traj(grid, [(20, 5), (20, 50)], "closed")
-    r = evaluate_trajectory(cost, grid, t, PlanSettings(k=4), scene="s", method="m")
+    r = evaluate_trajectory(cost, grid, t, PlannerSettings(k=4), scene="s", method="m")
     assert r.status == STATUS_UNREACHABLE and r.chosen_index == -1 and not r.candidates
     assert math.isnan(r.d_frechet_m) and r.error
 

@@ -55,10 +55,21 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)])
     model.ir_version = 10
-    meta = ModelMeta(lidar_channels=list(lidar_channels or LIDAR_CHANNELS), image_mean=[0.485, 0.456, 0.406], image_std=[0.229, 0.224, 0.225],
-                     image_scale=s, g_res=g_res, tile=tile, fixed_tile=fixed_tile, multiple=1, opset=opset,
-                     exporter="onnx.helper", training_config_hash="test", version="test",
-                     constraints=dict(constraints or {}))
+    meta = ModelMeta(
+        lidar_channels=list(lidar_channels or LIDAR_CHANNELS),
+        image_mean=[0.485, 0.456, 0.406],
+        image_std=[0.229, 0.224, 0.225],
+        image_scale=s,
+        g_res=g_res,
+        tile=tile,
+        fixed_tile=fixed_tile,
+        multiple=1,
+        opset=opset,
+        exporter="onnx.helper",
+        training_config_hash="test",
+        version="test",
+        constraints=dict(constraints or {}),
+    )
     onnx.helper.set_model_props(model, meta.to_props())
     onnx.checker.check_model(model, full_check=True)
     onnx.save(model, path)

@@ -130,7 +130,9 @@ def test_other_modes_misread_the_raw_map(tmp_path) -> None:
 def test_reader_follows_map_io_for_trinary_and_scale(tmp_path) -> None:
     pixels = np.array([[0, 254, 128, 140, 100]], np.uint8)  # occ = 1 - p/255
     (tmp_path / "m.pgm").write_bytes(b"P5\n# comment\n5 1\n255\n" + pixels.tobytes())
-    base = "image: m.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
+    base = (
+        "image: m.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
+    )
     (tmp_path / "m.yaml").write_text(base + "mode: trinary\n")
     assert load_map_server(tmp_path / "m.yaml")["data"].tolist() == [[100, 0, -1, -1, -1]]
     # scale: (occ - 0.25) / 0.4 * 100, rint: 128 -> 62, 140 -> 50, 100 -> occ 0.608 -> 89
@@ -151,8 +153,10 @@ def test_map_frame_needs_utm() -> None:
 
 
 def test_onboard_writes_the_nav2_map(tiny_model, prepared_scenes, tmp_path) -> None:
-    """Lethal (OSM water) and unknown cells (no LiDAR, ``--no-lidar unknown``) of the constraints,
-    and nothing else, are 100 / -1 in the map and 254 / 255 in the nav2 GeoTIFF.
+    """The constraints' lethal and unknown cells, and nothing else, are 100 / -1 and 254 / 255.
+
+    Lethal: OSM water; unknown: no LiDAR with ``--no-lidar unknown``; in map.pgm and in the
+    nav2 GeoTIFF.
     """
     sc = prepared_scenes / "s01"
     g = read_meta(sc).scene_grid

@@ -97,7 +97,9 @@ def test_bad_inputs(tiny_model, prepared_scenes, tmp_path, capsys) -> None:
     _fails(["--model", str(make_tiny_onnx(tmp_path / "ch.onnx", lidar_channels=["height"] * 8)), *base], out, capsys,
            "channel order")
     _fails(["--model", str(tiny_model), "--scene", str(tmp_path), *goal], out, capsys, "not a prepared scene")
-    _fails(["--model", str(tiny_model), "--scene", str(sc), "--goal-utm", "1.0,2.0"], out, capsys, "outside the costmap")
+    _fails(
+        ["--model", str(tiny_model), "--scene", str(sc), "--goal-utm", "1.0,2.0"], out, capsys, "outside the costmap"
+    )
     _fails(["--model", str(tiny_model), "--scene", str(sc), "--goal", "44.2,abc"], out, capsys, "two comma-separated")
 
 
@@ -150,7 +152,8 @@ import sys
 sys.modules["torch"] = None          # any `import torch` now raises ImportError
 sys.modules["lightning"] = None
 sys.modules["pytorch_lightning"] = None
-import lightning_trav.runtime.session, deploy.replan, deploy.onboard, deploy.waypoints, lightning_trav.runtime.costmap_io
+import lightning_trav.runtime.session, lightning_trav.runtime.costmap_io
+import deploy.replan, deploy.onboard, deploy.waypoints
 rc = deploy.onboard.cli(sys.argv[1:])
 assert sys.modules["torch"] is None
 sys.exit(rc)
@@ -162,9 +165,27 @@ def test_deploy_runs_without_torch(tiny_model, prepared_scenes, tmp_path) -> Non
     out = tmp_path / "out"
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
-        [sys.executable, "-c", NO_TORCH, "--model", str(tiny_model), "--scene", str(sc), "--goal-utm", utm_of(sc, 8, 50),
-         "--out", str(out), "--k", "2", "--no-png"],
-        cwd=root, capture_output=True, text=True, timeout=120, check=False,
+        [
+            sys.executable,
+            "-c",
+            NO_TORCH,
+            "--model",
+            str(tiny_model),
+            "--scene",
+            str(sc),
+            "--goal-utm",
+            utm_of(sc, 8, 50),
+            "--out",
+            str(out),
+            "--k",
+            "2",
+            "--no-png",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "route.csv").is_file() and (out / "costmap.tif").is_file()
@@ -174,13 +195,36 @@ def test_jsonl_mode_replans_without_the_network(tiny_model, prepared_scenes, tmp
     sc = scene_dir(prepared_scenes)
     g = read_meta(sc).scene_grid
     ox, oy = g.cell_to_world(32, 32)
-    msgs = [{"type": "pose", "x": float(ox) - 20, "y": float(oy)}, {"type": "obstacle", "x": float(ox), "y": float(oy), "radius": 3},
-            {"type": "obstacle", "x": float(ox) + 1e4, "y": float(oy), "radius": 3}]
+    msgs = [
+        {"type": "pose", "x": float(ox) - 20, "y": float(oy)},
+        {"type": "obstacle", "x": float(ox), "y": float(oy), "radius": 3},
+        {"type": "obstacle", "x": float(ox) + 1e4, "y": float(oy), "radius": 3},
+    ]
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
-        [sys.executable, "-m", "deploy.onboard", "--model", str(tiny_model), "--scene", str(sc), "--goal-utm",
-         f"{float(ox) + 25},{float(oy)}", "--out", str(tmp_path / "o"), "--k", "1", "--no-png", "--jsonl"],
-        cwd=root, input="\n".join(json.dumps(m) for m in msgs) + "\n", capture_output=True, text=True, timeout=120, check=False,
+        [
+            sys.executable,
+            "-m",
+            "deploy.onboard",
+            "--model",
+            str(tiny_model),
+            "--scene",
+            str(sc),
+            "--goal-utm",
+            f"{float(ox) + 25},{float(oy)}",
+            "--out",
+            str(tmp_path / "o"),
+            "--k",
+            "1",
+            "--no-png",
+            "--jsonl",
+        ],
+        cwd=root,
+        input="\n".join(json.dumps(m) for m in msgs) + "\n",
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     replies = [json.loads(line) for line in proc.stdout.splitlines()]  # stdout holds only JSON lines

@@ -85,7 +85,10 @@ def cloud_msg(points: list[tuple[float, float, float]]) -> PointCloud2:
     m = PointCloud2()
     m.header.frame_id = "map"
     m.height, m.width = 1, len(points)
-    m.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(("x", "y", "radius"))]
+    m.fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+        for i, n in enumerate(("x", "y", "radius"))
+    ]
     m.point_step, m.row_step, m.is_dense = 12, 12 * len(points), True
     m.data = np.asarray(points, np.float32).tobytes()
     return m

@@ -57,10 +57,20 @@ def test_fixed_tile_is_always_called_at_the_tile_size() -> None:
         seen.add((img.shape, lid.shape))
         return np.zeros((1, 1, *lid.shape[2:]), np.float32)
 
-    tiled_predict(run, np.zeros((3, 40, 300), np.uint8), np.zeros((8, 20, 150), np.float32), 2, tile=32, overlap=8, fixed_tile=True)
+    tiled_predict(
+        run,
+        np.zeros((3, 40, 300), np.uint8),
+        np.zeros((8, 20, 150), np.float32),
+        2,
+        tile=32,
+        overlap=8,
+        fixed_tile=True,
+    )
     assert seen == {((1, 3, 64, 64), (1, 8, 32, 32))}
     seen.clear()
-    tiled_predict(run, np.zeros((3, 40, 60), np.uint8), np.zeros((8, 20, 30), np.float32), 2, tile=64, overlap=8, multiple=16)
+    tiled_predict(
+        run, np.zeros((3, 40, 60), np.uint8), np.zeros((8, 20, 30), np.float32), 2, tile=64, overlap=8, multiple=16
+    )
     assert seen == {((1, 3, 64, 64), (1, 8, 32, 32))}  # one call, padded to the stride
 
 

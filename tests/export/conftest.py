@@ -1,4 +1,4 @@
-"""Fixtures of the export tests: real TravTask checkpoints (small CNN, tiny DINOv3) with trained-like weights, and their exports."""
+"""Fixtures of the export tests: TravTask checkpoints (small CNN, tiny DINOv3), trained-like weights, exports."""
 
 from __future__ import annotations
 

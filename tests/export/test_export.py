@@ -14,6 +14,7 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.inference import tiled_predict
 from lightning_trav.models.network import network_from_checkpoint
+from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from lightning_trav.runtime.session import ModelSession
 
@@ -146,9 +147,9 @@ def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
     rng = np.random.default_rng(0)
     image, lidar = rng.random((3, 2 * 70, 2 * 45), dtype=np.float32), rng.random((8, 70, 45), dtype=np.float32)
 
-    def torch_run(i, l):
+    def torch_run(i, lid):
         with torch.no_grad():
-            return net(torch.from_numpy(i), torch.from_numpy(l))["traversability"].numpy()
+            return net(torch.from_numpy(i), torch.from_numpy(lid))["traversability"].numpy()
 
     kw = {"image_scale": 2, "tile": 32, "overlap": 8, "fixed_tile": True, "multiple": res.meta.multiple}
     a = tiled_predict(sess.traversability, image, lidar, **kw)
@@ -167,3 +168,40 @@ def test_bad_checkpoints_exit_2_without_output(tmp_path, capsys) -> None:
     assert cli(["--ckpt", str(bad), "--out", str(out)]) == 2
     assert capsys.readouterr().err.startswith("error: ")
     assert not out.exists() and not list(tmp_path.glob(".m.onnx*"))
+
+
+def test_grid_and_constraints_round_trip_from_the_checkpoint(small_ckpt, tmp_path, capsys) -> None:
+    """``checkpoint["grid"]`` and the hparams' ``constraints`` (training's records) reach the metadata.
+
+    A ``--g-res`` that contradicts the checkpoint fails before anything is written.
+    """
+    ckpt = torch.load(small_ckpt, map_location="cpu", weights_only=True)
+    ckpt["grid"] = {"g_res": 1.25, "img_res": 0.625, "image_scale": 2}
+    ckpt["hyper_parameters"]["constraints"] = {"max_step_m": 0.8, "no_lidar": "unknown"}
+    path = tmp_path / "grid.ckpt"
+    torch.save(ckpt, path)
+    out = tmp_path / "grid.onnx"
+    assert (
+        cli(["--ckpt", str(path), "--out", str(out), "--tile", "64", "--g-res", "1.25", "--exporter", "torchscript"])
+        == 0
+    )
+    m = ModelSession(out).meta
+    assert (m.g_res, m.img_res, m.image_scale) == (1.25, 0.625, 2)
+    assert m.constraints == Constraints(max_step_m=0.8, no_lidar="unknown").to_dict()
+    capsys.readouterr()
+    bad = tmp_path / "bad.onnx"
+    assert cli(["--ckpt", str(path), "--out", str(bad), "--g-res", "1.0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: --g-res 1 contradicts") and err.count("\n") == 1 and not bad.exists()
+    ckpt["grid"]["image_scale"] = 4
+    torch.save(ckpt, path)
+    assert cli(["--ckpt", str(path), "--out", str(bad)]) == 2 and "image_scale 4" in capsys.readouterr().err
+
+
+def test_a_checkpoint_without_records_gets_the_flag_and_default_constraints(small_ckpt, small_onnx) -> None:
+    m = ModelSession(small_onnx).meta  # exported with --g-res 1.0 from a checkpoint with no grid
+    assert m.g_res == 1.0 and m.img_res is None and m.constraints == Constraints().to_dict()
+    props = m.to_props()
+    del props["constraints"], props["img_res"]  # a model exported before these keys existed
+    old = ModelMeta.from_props(props)
+    assert old.constraints == {} and old.img_res is None

@@ -58,8 +58,26 @@ def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared
     assert r0["mean_cost"] == pytest.approx(path_mean_cost(1.0 - t, best.cells), abs=1e-4)
     assert (out / "routes.png").stat().st_size > 10_000
     # the fp16 variant plans too, on nearly the same costmap
-    assert onboard(["--model", str(small_onnx.with_name("model.fp16.onnx")), "--scene", str(sc), "--goal",
-                    _latlon(g, 4, 60), "--out", str(tmp_path / "fp16"), "--no-png", "--tile", "32", "--overlap", "8"]) == 0
+    assert (
+        onboard(
+            [
+                "--model",
+                str(small_onnx.with_name("model.fp16.onnx")),
+                "--scene",
+                str(sc),
+                "--goal",
+                _latlon(g, 4, 60),
+                "--out",
+                str(tmp_path / "fp16"),
+                "--no-png",
+                "--tile",
+                "32",
+                "--overlap",
+                "8",
+            ]
+        )
+        == 0
+    )
     half, _ = read_costmap(tmp_path / "fp16" / "costmap.tif")
     assert np.abs(half - cost).max() < 0.02 * np.ptp(t)
 
@@ -80,7 +98,18 @@ def test_onboard_plans_on_prepared_autzen(real_data: Path, small_onnx, tmp_path)
     far = np.argmax(rows - cols)  # a valid cell towards the bottom-left corner
     goal = _latlon(g, int(rows[far]), int(cols[far]))
     out = tmp_path / "out"
-    argv = ["--model", str(small_onnx), "--scene", str(scenes / "autzen"), "--goal", goal, "--out", str(out), "--k", "2"]
+    argv = [
+        "--model",
+        str(small_onnx),
+        "--scene",
+        str(scenes / "autzen"),
+        "--goal",
+        goal,
+        "--out",
+        str(out),
+        "--k",
+        "2",
+    ]
     assert onboard(argv) == 2 and not out.exists()  # exported at G_res 1 m; Autzen's cells are coarser
     assert onboard(argv + ["--allow-res-mismatch"]) == 0
     summary = json.loads((out / "summary.json").read_text())

@@ -10,7 +10,9 @@ from lightning_trav.data.channels import rgb_to_float
 from lightning_trav.data.dataset import resample_imagery
 
 
-@pytest.mark.parametrize("img_factor,scale", [(4, 2), (1, 2), (2, 4), (3, 1), (2, 2), (5, 2), (5, 4), (4, 5), (2, 3), (8, 3)])
+@pytest.mark.parametrize(
+    "img_factor,scale", [(4, 2), (1, 2), (2, 4), (3, 1), (2, 2), (5, 2), (5, 4), (4, 5), (2, 3), (8, 3)]
+)
 def test_imagery_resampling_matches_training(img_factor: int, scale: int) -> None:
     h, w = 7, 11
     rgb = np.random.default_rng(0).integers(0, 256, (3, h * img_factor, w * img_factor), dtype=np.uint8)

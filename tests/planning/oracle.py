@@ -27,8 +27,9 @@ def grid_graph(cost: np.ndarray, length_weight: float = 0.05, lethal: float = 1.
 
 
 def frechet_dp(p: np.ndarray, q: np.ndarray) -> float:
-    """Discrete Frechet distance by the memoised recursion of Eiter and Mannila (1994), written
-    here from the definition (not the module under test): c(i, j) = max(d(p_i, q_j),
+    """Discrete Frechet distance by the memoised recursion of Eiter and Mannila (1994).
+
+    Written here from the definition (not the module under test): c(i, j) = max(d(p_i, q_j),
     min(c(i-1, j), c(i-1, j-1), c(i, j-1))), c(0, 0) = d(p_0, q_0), out-of-table entries +inf.
     """
     p = np.asarray(p, dtype=float)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lightning_trav import InputError
-from lightning_trav.planning import Path, astar, dijkstra_field, path_cost, snap_to_traversable
+from lightning_trav.planning import GridPath, astar, dijkstra_field, path_cost, snap_to_traversable
 
 from .oracle import grid_graph
 
@@ -17,7 +17,7 @@ LW = 0.05
 S2 = math.sqrt(2.0)
 
 
-def assert_valid_route(cost: np.ndarray, p: Path, start, goal, lethal: float = 1.0) -> None:
+def assert_valid_route(cost: np.ndarray, p: GridPath, start, goal, lethal: float = 1.0) -> None:
     """Starts and ends right, 8-connected steps, no impassable cell, cost = the objective."""
     assert p.cells.dtype == np.int64 and p.cells.shape[1] == 2
     assert tuple(p.cells[0]) == tuple(start) and tuple(p.cells[-1]) == tuple(goal)

@@ -1,0 +1,221 @@
+"""Planning on a fixed costmap with injectable obstacles: the :class:`Replanner` (no torch).
+
+The robot-side planner object ``deploy.onboard``, the JSON-lines loop (``deploy.replan``) and
+the ROS 2 node share: K routes from the current pose to the goal, with start/goal snapping,
+obstacles burnt into the costmap and the goal's cost-to-go kept across replans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from rasterio.crs import CRS
+
+from deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
+from lightning_trav import InputError
+from lightning_trav.geo.crs import linear_unit_to_metres, transformer
+from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.planning import DEFAULTS, NoPathFound, PlanCache, PlannerSettings, plan_with, snap_to_traversable
+from lightning_trav.planning.metrics import path_length
+
+DEFAULT_SPACING_M = 10.0  # waypoint spacing along a route
+
+
+def check_projected(grid: SceneGrid, source: str) -> None:
+    """InputError for a costmap in a geographic CRS: cells in degrees make metres meaningless."""
+    if grid.crs is None:
+        raise InputError(f"{source}: costmap has no CRS")
+    if grid.crs.is_geographic:
+        raise InputError(f"{source}: costmap CRS {grid.crs.to_string()} is geographic (degrees); planning "
+                         f"needs a projected CRS in metres (reproject it, e.g. to UTM)")
+
+
+@dataclass
+class Route:
+    """One planned alternative: grid cells, objective, metrics, and its waypoints."""
+
+    rank: int
+    cells: np.ndarray
+    cost: float  # planner objective in cell units
+    length_m: float
+    mean_cost: float  # length-weighted mean of C along the route
+    cost_per_m: float  # planner objective per metre driven
+    waypoints: Waypoints
+
+    def summary(self) -> dict:
+        """JSON-ready properties (no geometry)."""
+        return {"rank": self.rank, "length_m": round(self.length_m, 3), "mean_cost": round(self.mean_cost, 5),
+                "cost_per_m": round(self.cost_per_m, 5), "n_waypoints": len(self.waypoints)}
+
+
+def position_to_cell(grid: SceneGrid, utm_crs: CRS, x: float, y: float, *, lonlat: bool = False,
+                     what: str = "point") -> tuple[int, int]:
+    """Cell of a UTM (x=easting, y=northing in ``utm_crs``) or WGS84 (x=lon, y=lat) position; InputError off it."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"{what}: non-finite coordinates ({x}, {y})")
+    gx, gy = transformer(4326 if lonlat else utm_crs, grid.crs).transform(x, y)
+    r, c = grid.world_to_cell(gx, gy)
+    r, c = int(r), int(c)
+    if not grid.contains_cell(r, c):
+        unit = "lon/lat" if lonlat else f"UTM EPSG:{utm_crs.to_epsg()}"
+        left, bottom, right, top = grid.bounds
+        raise InputError(
+            f"{what}: ({x:.6f}, {y:.6f}) {unit} is outside the costmap "
+            f"(bounds {left:.1f}, {bottom:.1f}, {right:.1f}, {top:.1f} in the map CRS)"
+        )
+    return r, c
+
+
+class Replanner:
+    """K distinct routes from the current pose to the goal on a costmap with injectable obstacles."""
+
+    def __init__(
+        self,
+        costmap: np.ndarray,
+        grid: SceneGrid,
+        settings: PlannerSettings = DEFAULTS,
+        *,
+        spacing_m: float = DEFAULT_SPACING_M,
+        utm_crs: CRS | None = None,
+        **overrides,
+    ) -> None:
+        """``overrides``: :class:`PlannerSettings` fields (``k=``, ``mode=``, ...) to apply over ``settings``."""
+        # float64, as the benchmark plans: 1 - T for T ~ 1e-8 must stay below lethal (in float32 it is 1.0)
+        cost = np.asarray(costmap, dtype=np.float64)
+        if cost.shape != grid.shape:
+            raise InputError(f"costmap: shape {cost.shape} does not match its grid {grid.shape}")
+        check_projected(grid, "costmap")
+        check_plan_args(
+            overrides.get("k", settings.k), spacing_m, overrides.get("snap_radius_m", settings.snap_radius_m)
+        )
+        try:
+            self.settings = replace(settings, **overrides)
+        except TypeError as exc:
+            raise InputError(f"planner settings: {exc}") from None
+        self.base = cost.copy()
+        self.cost = cost.copy()  # base with the obstacles burnt in; what the planner sees
+        self.grid = grid
+        self.spacing_m = spacing_m
+        self.metres_per_unit = linear_unit_to_metres(grid.crs)
+        self.res_m = grid.res * self.metres_per_unit
+        self.snap_cells = self.settings.snap_radius_m / self.res_m
+        self.utm_crs = utm_crs or utm_crs_of(grid)
+        self.pose: tuple[int, int] | None = None
+        self.goal: tuple[int, int] | None = None
+        self.obstacles: list[dict] = []
+        self.snapped: dict[str, tuple[int, int] | None] = {"pose": None, "goal": None}  # cells of the last plan
+        self.cache = PlanCache()  # the goal's cost-to-go field across replans (same routes, faster)
+
+    @property
+    def k(self) -> int:
+        """Routes per plan."""
+        return self.settings.k
+
+    @property
+    def lethal(self) -> float:
+        """Cost at or above which a cell is impassable."""
+        return self.settings.lethal
+
+    @property
+    def length_weight(self) -> float:
+        """Edge cost per cell of length."""
+        return self.settings.length_weight
+
+    # -- positions -------------------------------------------------------------------------
+    def to_cell(self, x: float, y: float, *, lonlat: bool = False, what: str = "point") -> tuple[int, int]:
+        """Grid cell of a UTM (x=easting, y=northing) or WGS84 (x=lon, y=lat) position; InputError off the map."""
+        return position_to_cell(self.grid, self.utm_crs, x, y, lonlat=lonlat, what=what)
+
+    def _snap(self, cell: tuple[int, int], what: str) -> tuple[int, int]:
+        return snap_to_traversable(self.cost, cell, self.snap_cells, self.lethal, name=f"{what} on lethal terrain")
+
+    def set_pose(self, x: float, y: float, *, lonlat: bool = False) -> tuple[int, int]:
+        """Set the robot position (snapped within ``snap_radius_m`` when on lethal terrain)."""
+        self.pose = self.to_cell(x, y, lonlat=lonlat, what="pose")
+        return self.pose
+
+    def set_goal(self, x: float, y: float, *, lonlat: bool = False) -> tuple[int, int]:
+        """Set the goal position."""
+        self.goal = self.to_cell(x, y, lonlat=lonlat, what="goal")
+        return self.goal
+
+    def set_pose_cell(self, cell: tuple[int, int]) -> None:
+        """Set the robot position as a grid cell."""
+        self.pose = (int(cell[0]), int(cell[1]))
+
+    def set_goal_cell(self, cell: tuple[int, int]) -> None:
+        """Set the goal as a grid cell."""
+        self.goal = (int(cell[0]), int(cell[1]))
+
+    # -- obstacles -------------------------------------------------------------------------
+    def add_obstacle(
+        self, x: float, y: float, radius: float, *, lonlat: bool = False, cost: float | None = None
+    ) -> int:
+        """Burn a disk of ``radius`` metres (cost ``cost``, default lethal) into the costmap; cells changed."""
+        if not (radius > 0 and math.isfinite(radius)):
+            raise InputError(f"obstacle: radius must be a positive number of metres, got {radius}")
+        r0, c0 = self.to_cell(x, y, lonlat=lonlat, what="obstacle")
+        value = self.lethal if cost is None else float(cost)
+        if not 0 <= value:
+            raise InputError(f"obstacle: cost must be >= 0, got {value}")
+        rc = radius / self.res_m
+        k = math.ceil(rc)
+        h, w = self.grid.shape
+        ra, rb, ca, cb = max(0, r0 - k), min(h, r0 + k + 1), max(0, c0 - k), min(w, c0 + k + 1)
+        rr, cc = np.mgrid[ra:rb, ca:cb]
+        # A cell is hit when any part of it is within the radius (centre distance - half a diagonal).
+        disk = np.hypot(rr - r0, cc - c0) <= rc + 0.5 * math.sqrt(2.0)
+        win = self.cost[ra:rb, ca:cb]
+        before = win.copy()
+        np.copyto(win, np.maximum(np.nan_to_num(win, nan=value), value), where=disk)
+        self.obstacles.append({"row": r0, "col": c0, "radius_m": radius, "cost": value})
+        return int((win != before).sum())
+
+    def clear_obstacles(self) -> None:
+        """Back to the network's costmap."""
+        self.cost = self.base.copy()
+        self.obstacles.clear()
+
+    # -- planning --------------------------------------------------------------------------
+    def plan(self) -> list[Route]:
+        """K routes (best first) from the pose to the goal; InputError if unset or unreachable."""
+        if self.pose is None or self.goal is None:
+            raise InputError(f"replan: {'pose' if self.pose is None else 'goal'} not set")
+        start = self._snap(self.pose, "pose")
+        goal = self._snap(self.goal, "goal")
+        self.snapped = {"pose": start if start != self.pose else None, "goal": goal if goal != self.goal else None}
+        paths = plan_with(self.cost, start, goal, self.settings, cache=self.cache)
+        if not paths:
+            raise NoPathFound(
+                f"replan: goal cell {goal} is unreachable from pose cell {start} (lethal terrain in between)"
+            )
+        routes = []
+        for i, p in enumerate(paths):
+            length = path_length(p.cells, self.res_m)
+            cells_len = length / self.res_m
+            # The objective is sum((mean of end costs + length_weight) * step): its per-cell mean
+            # minus length_weight is exactly path_mean_cost for an 8-connected route, in O(1).
+            mean = (
+                float(p.cost) / cells_len - self.length_weight if cells_len > 0 else float(self.cost[tuple(p.cells[0])])
+            )
+            routes.append(Route(
+                rank=i, cells=p.cells, cost=float(p.cost), length_m=length,
+                mean_cost=mean,
+                cost_per_m=float(p.cost) * self.res_m / length if length > 0 else 0.0,
+                waypoints=route_waypoints(p.cells, self.grid, self.spacing_m, self.utm_crs),
+            ))
+        return routes
+
+
+def check_plan_args(k: int, spacing_m: float, snap_radius_m: float) -> None:
+    """InputError for planner settings that cannot work (no route, no waypoints, a negative radius)."""
+    if not (isinstance(k, int) and k >= 1):
+        raise InputError(f"--k: need at least one route, got {k}")
+    if not (math.isfinite(spacing_m) and spacing_m > 0):
+        raise InputError(f"--spacing: must be a positive number of metres, got {spacing_m}")
+    if not (math.isfinite(snap_radius_m) and snap_radius_m >= 0):
+        raise InputError(f"--snap-radius: must be a number of metres >= 0, got {snap_radius_m}")
+
+
