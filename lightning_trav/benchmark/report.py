@@ -91,15 +91,26 @@ def _fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
-def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None) -> str:
-    """The table as Markdown: d_F@1 and d_F@K (mean +- std), each with its win rate and Wilcoxon p
-    against its best baseline, the candidates per query, r_c and r_d.
+def constraints_line(constraints: dict | None) -> str:
+    """One Markdown line naming the hard-constraint thresholds the planner's costs were built with."""
+    if not constraints:
+        return ""
+    kv = ", ".join(f"{k} {v}" for k, v in constraints.items() if k != "applied_to")
+    return f"Hard constraints ({constraints.get('applied_to', 'every method')}): {kv}."
+
+
+def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None,
+                     constraints: dict | None = None) -> str:
+    """The table as Markdown: d_F@1 and d_F@K (mean +- std), candidates per query, r_c and r_d.
+
+    Each d_F column comes with its win rate and Wilcoxon p against its best baseline.
     """
     lines = [
         f"# {title}",
         "",
         (f"d_F@1: the cheapest candidate (the route the robot drives); d_F@K: the closest of the K candidates. "
         f"Reference baseline (Wilcoxon): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
+        *([constraints_line(constraints)] if constraints else []),
         "",
         "| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | d_F@K (m) | win@K | p@K | r_c | r_d |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -143,7 +154,7 @@ def write_summary(out: Path, summary: list[dict], best: str | None, extra: dict,
     """table.md, table.csv and (last) table.json."""
     weights = {"geometric": extra.get("geometric_weights") or {},
                "geometric_insample": extra.get("geometric_insample_weights") or {}}
-    md = summary_markdown(summary, best, best_1=best_1)
+    md = summary_markdown(summary, best, best_1=best_1, constraints=extra.get("constraints"))
     w_md = weights_markdown({k: v for k, v in weights.items() if v})
     write_text(out / "table.md", md + ("\n" + w_md if w_md else ""))
     write_text(out / "table.csv", csv_text(SUMMARY_COLUMNS, summary))
@@ -203,7 +214,9 @@ def routes_geojson(scene_id: str, grid: SceneGrid, trajectories: list[dict], row
     return {"type": "FeatureCollection", "name": f"{scene_id}_routes", "crs": _crs_member(grid), "features": feats}
 
 
-def write_routes_geojson(path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]) -> Path:
+def write_routes_geojson(
+    path: Path, scene_id: str, grid: SceneGrid, trajectories: list[dict], rows: list[TrajectoryResult]
+) -> Path:
     """routes/<scene>.geojson in lon/lat (RFC 7946) and routes/<scene>_utm.geojson in the scene CRS."""
     return write_geojson_lonlat(path, routes_geojson(scene_id, grid, trajectories, rows), grid.crs)[0]
 
@@ -227,12 +240,12 @@ def plot_scene(
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.2 * nrow), squeeze=False)
-    l, b, r_, t = grid.bounds
+    left, b, r_, t = grid.bounds
     for ax in axes.flat[n:]:
         ax.axis("off")
     for ax, (method, cost) in zip(axes.flat, costmaps.items()):
         step = max(1, math.ceil(max(cost.shape) / FIGURE_MAX_CELLS))
-        im = ax.imshow(cost[::step, ::step], cmap="inferno", vmin=0.0, vmax=1.0, extent=(l, r_, b, t),
+        im = ax.imshow(cost[::step, ::step], cmap="inferno", vmin=0.0, vmax=1.0, extent=(left, r_, b, t),
                        interpolation="nearest")
         for tr in trajectories:
             xy = np.asarray(tr["xy"])

@@ -130,7 +130,9 @@ def test_other_modes_misread_the_raw_map(tmp_path) -> None:
 def test_reader_follows_map_io_for_trinary_and_scale(tmp_path) -> None:
     pixels = np.array([[0, 254, 128, 140, 100]], np.uint8)  # occ = 1 - p/255
     (tmp_path / "m.pgm").write_bytes(b"P5\n# comment\n5 1\n255\n" + pixels.tobytes())
-    base = "image: m.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
+    base = (
+        "image: m.pgm\nresolution: 0.5\norigin: [1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
+    )
     (tmp_path / "m.yaml").write_text(base + "mode: trinary\n")
     assert load_map_server(tmp_path / "m.yaml")["data"].tolist() == [[100, 0, -1, -1, -1]]
     # scale: (occ - 0.25) / 0.4 * 100, rint: 128 -> 62, 140 -> 50, 100 -> occ 0.608 -> 89
@@ -151,11 +153,16 @@ def test_map_frame_needs_utm() -> None:
 
 
 def test_onboard_writes_the_nav2_map(tiny_model, prepared_scenes, tmp_path) -> None:
+    """The constraints' lethal and unknown cells, and nothing else, are 100 / -1 and 254 / 255.
+
+    Lethal: OSM water; unknown: no LiDAR with ``--no-lidar unknown``; in map.pgm and in the
+    nav2 GeoTIFF.
+    """
     sc = prepared_scenes / "s01"
     g = read_meta(sc).scene_grid
     out = tmp_path / "out"
     assert cli(["--model", str(tiny_model), "--scene", str(sc), "--out", str(out), "--tile", "32", "--no-png",
-                "--map-origin-utm", f"{g.x0 + 7.0!r},{g.y0 - 20.0!r}"]) == 0
+                "--map-origin-utm", f"{g.x0 + 7.0!r},{g.y0 - 20.0!r}", "--no-lidar", "unknown"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     mf = summary["map_frame"]
     assert mf["origin_utm"] == [g.x0 + 7.0, g.y0 - 20.0] and mf["utm_epsg"] == 26910 and mf["nav2_map"] == "map.yaml"
@@ -164,5 +171,17 @@ def test_onboard_writes_the_nav2_map(tiny_model, prepared_scenes, tmp_path) -> N
     assert m["origin"] == (left - (g.x0 + 7.0), bottom - (g.y0 - 20.0), 0.0)
     cost, _ = read_costmap(out / "costmap.tif")
     valid, _ = read_geotiff(sc / "valid.tif")
-    want = cost_to_occupancy(cost.astype(np.float64), unknown=valid == 0)
-    assert np.array_equal(m["data"][::-1], want) and (want == -1).any() == (valid == 0).any()
+    water, _ = read_geotiff(sc / "osm_water.tif")
+    track, _ = read_geotiff(sc / "osm_track.tif")
+    lethal = (water > 0) & (track == 0) & (valid > 0)
+    assert lethal.any() and (valid == 0).any()
+    np.testing.assert_array_equal(np.isnan(cost), valid == 0)
+    want = cost_to_occupancy(cost.astype(np.float64))
+    np.testing.assert_array_equal(m["data"][::-1], want)
+    np.testing.assert_array_equal(want == -1, valid == 0)
+    np.testing.assert_array_equal(want == 100, lethal)
+    codes, _ = read_geotiff(out / "costmap_nav2.tif")
+    np.testing.assert_array_equal(codes == 255, valid == 0)
+    np.testing.assert_array_equal(codes == 254, lethal)
+    assert summary["constraints"]["no_lidar"] == "unknown" and summary["unknown_cells"] == int((valid == 0).sum())
+    assert summary["constraints_source"] == "defaults (the model records none), overridden by flags"
