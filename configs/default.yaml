@@ -38,6 +38,7 @@ model:
       image_scale: 2
       fusion_stride: 4
       trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
+      decoder: unet  # heads at the LiDAR grid with a full-resolution LiDAR skip; bilinear: at 1/fusion_stride, resized
     loss:
       variant: D
       warmup_epochs: 3

@@ -46,6 +46,7 @@ model:
       fusion_stride: 4
       tile: 1024
       trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
+      decoder: unet  # heads at the LiDAR grid with a full-resolution LiDAR skip; bilinear: at 1/fusion_stride, resized
     loss:
       variant: D
       warmup_epochs: 3

@@ -11,6 +11,7 @@ from lightning.pytorch import LightningModule
 
 from lightning_trav import InputError
 from lightning_trav.data.feature_cache import FeatureCache, cache_key
+from lightning_trav.models.options import NetworkOptions
 
 OPTIMIZERS = ("adamw", "adam", "sgd")
 SCHEDULERS = ("cosine", "plateau", "none")
@@ -27,7 +28,7 @@ class TravTask(LightningModule):
 
     def __init__(
         self,
-        network: dict[str, Any] | None = None,
+        network: NetworkOptions | None = None,
         loss: dict[str, Any] | None = None,
         optimizer: str = "adamw",
         lr: float = 1e-3,
@@ -45,7 +46,7 @@ class TravTask(LightningModule):
         """Build the network and loss from their kwargs.
 
         Args:
-            network: kwargs of ``lightning_trav.models.network.build_network``.
+            network: the network's options (``NetworkOptions``, or a dict of its keys; saved as a plain dict).
             loss: kwargs of ``lightning_trav.losses.TravLoss`` (variant A-E, weights, corridor
                 radius, ``warmup_epochs`` of the anchor/prior ramp, ``prior``: pi, or None to
                 estimate it from the training split).
@@ -59,6 +60,7 @@ class TravTask(LightningModule):
             predict_tile, predict_overlap: tiled whole-scene inference in ``predict``.
         """
         super().__init__()
+        network = NetworkOptions.from_dict(network).as_kwargs()  # hparams hold plain dicts (weights_only loading)
         if optimizer not in OPTIMIZERS:
             raise InputError(f"model.optimizer: '{optimizer}' is not one of {list(OPTIMIZERS)}")
         if scheduler not in SCHEDULERS:
@@ -76,13 +78,9 @@ class TravTask(LightningModule):
     # -- parts -------------------------------------------------------------------------------
     def configure_models(self) -> None:
         """The network, from ``hparams['network']``."""
-        from lightning_trav.models.network import build_network
+        from lightning_trav.models.network import network_from_options
 
-        kwargs = dict(self.hparams.network or {})
-        try:
-            self.net = build_network(**kwargs)
-        except TypeError as exc:  # an unknown or missing key, e.g. a checkpoint from other code
-            raise InputError(f"model.network: {kwargs} does not fit build_network ({exc})") from None
+        self.net = network_from_options(NetworkOptions.from_dict(self.hparams.network))
 
     def configure_losses(self) -> None:
         """The composite loss, from ``hparams['loss']``."""

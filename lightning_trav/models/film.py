@@ -10,8 +10,7 @@ from lightning_trav.models.fpn import conv_norm_act, norm2d
 
 
 class SpatialFiLM(nn.Module):
-    """Imagery features predict per-cell gamma (tanh-bounded to +-gamma_max) and beta;
-    F = F_lidar * (1 + gamma) + beta.
+    """Imagery features predict per-cell gamma and beta: F = F_lidar * (1 + gamma_max * tanh(gamma)) + beta.
 
     The last conv starts at zero so the fused map starts equal to the LiDAR features: imagery
     can only modulate geometry, and early training is not dominated by random imagery weights.
@@ -56,8 +55,9 @@ class ResidualBlock(nn.Module):
 
 
 class Refinement(nn.Sequential):
-    """Post-fusion refinement: ``n_blocks`` residual blocks, the second dilated (x2) to widen
-    the receptive field at the coarse fusion grid cheaply.
+    """Post-fusion refinement: ``n_blocks`` residual blocks, every second one dilated (x2).
+
+    The dilation widens the receptive field at the coarse fusion grid cheaply.
     """
 
     def __init__(self, channels: int = 64, n_blocks: int = 2) -> None:

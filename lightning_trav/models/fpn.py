@@ -8,8 +8,9 @@ from torch import nn
 
 
 def norm2d(channels: int) -> nn.Module:
-    """The network's normalisation: BatchNorm, because at inference it is a fixed per-channel
-    affine map. GroupNorm/LayerNorm normalise over the spatial extent of whatever input they
+    """The network's normalisation: BatchNorm, a fixed per-channel affine map at inference.
+
+    GroupNorm/LayerNorm normalise over the spatial extent of whatever input they
     get, so a tiled prediction (deploy, benchmark) would differ from a whole-scene one by up to
     ~0.1 in T; BatchNorm in eval mode makes tiles agree to float precision.
     """
@@ -26,8 +27,9 @@ def conv_norm_act(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Sequen
 
 
 class FPN(nn.Module):
-    """Top-down FPN (Lin et al. 2017): lateral 1x1, upsample-and-add from the coarsest level,
-    3x3 smoothing; returns the finest level with ``width`` channels.
+    """Top-down FPN (Lin et al. 2017): the finest level with ``width`` channels.
+
+    Lateral 1x1 convs, upsample-and-add from the coarsest level, 3x3 smoothing.
 
     Inputs are ordered finest first; upsampling uses the next level's exact size, so odd sizes
     (not powers of two) work and tracing never depends on values.
@@ -48,9 +50,10 @@ class FPN(nn.Module):
 
 
 class SimplePyramid(nn.Module):
-    """ViTDet's simple feature pyramid: single-stride ViT levels -> strides x4, x2, x1, x0.5 of
-    the patch grid (deconvolution up, max-pool down), each reduced to ``width`` channels first
-    so the 1024-d tokens are never upsampled.
+    """ViTDet's simple feature pyramid: single-stride ViT levels -> strides x4, x2, x1, x0.5 of the patch grid.
+
+    Deconvolution up, max-pool down; each level is reduced to ``width`` channels first so the
+    1024-d tokens are never upsampled.
     """
 
     def __init__(self, dim: int, n_levels: int, width: int) -> None:

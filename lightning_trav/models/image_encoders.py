@@ -46,11 +46,11 @@ class ImageEncoder(nn.Module):
         return (image - self.mean) / self.std
 
     def encode(self, image: torch.Tensor) -> torch.Tensor:  # pragma: no cover - abstract
+        """(B,3,H,W) imagery in [0,1] -> backbone features (what a frozen encoder's cache holds)."""
         raise NotImplementedError
 
-    def decode(
-        self, feats: torch.Tensor, size: tuple[int, int]
-    ) -> torch.Tensor:  # pragma: no cover
+    def decode(self, feats: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:  # pragma: no cover - abstract
+        """Backbone features -> (B, out_channels, *size) at the fusion grid."""
         raise NotImplementedError
 
 
@@ -89,8 +89,10 @@ class SmallCNNEncoder(ImageEncoder):
 
 
 class DINOv3Encoder(ImageEncoder):
-    """Frozen DINOv3 ViT: ``n_levels`` evenly spaced blocks (final-normed, DINOv2/3 convention),
-    concatenated on channels by ``encode``; ``decode`` = simple pyramid + FPN + 1x1 to 64.
+    """Frozen DINOv3 ViT with a trainable simple-pyramid + FPN decoder.
+
+    ``encode`` concatenates ``n_levels`` evenly spaced blocks (final-normed, DINOv2/3 convention)
+    on channels; ``decode`` = simple pyramid + FPN + 1x1 to ``out_channels``.
     """
 
     def __init__(

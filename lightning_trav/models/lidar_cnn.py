@@ -29,8 +29,10 @@ class ChannelScale(nn.Module):
 
 
 class LidarCNN(nn.Module):
-    """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution (fine
-    geometry such as a 1-cell ditch survives), then average pooling to the fusion grid.
+    """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution, then average pooling.
+
+    ``full_resolution`` exposes the features before the pooling: the U-Net decoder's skip, which
+    keeps fine geometry such as a 1-cell ditch that the pooled fusion grid averages away.
     """
 
     def __init__(
@@ -49,8 +51,15 @@ class LidarCNN(nn.Module):
         )
         self.stride = stride
 
-    def forward(self, lidar: torch.Tensor) -> torch.Tensor:
-        """Scaled stack -> stage features (stage 3 residual) -> pooled to the fusion grid."""
+    def full_resolution(self, lidar: torch.Tensor) -> torch.Tensor:
+        """Scaled stack -> stage features (stage 3 residual) at the LiDAR grid."""
         x = self.stage2(self.stage1(self.scale(lidar)))
-        x = F.relu(x + self.stage3(x))
-        return F.avg_pool2d(x, self.stride) if self.stride > 1 else x
+        return F.relu(x + self.stage3(x))
+
+    def pool(self, feats: torch.Tensor) -> torch.Tensor:
+        """Full-resolution features -> the fusion grid (average pooling by ``stride``)."""
+        return F.avg_pool2d(feats, self.stride) if self.stride > 1 else feats
+
+    def forward(self, lidar: torch.Tensor) -> torch.Tensor:
+        """Scaled stack -> features at the fusion grid."""
+        return self.pool(self.full_resolution(lidar))

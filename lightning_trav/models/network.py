@@ -2,30 +2,27 @@
 
 Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
 
-    image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,64,h,w) -+
-    lidar (B,8,H,W) -> LidarCNN (full res, avg-pooled) -> (B,64,h,w) -> SpatialFiLM <-----------+
-        -> Refinement -> F --> trav head -> logit_T --(bilinear)--> sigmoid -> traversability
-                           +-> path head([F, goal_encoder(start, goal)]) + softplus(a) * logit_T
-                               --(bilinear)--> path_logits
+    image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,C,h,w) --+
+    lidar (B,8,H,W) -> LidarCNN.full_resolution -> (B,C,H,W) -> pool -> (B,C,h,w) -> SpatialFiLM
+        -> Refinement -> F (B,C,h,w)
 
-The traversability branch never sees start/goal, so T is goal-agnostic by construction. The
-path logits add T's coarse logit with a learnable weight kept positive (softplus): people
-drive where it is traversable, so the corridor terms raise T on driven corridors and lower it
-on ground nobody drives (ponds, thickets), with a fixed sign. (Feeding logit_T as a plain
-input channel lets the path head use it with either sign, and the corridor-only ablation A
-then learned an inverted T on synthetic crops: road 0.13 vs off-road 0.42.)
+    decoder "bilinear": trav head(F) -> logit_T --(bilinear)--> sigmoid -> traversability
+                        path head([F, goal_encoder(start, goal)]) + softplus(a) * logit_T --(bilinear)--> path_logits
+    decoder "unet":     D = UNetDecoder(F, LiDAR features at H x W), the heads run at the LiDAR grid:
+                        trav head(D) -> logit_T -> sigmoid -> traversability
+                        path head([D, goal features resized to H x W]) + softplus(a) * logit_T -> path_logits
 
-``trav_coupling=False`` drops that term: the heads share only F, T is fitted by the anchors and
-LiDAR priors alone, and in the corridor-only ablation A it gets no gradient at all. Measured on
-a held-out synthetic world (benchmarks/ablation_corridors.sh, 12 epochs, 10 training seeds),
-the uncoupled full-loss T ranks the true cost of passable cells better (Spearman 0.72 vs 0.47,
-MAE 0.150 vs 0.215; route d_F 30.4 vs 31.6 m) but puts less cost on lethal cells (0.42 vs 0.60;
-on ponds 0.40, below the priors' own 0.65 and the coupled 0.74: the anchors, with 3x the
-priors' weight, lift T wherever the ground looks like a track or a trace, and nothing tells an
-uncoupled T where people do not drive). On the demo world's test scene its routes were 41.8 m
-from the driven ones vs 35.8 m coupled (5 seeds; uniform costmap 36.9 m). The coupled network
-is the default for that reason.
-With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is T's logit.
+The fusion and refinement stay at the coarse grid (cheap); the U-Net decoder adds the
+full-resolution LiDAR features back so that features one to three cells wide (streams,
+ditches, pond rims) reach T instead of being averaged away by the pooling and the resize.
+
+The traversability branch never sees start/goal (the decoder's skip is LiDAR only), so T is
+goal-agnostic by construction. With ``trav_coupling`` the path logits add T's logit with a
+learnable weight kept positive (softplus): people drive where it is traversable, so the
+corridor terms raise T on driven corridors and lower it on ground nobody drives, with a fixed
+sign (a plain input channel could be used with either sign and invert T). Without it the heads
+share only F. With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is
+T's logit. Measured comparisons of these options: docs/results_network.md.
 """
 
 from __future__ import annotations
@@ -41,11 +38,13 @@ from torch import nn
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import N_LIDAR_CHANNELS
+from lightning_trav.models.decoder import UNetDecoder
 from lightning_trav.models.film import Refinement, SpatialFiLM
 from lightning_trav.models.goal_encoder import GoalEncoder
 from lightning_trav.models.heads import Head, upsample
 from lightning_trav.models.image_encoders import ImageEncoder, build_image_encoder
 from lightning_trav.models.lidar_cnn import LidarCNN
+from lightning_trav.models.options import DECODERS, NetworkOptions
 from lightning_trav.models.state_dict import state_dict_mismatch
 
 STATE_PREFIX = "net."  # TravTask stores the network as ``self.net``
@@ -67,10 +66,14 @@ class TravNet(nn.Module):
         n_refine: int = 2,
         fixed_tile: int | None = None,
         trav_coupling: bool = True,
+        decoder: str = "unet",
+        decoder_width: int = 32,
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
             raise TypeError(f"trav_coupling must be a bool, got {trav_coupling!r}")
+        if decoder not in DECODERS:
+            raise ValueError(f"decoder must be one of {list(DECODERS)}, got {decoder!r}")
         if lidar_width != feat_channels:
             raise ValueError(
                 "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"
@@ -79,11 +82,17 @@ class TravNet(nn.Module):
         self.lidar = LidarCNN(N_LIDAR_CHANNELS, lidar_width, fusion_stride)
         self.film = SpatialFiLM(feat_channels, feat_channels, hidden=feat_channels)
         self.refine = Refinement(feat_channels, n_refine)
-        self.trav_head = Head(feat_channels, hidden=feat_channels)
+        self.decoder_name = decoder
+        # The heads read F at the fusion grid, or the decoder's features at the LiDAR grid.
+        head_in = feat_channels
+        if decoder == "unet":
+            self.decoder = UNetDecoder(feat_channels, lidar_width, decoder_width)
+            head_in = decoder_width
+        self.trav_head = Head(head_in, hidden=head_in)
         self.single_head = single_head
         if not single_head:
             self.goal_encoder = GoalEncoder(goal_channels, fusion_stride)
-            self.path_head = Head(feat_channels + goal_channels, hidden=feat_channels)
+            self.path_head = Head(head_in + goal_channels, hidden=head_in)
             if trav_coupling:
                 # softplus(0.5413) = 1: path logits start as head + T's logit (module docstring).
                 self.trav_to_path = nn.Parameter(torch.tensor(0.5413))
@@ -149,9 +158,14 @@ class TravNet(nn.Module):
         fused_size = (h_full // self.fusion_stride, w_full // self.fusion_stride)
         feats = self.encode_image(image) if image_feats is None else image_feats
         img = self.image_encoder.decode(feats, fused_size)
-        f = self.refine(self.film(self.lidar(lidar), img))
-        t_coarse = self.trav_head.logits(f)
-        t_logit = upsample(t_coarse, (h_full, w_full))
+        lidar_full = self.lidar.full_resolution(lidar)
+        f = self.refine(self.film(self.lidar.pool(lidar_full), img))
+        full = self.decoder_name == "unet"
+        if full:
+            f = self.decoder(f, lidar_full)
+        # "unet": the heads run at the LiDAR grid; "bilinear": at the fusion grid, then resized.
+        t_head = self.trav_head.logits(f)
+        t_logit = t_head if full else upsample(t_head, (h_full, w_full))
         trav = torch.sigmoid(t_logit)
         if self.single_head:
             return {"traversability": trav, "path_logits": t_logit}
@@ -159,58 +173,50 @@ class TravNet(nn.Module):
         start = zeros if start is None else start
         goal = zeros if goal is None else goal
         g = self.goal_encoder(start, goal)
-        path_coarse = self.path_head.logits(torch.cat([f, g], dim=1))
+        if full:
+            g = upsample(g, (h_full, w_full))
+        path = self.path_head.logits(torch.cat([f, g], dim=1))
         if self.trav_coupling:
-            path_coarse = path_coarse + nn.functional.softplus(self.trav_to_path) * t_coarse
-        path = upsample(path_coarse, (h_full, w_full))
+            path = path + nn.functional.softplus(self.trav_to_path) * t_head
+        if not full:
+            path = upsample(path, (h_full, w_full))
         return {"traversability": trav, "path_logits": path}
 
 
-def build_network(
-    image_encoder: str = "small_cnn",
-    weights: str | None = None,
-    fusion_stride: int = 4,
-    image_scale: int = 1,
-    single_head: bool = False,
-    tile: int | None = None,
-    feat_channels: int = 64,
-    goal_channels: int = 32,
-    n_refine: int = 2,
-    encoder_kwargs: dict[str, Any] | None = None,
-    load_weights: bool = True,
-    trav_coupling: bool = True,
-) -> TravNet:
+def build_network(image_encoder: str = "small_cnn", **options: Any) -> TravNet:
     """Build TravNet from plain config values (what TravTask saves under hparams['network']).
 
-    ``image_encoder``: "small_cnn" (CPU-trainable) or a DINOv3 variant ("dinov3_vitl16_sat", ...,
-    ``weights`` = local .pth/.safetensors). ``tile``: fixed tile side in LiDAR cells for export
-    (DINOv3 defaults to 1024). ``encoder_kwargs``: extra encoder options (fpn_width, n_levels,
-    timm sizes such as embed_dim/depth/num_heads for tests). ``load_weights=False`` builds the
-    architecture only (the weights then come from a training checkpoint). ``trav_coupling``:
-    add softplus(a) * logit_T to the path logits (see the module docstring).
+    The keys, their types and defaults are the fields of ``NetworkOptions`` (models/options.py);
+    an unknown key or a bad value is an InputError naming it. ``load_weights=False`` builds the
+    architecture only (the weights then come from a training checkpoint).
     """
-    kw = dict(encoder_kwargs or {})
-    if image_encoder == "small_cnn":
-        if weights is not None:
-            raise InputError(f"{weights}: small_cnn trains from scratch and takes no weights file")
-        kw.setdefault("out_channels", feat_channels)
-        if tile is not None:
-            kw["fixed_tile"] = tile
+    return network_from_options(NetworkOptions.from_dict({"image_encoder": image_encoder, **options}))
+
+
+def network_from_options(opts: NetworkOptions) -> TravNet:
+    """Build TravNet from validated options."""
+    kw = dict(opts.encoder_kwargs or {})
+    if opts.image_encoder == "small_cnn":
+        if opts.weights is not None:
+            raise InputError(f"{opts.weights}: small_cnn trains from scratch and takes no weights file")
+        kw.setdefault("out_channels", opts.feat_channels)
     else:
-        kw.update(weights=weights, out_channels=feat_channels, require_weights=load_weights)
-        if tile is not None:
-            kw["fixed_tile"] = tile
-    encoder = build_image_encoder(image_encoder, **kw)
+        kw.update(weights=opts.weights, out_channels=opts.feat_channels, require_weights=opts.load_weights)
+    if opts.tile is not None:
+        kw["fixed_tile"] = opts.tile
+    encoder = build_image_encoder(opts.image_encoder, **kw)
     return TravNet(
         encoder,
-        fusion_stride=fusion_stride,
-        image_scale=image_scale,
-        single_head=single_head,
-        feat_channels=feat_channels,
-        goal_channels=goal_channels,
-        lidar_width=feat_channels,
-        n_refine=n_refine,
-        trav_coupling=trav_coupling,
+        fusion_stride=opts.fusion_stride,
+        image_scale=opts.image_scale,
+        single_head=opts.single_head,
+        feat_channels=opts.feat_channels,
+        goal_channels=opts.goal_channels,
+        lidar_width=opts.feat_channels,
+        n_refine=opts.n_refine,
+        trav_coupling=opts.trav_coupling,
+        decoder=opts.decoder,
+        decoder_width=opts.decoder_width,
     )
 
 
@@ -236,8 +242,9 @@ def _load_checkpoint(path: Path, trusted: bool) -> dict:
 
 
 def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tuple[TravNet, dict]:
-    """Rebuild the network of a Lightning checkpoint: kwargs from hparams['network'], weights
-    from the ``net.``-prefixed state_dict; returns (net in eval mode, hyper_parameters dict).
+    """Rebuild the network of a Lightning checkpoint: (net in eval mode, hyper_parameters dict).
+
+    The options come from hparams['network'], the weights from the ``net.``-prefixed state_dict.
     """
     path = Path(ckpt_path)
     ckpt = _load_checkpoint(path, trusted)
@@ -257,8 +264,10 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
     if not state:
         raise InputError(f"{path}: state_dict has no '{STATE_PREFIX}*' keys")
     net_kwargs = dict(net_kwargs)
-    # Checkpoints from before the option existed were coupled: their state says so.
+    # Checkpoints from before these options existed: their state says which network they hold
+    # (the decoder's weights exist only with "unet", so older checkpoints load as "bilinear").
     net_kwargs.setdefault("trav_coupling", "trav_to_path" in state)
+    net_kwargs.setdefault("decoder", "unet" if any(k.startswith("decoder.") for k in state) else "bilinear")
     has_backbone = any(k.startswith("image_encoder.backbone.") for k in state)
     if net_kwargs.get("image_encoder", "small_cnn") != "small_cnn" and has_backbone:
         # The frozen backbone is inside the checkpoint: no need for the original weights file.
@@ -266,11 +275,10 @@ def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tup
         enc["qkv_bias"] = any(k.endswith("attn.q_bias") for k in state)
         net_kwargs.update(encoder_kwargs=enc, load_weights=False)
     try:
-        net = build_network(**net_kwargs)
-    except TypeError as e:
-        raise InputError(
-            f"{path}: hparams['{HPARAMS_KEY}'] does not fit build_network ({e})"
-        ) from None
+        opts = NetworkOptions.from_dict(net_kwargs)
+    except InputError as e:
+        raise InputError(f"{path}: hparams['{HPARAMS_KEY}'] does not fit build_network ({e})") from None
+    net = network_from_options(opts)
     own = net.state_dict()
     if not has_backbone:
         # A checkpoint saved without the frozen backbone: it was just read from the weights file.

@@ -24,8 +24,10 @@ def tiny_dinov3(qkv_bias: bool = True, seed: int = 0) -> torch.nn.Module:
 
 
 def to_meta_layout(sd: dict[str, torch.Tensor], seed: int = 1) -> dict[str, torch.Tensor]:
-    """Timm keys -> Meta's original dinov3 keys (storage_tokens, ls*.gamma, fused qkv bias with
-    a masked, here deliberately non-zero, key bias; mask_token and rope periods as in the .pth).
+    """Timm keys -> Meta's original dinov3 keys, as in the released .pth.
+
+    storage_tokens, ls*.gamma, a fused qkv bias with a masked (here deliberately non-zero) key
+    bias; mask_token and rope periods as in the .pth.
     """
     g = torch.Generator().manual_seed(seed)
     out: dict[str, torch.Tensor] = {}

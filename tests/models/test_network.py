@@ -31,19 +31,21 @@ def net():
     return build_network("small_cnn").eval()
 
 
-@pytest.fixture(scope="module")
-def trained_like_net():
+@pytest.fixture(scope="module", params=["bilinear", "unet"])
+def trained_like_net(request):
     """The small CNN with trained-like weights: imagery and LiDAR both move T (untrained, FiLM is 0)."""
     from tests.helpers.trained_like import spread_weights
 
     torch.manual_seed(0)
-    return spread_weights(build_network("small_cnn"), seed=3)
+    return spread_weights(build_network("small_cnn", decoder=request.param), seed=3)
 
 
+# 36 x 52 and 28 x 12 are multiples of the fusion stride 4 but not of 8: no 2x-pyramid shortcut.
+@pytest.mark.parametrize("decoder", ["bilinear", "unet"])
 @pytest.mark.parametrize("h,w,scale", [(32, 32, 1), (36, 52, 1), (20, 44, 2), (28, 12, 3)])
-def test_output_shapes(h, w, scale):
+def test_output_shapes(h, w, scale, decoder):
     torch.manual_seed(0)
-    net = build_network("small_cnn", image_scale=scale).eval()
+    net = build_network("small_cnn", image_scale=scale, decoder=decoder).eval()
     image, lidar = _inputs(2, h, w, scale)
     with torch.no_grad():
         out = net(image, lidar, _heat(2, h, w, (3, 4)), _heat(2, h, w, (h - 3, w - 5)))
@@ -52,6 +54,42 @@ def test_output_shapes(h, w, scale):
         assert v.shape == (2, 1, h, w) and torch.isfinite(v).all()
     t = out["traversability"]
     assert float(t.min()) >= 0.0 and float(t.max()) <= 1.0
+
+
+def test_unet_heads_run_at_the_lidar_grid():
+    # The bilinear decoder's heads see the fusion grid (h/4); the U-Net's see the LiDAR grid itself.
+    seen = {}
+    for decoder in ("bilinear", "unet"):
+        torch.manual_seed(0)
+        net = build_network("small_cnn", decoder=decoder).eval()
+        hooks = [getattr(net, h).out.register_forward_hook(
+            lambda _m, _i, out, k=(decoder, h): seen.__setitem__(k, tuple(out.shape[-2:])))
+            for h in ("trav_head", "path_head")]
+        image, lidar = _inputs(1, 36, 52)
+        with torch.no_grad():
+            net(image, lidar, _heat(1, 36, 52, (3, 4)), _heat(1, 36, 52, (30, 40)))
+        for hook in hooks:
+            hook.remove()
+    assert seen == {("bilinear", "trav_head"): (9, 13), ("bilinear", "path_head"): (9, 13),
+                    ("unet", "trav_head"): (36, 52), ("unet", "path_head"): (36, 52)}
+
+
+def test_unet_skip_carries_the_cells_own_lidar():
+    # The cell's own LiDAR reaches the U-Net's T through the full-resolution skip, not only
+    # through the pooled fusion grid: cutting the skip changes that gradient.
+    from tests.helpers.trained_like import spread_weights
+
+    torch.manual_seed(0)
+    net = spread_weights(build_network("small_cnn", decoder="unet"), seed=1)
+    image, lidar = _inputs(1, 32, 32)
+    lidar.requires_grad_(True)
+    t = net(image, lidar)["traversability"]
+    (grad,) = torch.autograd.grad(t[0, 0, 13, 17], lidar)
+    assert float(grad[0, :, 13, 17].abs().sum()) > 0.0
+    with torch.no_grad():
+        net.decoder.skip[0].weight.zero_()  # cut the skip: the cell's own LiDAR reaches T only via F
+    (cut,) = torch.autograd.grad(net(image, lidar)["traversability"][0, 0, 13, 17], lidar)
+    assert float((grad - cut).abs().sum()) > 0.0
 
 
 def test_small_cnn_size_and_attributes(net):
@@ -94,9 +132,10 @@ def _grads(net) -> dict[str, bool]:
     }
 
 
-def test_gradients_flow_only_where_expected():
+@pytest.mark.parametrize("decoder", ["bilinear", "unet"])
+def test_gradients_flow_only_where_expected(decoder):
     torch.manual_seed(0)
-    net = build_network("small_cnn", trav_coupling=False).train()
+    net = build_network("small_cnn", trav_coupling=False, decoder=decoder).train()
     # FiLM's output conv starts at zero (identity fusion); after any step it is not.
     torch.nn.init.normal_(net.film.out.weight, std=0.01)
     image, lidar = _inputs(2, 32, 32)
@@ -114,7 +153,7 @@ def test_gradients_flow_only_where_expected():
         assert any(v for n, v in g.items() if n.startswith(prefix)), prefix
     # uncoupled, the heads share only F: the path logits never reach the traversability head
     assert not any(v for n, v in g.items() if n.startswith("trav_head."))
-    coupled = build_network("small_cnn").train()
+    coupled = build_network("small_cnn", decoder=decoder).train()
     coupled(image, lidar, start, goal)["path_logits"].mean().backward()
     assert any(v for n, v in _grads(coupled).items() if n.startswith("trav_head."))
 
@@ -230,12 +269,13 @@ def test_network_from_checkpoint_round_trip(tmp_path, net):
 
 
 @pytest.mark.parametrize("coupling", [True, False])
-def test_checkpoint_without_the_coupling_key_loads_as_saved(tmp_path, coupling):
+def test_checkpoint_without_the_coupling_and_decoder_keys_loads_as_saved(tmp_path, coupling):
     torch.manual_seed(0)
-    saved = build_network("small_cnn", trav_coupling=coupling).eval()
+    # Checkpoints from before the decoder option hold the bilinear network.
+    saved = build_network("small_cnn", trav_coupling=coupling, decoder="bilinear").eval()
     path = _save_ckpt(tmp_path / "c.ckpt", saved, {"image_encoder": "small_cnn"})
     net2, _ = network_from_checkpoint(path)  # the state dict says whether it was coupled
-    assert net2.trav_coupling is coupling
+    assert net2.trav_coupling is coupling and net2.decoder_name == "bilinear"
     image, lidar = _inputs(1, 32, 32)
     start, goal = _heat(1, 32, 32, (4, 4)), _heat(1, 32, 32, (28, 26))
     with torch.no_grad():
@@ -350,5 +390,5 @@ def test_uncoupled_path_logits_ignore_traversability():
 
 
 def test_trav_coupling_must_be_a_bool():
-    with pytest.raises(TypeError, match="trav_coupling must be a bool"):
+    with pytest.raises(InputError, match="model.network.trav_coupling: 'false' is not true or false"):
         build_network("small_cnn", trav_coupling="false")

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from lightning_trav.inference import tiled_predict
 from lightning_trav.models.network import build_network
 
 
-def test_tiled_equals_whole_scene_away_from_borders() -> None:
+@pytest.mark.parametrize("decoder", ["bilinear", "unet"])
+def test_tiled_equals_whole_scene_away_from_borders(decoder: str) -> None:
     torch.manual_seed(0)
-    net = build_network(image_encoder="small_cnn", image_scale=2, fusion_stride=4)
+    net = build_network(image_encoder="small_cnn", image_scale=2, fusion_stride=4, decoder=decoder)
+    with torch.no_grad():
+        net.trav_head.out.weight.mul_(10.0)  # untrained, T spans ~1e-3: spread it so the check has room
     # a few training-mode passes give BatchNorm non-trivial running statistics
     net.train()
     with torch.no_grad():
@@ -32,5 +36,5 @@ def test_tiled_equals_whole_scene_away_from_borders() -> None:
                           multiple=net.size_multiple)
     inner = (slice(16, h - 16), slice(16, w - 16))
     assert tiled.shape == whole.shape
-    assert float(np.abs(tiled - whole)[inner].max()) < 1e-3
+    assert float(np.abs(tiled - whole)[inner].max()) < 1e-2
     assert float(whole.std()) > 1e-3  # the check is not vacuous

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-torch = pytest.importorskip("torch")
+import torch
 
 from lightning_trav.models.network import build_network
 from tests.export.conftest import SMALL_NET, TINY_DINO_NET

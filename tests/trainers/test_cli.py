@@ -30,10 +30,25 @@ def test_fast_dev_run_every_config(config: str, prepared_scenes: Path, tmp_path:
 
 
 def test_print_config(prepared_scenes: Path, capsys) -> None:
+    from lightning_trav.models.options import NetworkOptions
+
     rc, out, _ = run_main(capsys, ["fit", "--config", CONFIGS / "default.yaml", "--print_config"])
     assert rc == 0
     assert "scenes_root: data/synth_default/scenes" in out and "image_encoder: small_cnn" in out
     assert "lightning_trav.module.TravTask" in out
+    network = out.split("    network:\n", 1)[1].split("\n    loss:", 1)[0]
+    shown = {line.split(":", 1)[0].strip() for line in network.splitlines()}
+    assert shown == set(NetworkOptions().as_kwargs())  # every network key, not only the config's
+    assert "decoder: unet" in network
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--model.init_args.network.fusion_strid", "2"], "fusion_strid"),
+    (["--model.init_args.network.decoder", "unte"], "Expected a typing.Literal['bilinear', 'unet']. Got value: unte"),
+])
+def test_bad_network_option_is_refused(args: list[str], needle: str, capsys) -> None:
+    rc, _, err = run_main(capsys, ["fit", "--config", CONFIGS / "default.yaml", *args, "--print_config"])
+    assert rc == 2 and needle in err
 
 
 def test_fit_logs_every_term_and_ramps_alpha_per_step(trained: dict) -> None:
