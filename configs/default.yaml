@@ -22,11 +22,13 @@ trainer:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         dirpath: null  # <default_root_dir>/checkpoints
-        monitor: val_loss
+        # Selected by routes: mean d_F@1 (m) of K=1 routes planned on val trajectories each epoch
+        # (model.init_args.val_routes); falls back to val_loss when no scene holds a route.
+        monitor: val_dfrechet_m
         mode: min
         save_top_k: 1
         save_last: true
-        filename: "{epoch}-{val_loss:.4f}"
+        filename: "{epoch}-{val_dfrechet_m:.2f}"
     - class_path: lightning_trav.predict_writer.TravPredictionWriter
       init_args:
         output_dir: null  # default: <default_root_dir>/predictions
@@ -48,6 +50,9 @@ model:
     warmup_steps: 10
     predict_tile: 256
     predict_overlap: 32
+    constraints: null  # lethal/unknown thresholds (runtime/constraints.py Constraints); null: its defaults
+    val_routes: 16
+    val_maps: 2
 data:
   class_path: lightning_trav.data.datamodule.TravDataModule
   init_args:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -15,6 +16,8 @@ from lightning_trav.data.feature_cache import FeatureCache, cache_key
 OPTIMIZERS = ("adamw", "adam", "sgd")
 SCHEDULERS = ("cosine", "plateau", "none")
 CACHE_DTYPES = ("float32", "float16", "bfloat16")
+
+log = logging.getLogger(__name__)
 
 
 class TravTask(LightningModule):
@@ -41,6 +44,10 @@ class TravTask(LightningModule):
         feature_cache_dtype: str = "float32",
         predict_tile: int = 512,
         predict_overlap: int = 64,
+        constraints: dict[str, Any] | None = None,
+        val_routes: int = 16,
+        val_maps: int = 2,
+        init_weights: str | None = None,
     ) -> None:
         """Build the network and loss from their kwargs.
 
@@ -50,13 +57,27 @@ class TravTask(LightningModule):
                 radius, ``warmup_epochs`` of the anchor/prior ramp, ``prior``: pi, or None to
                 estimate it from the training split).
             optimizer: adamw, adam or sgd (momentum 0.9), over the trainable parameters only.
+            lr: peak learning rate.
+            weight_decay: the optimiser's weight decay.
             scheduler: cosine (per step, after ``warmup_steps`` of linear warm-up, down to
                 ``min_lr_ratio * lr``), plateau (on val_loss) or none.
+            warmup_steps: steps of linear warm-up before the cosine decay.
+            min_lr_ratio: the cosine schedule's final learning rate, as a share of ``lr``.
             feature_cache: reuse frozen imagery-encoder features across steps (frozen only).
             feature_cache_dir: also keep them on disk (reused by later runs).
-            feature_cache_gb, feature_cache_dtype: memory bound and storage precision
-                (float16 halves the memory of large ViT feature maps).
-            predict_tile, predict_overlap: tiled whole-scene inference in ``predict``.
+            feature_cache_gb: memory bound of the feature cache.
+            feature_cache_dtype: storage precision of the cached features (float16 halves the
+                memory of large ViT feature maps).
+            predict_tile: tile size (LiDAR cells) of the tiled whole-scene inference in ``predict``.
+            predict_overlap: overlap of neighbouring tiles (cells), blended across the seam.
+            constraints: thresholds of the evidence-based lethal/unknown mask
+                (``lightning_trav.runtime.constraints.Constraints`` keys; None: its defaults). Stored
+                complete in the checkpoint, so export and deploy apply exactly these.
+            val_routes: trajectories of the validation scenes planned (K = 1) at the end of each
+                validation epoch to log ``val_dfrechet_m``; 0 turns route validation off.
+            val_maps: validation scenes whose T map is logged as an image each epoch.
+            init_weights: a TravTask checkpoint whose network weights (only: no optimiser, epoch
+                or schedule) initialise ``fit``, e.g. a synthetic-world pretraining to fine-tune.
         """
         super().__init__()
         if optimizer not in OPTIMIZERS:
@@ -65,13 +86,20 @@ class TravTask(LightningModule):
             raise InputError(f"model.scheduler: '{scheduler}' is not one of {list(SCHEDULERS)}")
         if feature_cache_dtype not in CACHE_DTYPES:
             raise InputError(f"model.feature_cache_dtype: '{feature_cache_dtype}' is not one of {list(CACHE_DTYPES)}")
+        from lightning_trav.runtime.constraints import Constraints
+
+        self.constraints = Constraints.from_dict(constraints, "model.constraints")
         self.save_hyperparameters()
+        self.hparams["constraints"] = self.constraints.to_dict()  # complete, whatever the defaults become
         self.configure_models()
         self.configure_losses()
         # Saved with the checkpoint so that resume and test use the prior training used.
         prior = getattr(self.loss, "prior", None)
         self.register_buffer("class_prior", torch.tensor(math.nan if prior is None else float(prior)))
         self._cache: FeatureCache | None = None
+        self._routes: list | None = None  # the validation routes (route_validation.RouteQuery), chosen once
+        self._map_dirs: list = []
+        self._grid: dict | None = None  # the training scenes' grid, saved as checkpoint["grid"]
 
     # -- parts -------------------------------------------------------------------------------
     def configure_models(self) -> None:
@@ -115,6 +143,8 @@ class TravTask(LightningModule):
             pi = dm.class_prior(mask=mask, radius=int(self.loss.corridor_radius))
             self.class_prior.fill_(pi)
         self._sync_prior()
+        if stage == "fit":
+            self._prepare_fit()
 
     def _sync_prior(self) -> None:
         """Hand the stored pi to the loss (after setup, or after a checkpoint restored it)."""
@@ -224,6 +254,85 @@ class TravTask(LightningModule):
             t = self.predict_scene(batch["image"][i].cpu().numpy(), batch["lidar"][i].cpu().numpy())
             out.append({"scene": batch["scene"][i], "path": batch["path"][i], "traversability": t})
         return out
+
+    # -- fit preparation, route validation, what the checkpoint records ------------------------
+    def _prepare_fit(self) -> None:
+        """Training grid (one g_res), weights-only initialisation, the validation routes."""
+        from lightning_trav.checkpoint_extras import load_init_weights, training_grid
+
+        dm = getattr(self.trainer, "datamodule", None)
+        if dm is not None and hasattr(dm, "split_dirs"):
+            self._grid = training_grid(dm.split_dirs("train"), int(self.net.image_scale))
+        if self.hparams.init_weights and self.trainer.ckpt_path is None:  # a resume restores its own weights
+            load_init_weights(self.net, self.hparams.init_weights)
+        if not self._select_routes():
+            from lightning_trav.route_validation import FALLBACK_METRIC, METRIC, retarget_checkpoints
+
+            if self.hparams.val_routes > 0 and retarget_checkpoints(self.trainer.checkpoint_callbacks):
+                log.warning("no validation route to score: the checkpoint monitors %s instead of %s",
+                            FALLBACK_METRIC, METRIC)
+
+    def _select_routes(self) -> list:
+        """The routes scored each validation epoch: val scenes', else training scenes' (chosen once)."""
+        if self._routes is not None:
+            return self._routes
+        from lightning_trav.route_validation import select_routes
+
+        self._routes, self._map_dirs = [], []
+        dm = getattr(self.trainer, "datamodule", None)
+        if dm is None or not hasattr(dm, "split_dirs"):
+            return self._routes
+        for split in ("val", "train"):
+            dirs = sorted(dm.split_dirs(split))
+            routes = select_routes(dirs, int(self.hparams.val_routes))
+            if routes or not self.hparams.val_routes:
+                self._map_dirs = dirs[: max(0, int(self.hparams.val_maps))]
+                self._routes = routes
+                break
+            log.warning("no goal-directed trajectory in the %s scenes to score routes on", split)
+        return self._routes
+
+    def _predict_loaded_scene(self, scene) -> np.ndarray:
+        """T (H, W) of a loaded scene, by the tiled whole-scene inference of ``predict``."""
+        from lightning_trav.data.channels import build_lidar_stack
+        from lightning_trav.route_validation import model_imagery
+
+        image = model_imagery(scene, int(self.net.image_scale))
+        return self.predict_scene(image, build_lidar_stack(scene.rasters, scene.meta.height_offset))
+
+    def on_validation_epoch_end(self) -> None:
+        """``val_dfrechet_m``: mean d_F@1 (m) of routes planned on the constrained cost; T maps as images."""
+        from lightning_trav.map_logging import log_maps
+        from lightning_trav.route_validation import METRIC, score_routes
+
+        trainer = self.trainer
+        if trainer.sanity_checking:
+            return
+        routes = self._select_routes()
+        maps = self._map_dirs if trainer.is_global_zero and not trainer.fast_dev_run else []
+        if trainer.fast_dev_run:
+            routes = routes[:1]  # a smoke run checks that it works, not what it measures
+        if not routes and not maps:
+            return
+        # Each process plans its share of the routes; sums and counts add up across processes.
+        mine = routes[trainer.global_rank :: max(1, trainer.world_size)]
+        with torch.no_grad():
+            scores = score_routes(self._predict_loaded_scene, mine, self.constraints, maps)
+        if maps:
+            log_maps(trainer.loggers, scores.maps, self.current_epoch, self.global_step)
+        if not routes:
+            return
+        totals = torch.tensor([sum(scores.d_frechet_m), len(scores.d_frechet_m), scores.failed],
+                              dtype=torch.float64, device=self.device)
+        totals = trainer.strategy.reduce(totals, reduce_op="sum") if trainer.world_size > 1 else totals
+        total, n, failed = (float(v) for v in totals)
+        self.log(METRIC, total / n if n else math.nan, prog_bar=True)
+        self.log("val_routes_failed", failed)
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Record the training grid (``checkpoint["grid"]``: g_res, img_res, image_scale) for export."""
+        if self._grid is not None:
+            checkpoint["grid"] = dict(self._grid)
 
     # -- optimisation ------------------------------------------------------------------------
     def configure_optimizers(self) -> dict:

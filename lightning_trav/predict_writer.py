@@ -17,15 +17,22 @@ T_FILE = "traversability.tif"
 COST_FILE = "cost.tif"
 
 
-def write_preview(path: str | Path, arr: np.ndarray, cmap: str, valid: np.ndarray | None = None) -> Path:
-    """PNG of a [0, 1] map through a matplotlib colormap (NaN / invalid cells transparent)."""
+def colorize(arr: np.ndarray, cmap: str, valid: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 4) float RGBA of a [0, 1] map through a matplotlib colormap (NaN / invalid cells transparent)."""
     from matplotlib import colormaps
-    from matplotlib.image import imsave
 
     a = np.asarray(arr, dtype=np.float32)
     rgba = colormaps[cmap](np.clip(np.nan_to_num(a, nan=0.0), 0.0, 1.0))
     hide = ~np.isfinite(a) if valid is None else (~np.isfinite(a) | ~valid.astype(bool))
     rgba[hide, 3] = 0.0
+    return rgba
+
+
+def write_preview(path: str | Path, arr: np.ndarray, cmap: str, valid: np.ndarray | None = None) -> Path:
+    """PNG of a [0, 1] map through a matplotlib colormap (NaN / invalid cells transparent)."""
+    from matplotlib.image import imsave
+
+    rgba = colorize(arr, cmap, valid)
     path = Path(path)
     with atomic_path(path) as tmp:
         imsave(tmp, rgba, format="png")

@@ -39,8 +39,8 @@ def overlay(tmp: Path, logger: str = "csv") -> Path:
             "logger": loggers[logger],
             "callbacks": [
                 {"class_path": "lightning.pytorch.callbacks.ModelCheckpoint",
-                 "init_args": {"dirpath": str(tmp / "ckpt"), "monitor": "val_loss", "mode": "min",
-                               "save_last": True, "save_top_k": 1}},
+                 "init_args": {"dirpath": str(tmp / "ckpt"), "monitor": "val_dfrechet_m", "mode": "min",
+                               "save_last": True, "save_top_k": 1, "filename": "{epoch}-{val_dfrechet_m:.2f}"}},
                 {"class_path": "lightning_trav.predict_writer.TravPredictionWriter",
                  "init_args": {"output_dir": str(tmp / "pred")}},
             ],
@@ -75,4 +75,5 @@ def trained(prepared_scenes: Path, tmp_path_factory: pytest.TempPathFactory) -> 
         "--trainer.max_epochs", "1", "--trainer.log_every_n_steps", "1",
     ])
     assert rc == 0
-    return {"dir": tmp, "ckpt": tmp / "ckpt" / "last.ckpt", "metrics": tmp / "logs" / "csv" / "version_0" / "metrics.csv"}
+    metrics = tmp / "logs" / "csv" / "version_0" / "metrics.csv"
+    return {"dir": tmp, "ckpt": tmp / "ckpt" / "last.ckpt", "metrics": metrics}

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import lightning as L
 import numpy as np
-import pytest
-
-torch = pytest.importorskip("torch")
-L = pytest.importorskip("lightning")
+import torch
 
 from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
 from lightning_trav.data.datamodule import TravDataModule

@@ -23,7 +23,9 @@ def test_paper_config_values(capsys) -> None:
         assert needle in out, needle
 
 
-def test_paper_config_fits_with_a_tiny_encoder(tiny_weights: Path, prepared_scenes: Path, tmp_path: Path, capsys) -> None:
+def test_paper_config_fits_with_a_tiny_encoder(
+    tiny_weights: Path, prepared_scenes: Path, tmp_path: Path, capsys
+) -> None:
     rc, _, err = run_main(capsys, [
         "fit", "--config", CONFIGS / "paper.yaml", "--config", overlay(tmp_path),
         *tiny_paper_overrides(tiny_weights, tmp_path),

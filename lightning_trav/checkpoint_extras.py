@@ -1,0 +1,67 @@
+"""What a training checkpoint records besides weights, and weights-only initialisation from one.
+
+* ``checkpoint["grid"]``: the LiDAR cell size the model was trained at (``g_res``, metres), the
+  imagery resolution it saw (``img_res`` = g_res / image_scale) and ``image_scale``. The exporter
+  writes it into the ONNX metadata, and onboard refuses a scene of another cell size.
+* :func:`load_init_weights`: the network of a TravTask checkpoint, weights only (no optimiser,
+  epoch or schedule), strict about the architecture: the fine-tuning half of pretrain/fine-tune.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from lightning_trav import InputError
+from lightning_trav.data.scene import read_meta
+
+GRID_KEY = "grid"  # checkpoint key the exporter reads
+
+
+def training_grid(scene_dirs: Sequence[str | Path], image_scale: int) -> dict:
+    """``{"g_res", "img_res", "image_scale"}`` of the training scenes; InputError naming two that differ.
+
+    A network learns features at one cell size (slopes, step heights and widths are per cell),
+    so every training scene must share ``g_res``.
+    """
+    dirs = [Path(d) for d in scene_dirs]
+    if not dirs:
+        raise InputError("training split: no scenes to record the grid from")
+    first = read_meta(dirs[0])
+    g_res = float(first.g_res)
+    for d in dirs[1:]:
+        other = float(read_meta(d).g_res)
+        if abs(other - g_res) > 1e-6 * g_res:
+            raise InputError(
+                f"{d}: g_res {other:g} m differs from {dirs[0]} ({g_res:g} m); "
+                f"all training scenes must share one LiDAR cell size (prepare them with the same --g-res)"
+            )
+    scale = int(image_scale)
+    return {"g_res": g_res, "img_res": g_res / scale, "image_scale": scale}
+
+
+def load_init_weights(net, path: str | Path) -> None:
+    """Copy the network weights of a TravTask checkpoint into ``net`` (weights-only read, strict).
+
+    A checkpoint saved without a frozen image backbone keeps ``net``'s own backbone (it was
+    read from the weights file the config names).
+    """
+    from lightning_trav.models.network import STATE_PREFIX, _load_checkpoint  # the one checkpoint reader
+    from lightning_trav.models.state_dict import state_dict_mismatch
+
+    path = Path(path)
+    ckpt = _load_checkpoint(path, trusted=False)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise InputError(f"{path}: model.init_weights is not a Lightning checkpoint (no state_dict)")
+    state = {k[len(STATE_PREFIX):]: v for k, v in ckpt["state_dict"].items() if k.startswith(STATE_PREFIX)}
+    if not state:
+        raise InputError(f"{path}: model.init_weights holds no network weights ('{STATE_PREFIX}*' keys)")
+    own = net.state_dict()
+    if not any(k.startswith("image_encoder.backbone.") for k in state):
+        state.update({k: v for k, v in own.items() if k.startswith("image_encoder.backbone.")})
+    detail = state_dict_mismatch(own, state)
+    if detail:
+        theirs = (ckpt.get("hyper_parameters") or {}).get("network")
+        raise InputError(f"{path}: model.init_weights does not fit the configured network ({detail}); "
+                         f"it was trained with network={theirs}")
+    net.load_state_dict(state, strict=True)
