@@ -11,6 +11,7 @@ from lightning.pytorch import LightningModule
 
 from lightning_trav import InputError
 from lightning_trav.data.feature_cache import FeatureCache, cache_key
+from lightning_trav.losses.options import LossOptions
 
 OPTIMIZERS = ("adamw", "adam", "sgd")
 SCHEDULERS = ("cosine", "plateau", "none")
@@ -28,7 +29,7 @@ class TravTask(LightningModule):
     def __init__(
         self,
         network: dict[str, Any] | None = None,
-        loss: dict[str, Any] | None = None,
+        loss: LossOptions = LossOptions(),
         optimizer: str = "adamw",
         lr: float = 1e-3,
         weight_decay: float = 1e-4,
@@ -46,17 +47,24 @@ class TravTask(LightningModule):
 
         Args:
             network: kwargs of ``lightning_trav.models.network.build_network``.
-            loss: kwargs of ``lightning_trav.losses.TravLoss`` (variant A-E, weights, corridor
-                radius, ``warmup_epochs`` of the anchor/prior ramp, ``prior``: pi, or None to
-                estimate it from the training split).
+            loss: ``lightning_trav.losses.LossOptions`` (variant A-E, objective nnpu or
+                maxent_irl, weights, corridor radius, ``warmup_epochs`` of the anchor/prior ramp,
+                ``prior``: pi, or None to estimate it from the training split, IRL options), or a
+                dict of its keys (a checkpoint's hyperparameters; missing keys take defaults).
             optimizer: adamw, adam or sgd (momentum 0.9), over the trainable parameters only.
+            lr: peak learning rate.
+            weight_decay: the optimiser's weight decay.
             scheduler: cosine (per step, after ``warmup_steps`` of linear warm-up, down to
                 ``min_lr_ratio * lr``), plateau (on val_loss) or none.
+            warmup_steps: linear warm-up steps of the cosine schedule.
+            min_lr_ratio: the cosine schedule's final learning rate over ``lr``.
             feature_cache: reuse frozen imagery-encoder features across steps (frozen only).
             feature_cache_dir: also keep them on disk (reused by later runs).
-            feature_cache_gb, feature_cache_dtype: memory bound and storage precision
-                (float16 halves the memory of large ViT feature maps).
-            predict_tile, predict_overlap: tiled whole-scene inference in ``predict``.
+            feature_cache_gb: memory bound of the feature cache.
+            feature_cache_dtype: its storage precision (float16 halves the memory of large ViT
+                feature maps).
+            predict_tile: tile size of the whole-scene inference in ``predict``.
+            predict_overlap: overlap of those tiles (seams blended).
         """
         super().__init__()
         if optimizer not in OPTIMIZERS:
@@ -65,6 +73,7 @@ class TravTask(LightningModule):
             raise InputError(f"model.scheduler: '{scheduler}' is not one of {list(SCHEDULERS)}")
         if feature_cache_dtype not in CACHE_DTYPES:
             raise InputError(f"model.feature_cache_dtype: '{feature_cache_dtype}' is not one of {list(CACHE_DTYPES)}")
+        loss = self._loss_options(loss).to_dict()  # primitives: checkpoints load weights-only
         self.save_hyperparameters()
         self.configure_models()
         self.configure_losses()
@@ -88,11 +97,15 @@ class TravTask(LightningModule):
         """The composite loss, from ``hparams['loss']``."""
         from lightning_trav.losses import TravLoss
 
-        kwargs = dict(self.hparams.loss or {})
+        self.loss = TravLoss(self._loss_options(self.hparams.loss))
+
+    @staticmethod
+    def _loss_options(value: LossOptions | dict[str, Any] | None) -> LossOptions:
+        """Typed loss options from the CLI's dataclass or a (checkpoint's) dict; InputError if invalid."""
         try:
-            self.loss = TravLoss(**kwargs)
+            return LossOptions.from_value(value)
         except (TypeError, ValueError) as exc:
-            raise InputError(f"model.loss: {kwargs} is not a valid loss configuration ({exc})") from None
+            raise InputError(f"model.loss: {value} is not a valid loss configuration ({exc})") from None
 
     @property
     def feature_cache(self) -> FeatureCache | None:

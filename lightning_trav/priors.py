@@ -79,8 +79,9 @@ def slope_prior(lidar: torch.Tensor, sigma: float = SLOPE_SIGMA) -> torch.Tensor
 
 
 def height_gradient(lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """|grad h| (m per cell, forward differences) and the mask of cells whose differences only
-    use valid cells (so LiDAR holes do not create cliffs).
+    """|grad h| (m per cell, forward differences) and the mask of cells whose differences use valid cells.
+
+    Only differences between valid cells count, so LiDAR holes do not create cliffs.
     """
     h = lidar[:, CH["height"] : CH["height"] + 1]
     v = lidar[:, CH["valid"] : CH["valid"] + 1] > 0.5
@@ -94,9 +95,10 @@ def height_gradient(lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 def height_prior(
     lidar: torch.Tensor, sigma: float = HEIGHT_SIGMA, quantile: float = HEIGHT_QUANTILE
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(prior, mask): g = |grad h| / (per-sample ``quantile`` over masked cells), clamped to 1;
-    prior = exp(-g^2 / (2 sigma^2)). Normalising per sample makes it unit- and resolution-free
-    and keeps its meaning "the roughest 5 % of this crop".
+    """(prior, mask): prior = exp(-g^2 / (2 sigma^2)) of the normalised height gradient g.
+
+    g = |grad h| / (per-sample ``quantile`` over masked cells), clamped to 1. Normalising per
+    sample makes it unit- and resolution-free and keeps its meaning "the roughest 5 % of this crop".
     """
     g, m = height_gradient(lidar)
     q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(
