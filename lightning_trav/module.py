@@ -12,6 +12,7 @@ from lightning.pytorch import LightningModule
 
 from lightning_trav import InputError
 from lightning_trav.data.feature_cache import FeatureCache, cache_key
+from lightning_trav.losses.options import LossOptions
 from lightning_trav.models.options import NetworkOptions
 
 OPTIMIZERS = ("adamw", "adam", "sgd")
@@ -32,7 +33,7 @@ class TravTask(LightningModule):
     def __init__(
         self,
         network: NetworkOptions | None = None,
-        loss: dict[str, Any] | None = None,
+        loss: LossOptions = LossOptions(),
         optimizer: str = "adamw",
         lr: float = 1e-3,
         weight_decay: float = 1e-4,
@@ -54,9 +55,10 @@ class TravTask(LightningModule):
 
         Args:
             network: the network's options (``NetworkOptions``, or a dict of its keys; saved as a plain dict).
-            loss: kwargs of ``lightning_trav.losses.TravLoss`` (variant A-E, weights, corridor
-                radius, ``warmup_epochs`` of the anchor/prior ramp, ``prior``: pi, or None to
-                estimate it from the training split).
+            loss: ``lightning_trav.losses.LossOptions`` (variant A-E, objective nnpu or
+                maxent_irl, weights, corridor radius, ``warmup_epochs`` of the anchor/prior ramp,
+                ``prior``: pi, or None to estimate it from the training split, IRL options), or a
+                dict of its keys (a checkpoint's hyperparameters; missing keys take defaults).
             optimizer: adamw, adam or sgd (momentum 0.9), over the trainable parameters only.
             lr: peak learning rate.
             weight_decay: the optimiser's weight decay.
@@ -91,6 +93,7 @@ class TravTask(LightningModule):
         from lightning_trav.runtime.constraints import Constraints
 
         self.constraints = Constraints.from_dict(constraints, "model.constraints")
+        loss = self._loss_options(loss).to_dict()  # primitives: checkpoints load weights-only
         self.save_hyperparameters()
         self.hparams["constraints"] = self.constraints.to_dict()  # complete, whatever the defaults become
         self.configure_models()
@@ -114,11 +117,15 @@ class TravTask(LightningModule):
         """The composite loss, from ``hparams['loss']``."""
         from lightning_trav.losses import TravLoss
 
-        kwargs = dict(self.hparams.loss or {})
+        self.loss = TravLoss(self._loss_options(self.hparams.loss))
+
+    @staticmethod
+    def _loss_options(value: LossOptions | dict[str, Any] | None) -> LossOptions:
+        """Typed loss options from the CLI's dataclass or a (checkpoint's) dict; InputError if invalid."""
         try:
-            self.loss = TravLoss(**kwargs)
+            return LossOptions.from_value(value)
         except (TypeError, ValueError) as exc:
-            raise InputError(f"model.loss: {kwargs} is not a valid loss configuration ({exc})") from None
+            raise InputError(f"model.loss: {value} is not a valid loss configuration ({exc})") from None
 
     @property
     def feature_cache(self) -> FeatureCache | None:
