@@ -9,14 +9,13 @@ the sample is built, so masks, heatmaps, imagery and LiDAR stay aligned.
 
 Training draws fresh random samples from an integer seed per index (see
 :class:`RandomIndexSampler`); evaluation enumerates a fixed list of windows, the same on every
-run and every process.
+run and every process. Scenes are read by window (``data/windows.py``), so memory does not grow
+with the number of scenes; ``preload=True`` keeps them whole in memory instead.
 """
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +24,9 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset, Sampler
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import RGB_FILE, build_lidar_stack, rgb_to_float
+from lightning_trav.data.channels import rgb_to_float
 from lightning_trav.data.heatmaps import DEFAULT_SIGMA, gaussian_heatmap
-from lightning_trav.data.rasterize import polyline_cells
-from lightning_trav.data.scene import META_FILE, TRAJ_COUNT_FILE, load_scene
-from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.data.windows import WindowedScene, open_scene
 
 N_TRANSFORMS = 8  # the dihedral group of the square: 4 rotations x optional flip
 
@@ -42,18 +39,6 @@ def apply_transform(arr: np.ndarray, t: int) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def take_window(arr: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarray:
-    """(C, h, w) window of a (C, H, W) array; cells outside the array are zero (valid = 0)."""
-    _, H, W = arr.shape
-    if r0 >= 0 and c0 >= 0 and r0 + h <= H and c0 + w <= W:
-        return arr[:, r0 : r0 + h, c0 : c0 + w]
-    out = np.zeros((arr.shape[0], h, w), arr.dtype)
-    ra, rb, ca, cb = max(r0, 0), min(r0 + h, H), max(c0, 0), min(c0 + w, W)
-    if ra < rb and ca < cb:
-        out[:, ra - r0 : rb - r0, ca - c0 : cb - c0] = arr[:, ra:rb, ca:cb]
-    return out
-
-
 def resample_imagery(image: np.ndarray | torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Float (3, h, w) imagery resampled to ``size``: area averaging down, bilinear up."""
     x = torch.as_tensor(image, dtype=torch.float32)
@@ -62,51 +47,6 @@ def resample_imagery(image: np.ndarray | torch.Tensor, size: tuple[int, int]) ->
     mode = "area" if size[0] < x.shape[-2] else "bilinear"
     kw = {} if mode == "area" else {"align_corners": False}
     return F.interpolate(x[None], size=size, mode=mode, **kw)[0]
-
-
-@dataclass
-class LoadedScene:
-    """A scene held in memory in model-ready form."""
-
-    scene_id: str
-    path: Path
-    grid: SceneGrid
-    img_factor: int
-    lidar: np.ndarray  # float32 (8, H, W)
-    rgb: np.ndarray  # uint8 (3, H*f, W*f)
-    traj_any: np.ndarray  # float32 (1, H, W): 1 where any kept trajectory passes
-    chains: list[np.ndarray]  # per trajectory: int64 (N, 2) dense cell chain (row, col)
-    labeled: bool
-    fingerprint: str = ""  # changes when the scene is re-prepared (feature-cache key)
-
-
-def scene_fingerprint(scene_dir: str | Path) -> str:
-    """Short digest of meta.json and the imagery file's size and mtime: a cache written for one
-    preparation of a scene id is never served for another (e.g. a regenerated world).
-    """
-    d = Path(scene_dir)
-    h = hashlib.sha1((d / META_FILE).read_bytes())
-    img = d / f"{RGB_FILE}.tif"
-    if img.exists():
-        st = img.stat()
-        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
-    return h.hexdigest()[:12]
-
-
-def load_model_scene(scene_dir: str | Path) -> LoadedScene:
-    """Load one prepared scene and turn it into model inputs (LiDAR stack, trajectory chains)."""
-    scene = load_scene(scene_dir)
-    lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
-    traj_any = (scene.rasters[TRAJ_COUNT_FILE] > 0).astype(np.float32)[None]
-    chains = []
-    for traj in scene.trajectories:
-        rows, cols = polyline_cells(scene.grid, traj["xy"])
-        if len(rows) >= 2:
-            chains.append(np.stack([rows, cols], axis=1))
-    return LoadedScene(
-        scene.scene_id, Path(scene_dir), scene.grid, int(scene.meta.img_factor), lidar, scene.rgb,
-        traj_any, chains, bool(scene.meta.labeled and chains), scene_fingerprint(scene_dir),
-    )
 
 
 def _run_containing(inside: np.ndarray, i: int) -> tuple[int, int]:
@@ -135,11 +75,16 @@ class TravDataset(Dataset):
         heatmap_sigma: float = DEFAULT_SIGMA,
         window_stride: int = 1,
         seed: int = 0,
-        scenes: list[LoadedScene] | None = None,
+        scenes: list[WindowedScene] | None = None,
+        preload: bool = False,
     ) -> None:
-        """Load the scenes (unlabeled ones are skipped) and, for evaluation, fix the windows."""
-        loaded = scenes if scenes is not None else [load_model_scene(d) for d in scene_dirs]
-        self.scenes = [s for s in loaded if s.labeled]
+        """Open the scenes (unlabeled ones are skipped; no pixel is read) and, for evaluation, fix the windows.
+
+        ``preload``: read each labeled scene whole into memory now (faster steps for a few small
+        scenes; memory grows with their number). Samples are identical either way.
+        """
+        opened = scenes if scenes is not None else [open_scene(d) for d in scene_dirs]
+        self.scenes = [s.preload() if preload else s for s in opened if s.labeled]
         if not self.scenes:
             names = ", ".join(str(d) for d in scene_dirs) or "(none)"
             raise InputError(f"{names}: no labeled scene (with kept trajectories) to sample from")
@@ -174,7 +119,7 @@ class TravDataset(Dataset):
             items.extend(cand)
         return items
 
-    def _clamp_origin(self, s: LoadedScene, r0: int, c0: int) -> tuple[int, int]:
+    def _clamp_origin(self, s: WindowedScene, r0: int, c0: int) -> tuple[int, int]:
         """Keep the window inside the scene where it fits (a smaller scene is zero-padded)."""
         H, W = s.grid.shape
         r0 = min(max(r0, 0), max(H - self.crop, 0))
@@ -182,7 +127,7 @@ class TravDataset(Dataset):
         st = self.window_stride
         return r0 // st * st, c0 // st * st
 
-    def _centred_origin(self, s: LoadedScene, cell: np.ndarray) -> tuple[int, int]:
+    def _centred_origin(self, s: WindowedScene, cell: np.ndarray) -> tuple[int, int]:
         return self._clamp_origin(s, int(cell[0]) - self.crop // 2, int(cell[1]) - self.crop // 2)
 
     def __len__(self) -> int:
@@ -215,7 +160,7 @@ class TravDataset(Dataset):
     def make_sample(self, si: int, ti: int, anchor: int, r0: int, c0: int, t: int) -> dict:
         """Build the sample of trajectory ``ti`` of scene ``si`` in the window at (r0, c0)."""
         s = self.scenes[si]
-        n, f, sc = self.crop, s.img_factor, self.image_scale
+        n, sc = self.crop, self.image_scale
         chain = s.chains[ti]
         local = chain - np.array([r0, c0])
         inside = np.all((local >= 0) & (local < n), axis=1)
@@ -231,9 +176,8 @@ class TravDataset(Dataset):
             goal = gaussian_heatmap((n, n), piece[-1], self.sigma)[None]
         else:
             start = goal = np.zeros((1, n, n), np.float32)
-        lidar = take_window(s.lidar, r0, c0, n, n)
-        agg = take_window(s.traj_any, r0, c0, n, n)
-        rgb = rgb_to_float(take_window(s.rgb, r0 * f, c0 * f, n * f, n * f))
+        lidar, agg, rgb = s.read(r0, c0, n, n)
+        rgb = rgb_to_float(rgb)
         rasters = [apply_transform(x, t) for x in (rgb, lidar, start, goal, mask, agg)]
         image = resample_imagery(rasters[0], (n * sc, n * sc))
         return {
@@ -282,7 +226,7 @@ class SceneDataset(Dataset):
     """Whole scenes for ``predict``: imagery at ``image_scale`` and the LiDAR stack, one per item."""
 
     def __init__(self, scene_dirs: list[str | Path], image_scale: int | None = None) -> None:
-        """Scenes are loaded lazily, one at a time, since whole scenes can be large."""
+        """Scenes are read when their item is asked for, one at a time, since whole scenes can be large."""
         self.scene_dirs = [Path(d) for d in scene_dirs]
         if not self.scene_dirs:
             raise InputError("predict: no scenes selected")
@@ -293,18 +237,19 @@ class SceneDataset(Dataset):
 
     def __getitem__(self, index: int) -> dict:
         """{'image' (3, H*s, W*s) uint8 or float, 'lidar' (8, H, W), 'scene', 'path'} of one scene."""
-        s = load_model_scene(self.scene_dirs[index])
+        s = open_scene(self.scene_dirs[index])
+        lidar, _, rgb = s.read_all()
         sc = int(self.image_scale or s.img_factor)
         H, W = s.grid.shape
         # uint8 when no resampling is needed: a quarter of the memory, and tiled inference
         # scales uint8 tiles itself.
         if sc == s.img_factor:
-            image = torch.from_numpy(s.rgb)
+            image = torch.from_numpy(rgb)
         else:
-            image = resample_imagery(rgb_to_float(s.rgb), (H * sc, W * sc))
+            image = resample_imagery(rgb_to_float(rgb), (H * sc, W * sc))
         return {
             "image": image,
-            "lidar": torch.from_numpy(s.lidar),
+            "lidar": torch.from_numpy(lidar),
             "scene": s.scene_id,
             "path": str(s.path),
         }

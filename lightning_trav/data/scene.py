@@ -157,15 +157,40 @@ def load_trajectories(path: str | Path) -> list[dict]:
     return out
 
 
+def raster_error(path: Path, exc: Exception) -> InputError | None:
+    """One-line error for a GeoTIFF rasterio cannot open or read (truncated, corrupt); None for other errors."""
+    if type(exc).__module__.split(".")[0] != "rasterio":  # rasterio/GDAL raise RasterioIOError or CPLE_*
+        return None
+    return InputError(f"{path}: unreadable GeoTIFF, truncated or corrupt ({str(exc).splitlines()[0]}); "
+                      f"rerun `prepare` for this scene")
+
+
 def _read_raster(path: Path) -> tuple[np.ndarray, SceneGrid]:
     """read_geotiff with a one-line error for a truncated or corrupt file."""
     try:
         return read_geotiff(path)
-    except Exception as exc:  # rasterio/GDAL raise RasterioIOError or CPLE_* types
-        if type(exc).__module__.split(".")[0] != "rasterio":
+    except Exception as exc:
+        err = raster_error(path, exc)
+        if err is None:
             raise
-        raise InputError(f"{path}: unreadable GeoTIFF, truncated or corrupt ({str(exc).splitlines()[0]}); "
-                         f"rerun `prepare` for this scene") from None
+        raise err from None
+
+
+def check_on_grid(path: Path, shape: tuple[int, ...], g: SceneGrid, grid: SceneGrid) -> None:
+    """Raise when a LiDAR-grid raster's (H, W) ``shape`` or georeferencing ``g`` differs from the scene grid."""
+    if tuple(shape) != grid.shape:
+        raise InputError(f"{path}: shape {tuple(shape)} does not match the scene grid {grid.shape}")
+    tol = 1e-6 * grid.res
+    if abs(g.x0 - grid.x0) > tol or abs(g.y0 - grid.y0) > tol or abs(g.res - grid.res) > tol:
+        raise InputError(f"{path}: georeferencing {tuple(g.transform)[:6]} differs from the scene grid "
+                         f"{tuple(grid.transform)[:6]}")
+
+
+def check_imagery_shape(path: Path, shape: tuple[int, ...], grid: SceneGrid, img_factor: int) -> None:
+    """Raise unless the imagery is (3, H * img_factor, W * img_factor) over the LiDAR grid (H, W)."""
+    want = (grid.height * img_factor, grid.width * img_factor)
+    if len(shape) != 3 or shape[0] != 3 or tuple(shape[1:]) != want:
+        raise InputError(f"{path}: imagery shape {tuple(shape)} does not match (3, {want[0]}, {want[1]})")
 
 
 def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
@@ -182,11 +207,7 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
                 continue
             raise InputError(f"{p}: missing raster '{name}' in scene {meta.scene_id}")
         arr, g = _read_raster(p)
-        if arr.shape != grid.shape:
-            raise InputError(f"{p}: shape {arr.shape} does not match the scene grid {grid.shape}")
-        tol = 1e-6 * grid.res
-        if abs(g.x0 - grid.x0) > tol or abs(g.y0 - grid.y0) > tol or abs(g.res - grid.res) > tol:
-            raise InputError(f"{p}: georeferencing {tuple(g.transform)[:6]} differs from the scene grid {tuple(grid.transform)[:6]}")
+        check_on_grid(p, arr.shape, g, grid)
         rasters[name] = arr
     rgb = np.zeros((3, 0, 0), np.uint8)
     if with_rgb:
@@ -194,9 +215,7 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
         if not p.exists():
             raise InputError(f"{p}: missing imagery raster in scene {meta.scene_id}")
         rgb, _ = _read_raster(p)
-        want = (grid.height * meta.img_factor, grid.width * meta.img_factor)
-        if rgb.ndim != 3 or rgb.shape[0] != 3 or rgb.shape[1:] != want:
-            raise InputError(f"{p}: imagery shape {rgb.shape} does not match (3, {want[0]}, {want[1]})")
+        check_imagery_shape(p, rgb.shape, grid, meta.img_factor)
     trajs = load_trajectories(scene_dir / TRAJ_FILE)
     return Scene(scene_dir, meta, grid, rasters, rgb, trajs)
 

@@ -14,9 +14,9 @@ from lightning_trav.data.dataset import (
     SceneDataset,
     TravDataset,
     apply_transform,
-    take_window,
 )
 from lightning_trav.data.splits import scene_split
+from lightning_trav.data.windows import take_window
 from tests.helpers.scenes import make_prepared_scene
 
 TRACK_RGB = np.array([170, 150, 120]) / 255.0  # colour the helper paints on OSM tracks
