@@ -20,12 +20,12 @@ import torch
 from torch.utils.data import DataLoader
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT))  # run as a script from a checkout: this tree's package first
 
-from lightning_trav.data.dataset import RandomIndexSampler, TravDataset
-from lightning_trav.data.splits import scene_split
-from lightning_trav.models.dinov3 import create_dinov3
-from lightning_trav.module import TravTask
+from lightning_trav.data.dataset import RandomIndexSampler, TravDataset  # noqa: E402
+from lightning_trav.data.splits import scene_split  # noqa: E402
+from lightning_trav.models.dinov3 import create_dinov3  # noqa: E402
+from lightning_trav.module import TravTask  # noqa: E402
 
 # ViT-S/16-sized DINOv3 (timm vit_small_patch16_dinov3 defaults: 384-d, 12 blocks, 6 heads).
 VARIANT = "dinov3_vits16"
@@ -106,7 +106,8 @@ def main() -> None:
               f"<= {keys} distinct (window, transform) keys, {torch.get_num_threads()} threads")
         base = Trainer(make_task(weights, False, args.image_scale), ds, args.steps, args.batch)
         cached = Trainer(make_task(weights, True, args.image_scale), ds, args.steps, args.batch)
-        print(f"{'epoch':>5} {'no cache steps/s':>17} {'cache steps/s':>14} {'hit rate':>9} {'speed-up':>9}", flush=True)
+        print(f"{'epoch':>5} {'no cache steps/s':>17} {'cache steps/s':>14} {'hit rate':>9} {'speed-up':>9}",
+              flush=True)
         # Epochs of the two settings alternate, so a change in machine load hits both alike.
         for e in range(args.epochs):
             b, _ = base.epoch(e)

@@ -38,19 +38,31 @@ class TravDataModule(LightningDataModule):
         predict_split: str = "test",
         image_scale: int | None = None,
         prior_samples: int = 128,
+        preload_scenes: bool = False,
     ) -> None:
         """``image_scale`` and ``window_stride`` default to what the attached model needs.
 
         Args:
             scenes_root: folder written by ``prepare`` (index.json + one folder per scene).
             crop: training/evaluation window side in LiDAR cells.
+            batch_size: crops per batch (``predict``: one whole scene per batch).
+            num_workers: DataLoader worker processes; each opens its own scene files.
             samples_per_epoch: random training crops per epoch (over all processes).
             eval_samples_per_scene: fixed validation/test windows per scene.
             split_file: JSON {"train": [...], "val": [...], "test": [...]} pinning the split.
+            seed: seed of the split and of the training crops.
+            val_fraction: share of the scene groups held out for validation.
+            test_fraction: share of the scene groups held out for testing.
+            augment: random flips and quarter turns of training crops.
+            heatmap_sigma: width (cells) of the start/goal Gaussians.
             window_stride: crop origins snap to multiples of this (cells); None: 1, or crop // 8
                 when the model's imagery encoder is frozen (so cached features are reused).
             predict_split: scenes that ``predict`` maps: train, val, test or all.
+            image_scale: imagery pixels per LiDAR cell fed to the network; None: the model's.
             prior_samples: training crops drawn to estimate the corridor prior pi.
+            preload_scenes: hold every train/val/test scene whole in memory (faster steps for a
+                few small scenes); False reads each crop's window from disk, so memory does not
+                grow with the number of scenes (docs/data_at_scale.md). Samples are identical.
         """
         super().__init__()
         self.save_hyperparameters()
@@ -96,7 +108,7 @@ class TravDataModule(LightningDataModule):
             dirs, crop=h.crop, image_scale=self._image_scale(), train=train,
             samples_per_epoch=h.samples_per_epoch, eval_samples_per_scene=h.eval_samples_per_scene,
             augment=h.augment, heatmap_sigma=h.heatmap_sigma, window_stride=self._window_stride(),
-            seed=h.seed,
+            seed=h.seed, preload=h.preload_scenes,
         )
 
     def setup(self, stage: str) -> None:
@@ -120,8 +132,9 @@ class TravDataModule(LightningDataModule):
 
     # -- corridor prior ----------------------------------------------------------------------
     def class_prior(self, mask: str = "traj_mask", radius: int = 5) -> float:
-        """Pi of the nnPU loss: share of corridor cells (``mask`` dilated by ``radius``) in
-        ``prior_samples`` fixed-seed training crops, with the loss's own corridor definition.
+        """Pi of the nnPU loss: share of corridor cells in ``prior_samples`` fixed-seed training crops.
+
+        Corridor cells are ``mask`` dilated by ``radius``, the loss's own corridor definition.
         """
         from lightning_trav.priors import estimate_class_prior
 

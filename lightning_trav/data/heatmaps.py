@@ -8,7 +8,9 @@ import numpy as np
 DEFAULT_SIGMA = 2.0
 
 
-def gaussian_heatmap(shape: tuple[int, int], cell: tuple[float, float] | None, sigma: float = DEFAULT_SIGMA) -> np.ndarray:
+def gaussian_heatmap(
+    shape: tuple[int, int], cell: tuple[float, float] | None, sigma: float = DEFAULT_SIGMA
+) -> np.ndarray:
     """float32 (H, W) Gaussian with peak 1 at (row, col); all zeros when ``cell`` is None."""
     h, w = shape
     if cell is None:
