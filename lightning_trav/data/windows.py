@@ -43,7 +43,7 @@ from lightning_trav.data.scene import (
 from lightning_trav.geo.grid import SceneGrid
 
 GDAL_CACHE_MB = 128  # GDAL block cache per process (unless GDAL_CACHEMAX is set by the user)
-MAX_OPEN = 64  # open datasets per process: about five scenes' worth of rasters
+MAX_OPEN = 256  # open datasets per process: about twenty scenes of 13 rasters (well under `ulimit -n`)
 _STACK_RASTERS = (*LIDAR_RASTERS, *OSM_MASKS, VALID_FILE)  # what build_lidar_stack reads
 
 
