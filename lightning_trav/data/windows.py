@@ -146,6 +146,26 @@ def scene_fingerprint(scene_dir: str | Path) -> str:
     return h.hexdigest()[:12]
 
 
+def check_not_truncated(src: rasterio.io.DatasetReader, path: Path) -> None:
+    """Raise when the GeoTIFF's last block (of any band) ends past the end of the file.
+
+    GDAL writes blocks in order, so a file cut short (an interrupted copy) loses its last block
+    first. Whole-scene reads found that at setup; windowed reads would find it only when a crop
+    touches the lost part, mid-training, so the header is checked instead (no pixel is read).
+    """
+    bh, bw = src.block_shapes[0]
+    last = f"{-(-src.width // bw) - 1}_{-(-src.height // bh) - 1}"
+    ends = []
+    for b in range(1, src.count + 1):
+        off, size = (src.get_tag_item(f"BLOCK_{k}_{last}", "TIFF", bidx=b) for k in ("OFFSET", "SIZE"))
+        if off is not None and size is not None:
+            ends.append(int(off) + int(size))
+    size = path.stat().st_size
+    if ends and max(ends) > size:
+        raise InputError(f"{path}: unreadable GeoTIFF, truncated or corrupt (its last block ends at byte "
+                         f"{max(ends)}, the file has {size}); rerun `prepare` for this scene")
+
+
 @dataclass
 class WindowedScene:
     """One prepared scene: its grid, trajectory cell chains and the means to read any window."""
@@ -204,7 +224,8 @@ def open_scene(scene_dir: str | Path) -> WindowedScene:
     """A prepared scene's metadata and trajectory chains; every raster's header is checked, no pixel read.
 
     Checks what ``load_scene`` checks (every raster present, on the scene grid; imagery of the
-    right shape) from the file headers, so a broken scene fails here, not mid-training.
+    right shape; no file cut short) from the file headers, so a broken scene fails here, not
+    mid-training.
     """
     scene_dir = Path(scene_dir)
     meta = read_meta(scene_dir)
@@ -220,6 +241,7 @@ def open_scene(scene_dir: str | Path) -> WindowedScene:
             with rasterio.open(p) as src:
                 shape = (src.count, src.height, src.width)
                 g = SceneGrid.from_transform(src.crs, src.transform, src.width, src.height)
+                check_not_truncated(src, p)
         except Exception as exc:
             err = raster_error(p, exc)
             if err is None:

@@ -136,9 +136,9 @@ def test_damaged_scene_raises_input_error(tmp_path: Path) -> None:
     (d / "valid.tif").unlink()
     with pytest.raises(InputError, match="missing raster 'valid'"):
         open_scene(d)
-    d = make_prepared_scene(tmp_path, "b01", 3, size=300)
-    f = d / "slope.tif"
-    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])  # a tile's bytes cut off
-    with pytest.raises(InputError, match="slope.tif: unreadable GeoTIFF"):
-        ds = TravDataset([d], crop=300, augment=False)
-        ds[0]
+    for name, size in (("slope.tif", 300), ("rgb.tif", 300), ("height.tif", 64)):  # tiled and striped
+        d = make_prepared_scene(tmp_path / name, "b01", 3, size=size)
+        f = d / name
+        f.write_bytes(f.read_bytes()[: f.stat().st_size * 2 // 3])  # an interrupted copy
+        with pytest.raises(InputError, match=f"{name}: unreadable GeoTIFF, truncated"):
+            open_scene(d)  # found at setup, before any crop reads the lost blocks
