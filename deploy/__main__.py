@@ -1,7 +1,8 @@
-"""``python -m deploy`` = ``python -m deploy.onboard``."""
+"""``python -m lightning_trav_deploy`` (from the checkout's root, ``python -m deploy``) runs ``onboard``."""
 
 import sys
 
 from deploy.onboard import cli
 
-sys.exit(cli())
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -354,7 +354,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """Entry point: plan on a scene; ``error: ...`` and exit 2 on bad input."""
+    """Plan K routes on a prepared scene with an ONNX model: waypoints, costmaps, a Nav2 map (no torch)."""
     args = build_parser().parse_args(argv)
     return run_cli(lambda: run(args))
 

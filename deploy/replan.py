@@ -366,7 +366,7 @@ def _quiet(stdout: IO) -> None:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """``python -m deploy.replan --costmap costmap.tif``: JSON-lines replanning on a written costmap."""
+    """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
     from lightning_trav.runtime.costmap_io import read_costmap
 
     ap = argparse.ArgumentParser(prog="python -m deploy.replan", description=cli.__doc__)

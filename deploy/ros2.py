@@ -37,6 +37,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
 from deploy.replan import Replanner, Route
 from lightning_trav import InputError
+from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import MODES
 
@@ -354,23 +355,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; ``error: ...`` and exit 2 on bad input, before any ROS traffic."""
+    """ROS 2 node: the costmap as an OccupancyGrid, K routes as nav_msgs/Path, replanned on every message."""
     argv = sys.argv if argv is None else ["deploy.ros2", *argv]
     args = build_parser().parse_args(remove_ros_args(argv)[1:])
     if args.model and not args.scene:
         build_parser().error("--model needs --scene")
-    try:
-        cost, grid, unknown = load_costmap(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_cli(lambda: _spin(args, argv))
+
+
+def _spin(args: argparse.Namespace, argv: list[str]) -> int:
+    """Load the costmap, start the node and spin until shutdown; bad input raises before any ROS traffic."""
+    cost, grid, unknown = load_costmap(args)
     rclpy.init(args=argv)
     try:
         node = PlannerNode(cost, grid, unknown=unknown)
     except (InputError, ParameterException) as exc:
-        print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        raise InputError(str(exc)) from exc
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

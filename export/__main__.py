@@ -1,4 +1,8 @@
-"""``python -m export --ckpt CKPT --out model.onnx``: checkpoint -> checked, parity-tested ONNX."""
+"""``lightning-trav export --ckpt CKPT --out model.onnx``: a checkpoint to a checked, parity-tested ONNX file.
+
+Also ``python -m lightning_trav_export`` (the installed name of this folder) or, from the
+checkout's root, ``python -m export``.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ from lightning_trav.cli_errors import run_cli
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the export CLI."""
-    ap = argparse.ArgumentParser(prog="python -m export", description="Export a TravTask checkpoint to ONNX.")
+    ap = argparse.ArgumentParser(prog="lightning-trav export", description="Export a TravTask checkpoint to ONNX.")
     ap.add_argument("--ckpt", required=True, help="Lightning checkpoint of a TravTask")
     ap.add_argument("--out", required=True, help="output .onnx file (written atomically)")
     ap.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
@@ -24,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     prec = ap.add_mutually_exclusive_group()
     prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
     prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")
-    ap.add_argument("--trusted", action="store_true", help="allow pickled objects in the checkpoint (trusted files only)")
+    ap.add_argument("--trusted", action="store_true",
+                    help="allow pickled objects in the checkpoint (trusted files only)")
     return ap
 
 
@@ -43,15 +48,19 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     m = res.meta
-    print(f"wrote {res.path} (opset {m.opset}, {m.exporter}, {'fixed ' + str(m.tile) + ' tile' if m.fixed_tile else 'dynamic H/W, tile ' + str(m.tile)}, "
-          f"x{m.multiple}, config {m.training_config_hash[:12]})")
+    shape = f"fixed {m.tile} tile" if m.fixed_tile else f"dynamic H/W, tile {m.tile}"
+    print(f"wrote {res.path} (opset {m.opset}, {m.exporter}, {shape}, x{m.multiple}, "
+          f"config {m.training_config_hash[:12]})")
     if res.variant_path:
         print(f"wrote {res.variant_path} (max|diff| vs fp32 {res.variant_max_abs_diff:.2e})")
     return 0
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """Entry point: 0 on success, 2 on bad input, 1 when the exported graph fails its checks."""
+    """Export a checkpoint to ONNX, checked by onnx.checker and against torch on the CPU.
+
+    Exit status 0 on success, 2 on bad input, 1 when the exported graph fails its checks.
+    """
     args = build_parser().parse_args(argv)
     return run_cli(lambda: _run(args))
 

@@ -158,7 +158,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """Entry point: returns the exit status (2 with ``error: ...`` on bad input)."""
+    """Score planned routes against human driving on held-out scenes, learned model vs baselines."""
     args = build_parser().parse_args(argv)
     return run_cli(lambda: main(args))
 

@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status (2 on bad input)."""
+    """Generate a synthetic world: raw files in the dataset layout plus its hidden truth (exit 2 on bad input)."""
     args = build_parser().parse_args(argv)
     return run_cli(lambda: _run(args))
 
