@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     p = walk(n, 0)
     pairs = {
         # A route against a noisy copy of it: the benchmark's case (planned vs driven).
-        "similar (copy + 2 m noise + 5 m shift)": (p, p + np.random.default_rng(1).normal(0.0, 2.0, p.shape) + [0.0, 5.0]),
+        "similar (copy + 2 m noise + 5 m shift)": (
+            p, p + np.random.default_rng(1).normal(0.0, 2.0, p.shape) + [0.0, 5.0]),
         # Two unrelated walks: the pruning bound is loose, the whole table is computed.
         "unrelated (two independent walks)": (p, walk(n, 1)),
     }
@@ -79,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
               f"   ours {d_small:.6f} == DP {d_dp:.6f}")
         print(f"  plain Python DP, extrapolated x{scale:.0f}                {n}x{n}: {t_dp * scale * 1e3:9.0f} "
               f"{c_dp * scale * 1e3:9.0f}   ours is {c_dp * scale / c:.0f}x faster (cpu)")
-    print(f"  memory: ours 3 x {n + 1} float64 = {3 * (n + 1) * 8 / 1024:.0f} KiB; full table {n * n * 8 / 2**20:.0f} MiB")
+    print(f"  memory: ours 3 x {n + 1} float64 = {3 * (n + 1) * 8 / 1024:.0f} KiB; "
+          f"full table {n * n * 8 / 2**20:.0f} MiB")
     return 0
 
 

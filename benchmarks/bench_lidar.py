@@ -160,8 +160,8 @@ def child(task: str, n: int, path: str | None) -> dict:
         inputs = x.nbytes + y.nbytes + z.nbytes + inten.nbytes
         slope = r["slope"]
         return {"task": task, "n": n, "seconds": dt, "pts_per_s": n / dt, "cpu_s": cpu, "peak_rss": mem.peak,
-                "base_rss": mem.base, "inputs": inputs, "cells": int(np.prod(grid.shape)), "median_slope_deg": float(np.degrees(np.nanmedian(slope))),
-                "threads": numba.get_num_threads()}
+                "base_rss": mem.base, "inputs": inputs, "cells": int(np.prod(grid.shape)),
+                "median_slope_deg": float(np.degrees(np.nanmedian(slope))), "threads": numba.get_num_threads()}
     import laspy
 
     from lightning_trav.data.lidar import read_lidar
@@ -234,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     gb = 1024**3
     print(f"LiDAR benchmark: {a.threads} threads, {os.cpu_count()} CPUs visible, load average "
-          f"{', '.join(f'{v:.1f}' for v in os.getloadavg())}; density {DENSITY} pts/m2, G_res {G_RES} m, voxel {G_RES / 4} m")
+          f"{', '.join(f'{v:.1f}' for v in os.getloadavg())}; density {DENSITY} pts/m2, G_res {G_RES} m, "
+          f"voxel {G_RES / 4} m")
     if a.decode > 0:
         n = int(a.decode)
         with tempfile.TemporaryDirectory() as d:
@@ -256,7 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows:
             name = "lightning" if r["task"] == "ours" else "numpy ref"
             print(f"  {n / 1e6:7.1f}M {name:10s} {r['seconds']:7.2f} {r['pts_per_s'] / 1e6:8.2f} {r['cpu_s']:7.2f} "
-                  f"{n / r['cpu_s'] / 1e6:11.2f} {r['peak_rss'] / gb:7.2f} GB {(r['peak_rss'] - r['base_rss']) / gb:8.2f} GB  {r['cells']}  "
+                  f"{n / r['cpu_s'] / 1e6:11.2f} {r['peak_rss'] / gb:7.2f} GB "
+                  f"{(r['peak_rss'] - r['base_rss']) / gb:8.2f} GB  {r['cells']}  "
                   f"(median slope {r['median_slope_deg']:.2f} deg)")
         if len(rows) == 2:
             print(f"           speed-up x{rows[1]['seconds'] / rows[0]['seconds']:.2f} wall, "

@@ -1,4 +1,4 @@
-"""How many trajectories does the geometric weight sweep need? (the `--tune-max-trajectories` default)
+"""How many trajectories does the geometric weight sweep need (the `--tune-max-trajectories` default)?
 
 One sweep scores every weighting of the simplex grid on every goal-directed trajectory of the
 training world's train split (d_F of the optimal route, as `benchmark` tunes). Tuning on N

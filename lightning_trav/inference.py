@@ -55,8 +55,10 @@ def tile_starts(n: int, tile: int, overlap: int) -> list[int]:
 
 
 def blend_window(tile: int, overlap: int, single: bool) -> np.ndarray:
-    """1-D weights of one tile over its ``overlap``-long ends: zero on the outer quarter (the
-    cells whose receptive field the tile cuts worst), then a raised-cosine ramp to 1.
+    """1-D weights of one tile over its ``overlap``-long ends.
+
+    Zero on the outer quarter (the cells whose receptive field the tile cuts worst), then a
+    raised-cosine ramp to 1.
 
     Neighbouring tiles overlap by ``overlap`` cells, so one tile's ramp down and the next one's
     ramp up sum to 1 there; every cell of the area keeps a positive total weight because the
@@ -82,15 +84,17 @@ def crop_mirrored(arr: np.ndarray, r0: int, c0: int, h: int, w: int) -> np.ndarr
 
 
 def _as_float(tile: np.ndarray) -> np.ndarray:
-    """float32 copy of a tile; uint8 imagery is scaled to [0, 1] here so callers need not hold
-    the whole area as float (4x the memory).
+    """float32 copy of a tile.
+
+    uint8 imagery is scaled to [0, 1] here so callers need not hold the whole area as float (4x the memory).
     """
     if tile.dtype == np.uint8:
         return tile.astype(np.float32) / np.float32(255.0)
     return np.ascontiguousarray(tile, dtype=np.float32)
 
 
-def _run_tile(run_fn: RunFn, image: np.ndarray, lidar: np.ndarray, r0: int, c0: int, h: int, w: int, s: int) -> np.ndarray:
+def _run_tile(run_fn: RunFn, image: np.ndarray, lidar: np.ndarray, r0: int, c0: int, h: int, w: int,
+              s: int) -> np.ndarray:
     img = _as_float(crop_mirrored(image, r0 * s, c0 * s, h * s, w * s))[None]
     lid = _as_float(crop_mirrored(lidar, r0, c0, h, w))[None]
     out = np.asarray(run_fn(img, lid), dtype=np.float32)
@@ -119,7 +123,8 @@ def tiled_predict(
     to ``multiple`` and a small area is run once, padded up to ``multiple``.
     """
     if lidar.ndim != 3 or image.ndim != 3 or image.shape[0] != 3:
-        raise InputError(f"tiled_predict: expected image (3, Hi, Wi) and lidar (C, H, W), got {image.shape} and {lidar.shape}")
+        raise InputError(f"tiled_predict: expected image (3, Hi, Wi) and lidar (C, H, W), "
+                         f"got {image.shape} and {lidar.shape}")
     _, H, W = lidar.shape
     s = int(image_scale)
     if image.shape[1:] != (H * s, W * s):

@@ -130,8 +130,9 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
 
 
 def check_replaceable(folder: str | Path, marker: str) -> None:
-    """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``):
-    a staged result replaces the folder as a whole, which must never delete unrelated files.
+    """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``).
+
+    A staged result replaces the folder as a whole, which must never delete unrelated files.
     """
     folder = Path(folder)
     if not folder.exists():
@@ -146,8 +147,9 @@ def check_replaceable(folder: str | Path, marker: str) -> None:
 
 
 def remove_stale_partials(root: str | Path, name: str | None = None) -> list[Path]:
-    """Remove staging leftovers (``.*.partial-*``, of ``name`` only if given) in ``root`` whose
-    owner is gone; the removed paths.
+    """Remove the staging leftovers in ``root`` whose owner is gone; the removed paths.
+
+    Leftovers are ``.*.partial-*`` folders (of ``name`` only, if given).
     """
     root = Path(root)
     removed = []

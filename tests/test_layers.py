@@ -1,4 +1,11 @@
-"""Layers run one way: lightning_trav never imports export/ or deploy/; the torch-free layers never import torch."""
+"""Layers run one way: lightning_trav never imports export/ or deploy/; the torch-free layers never import torch.
+
+The layers, bottom to top: geo -> data -> models/losses -> training; planning (torch-free) ->
+benchmark; runtime (torch-free: ONNX session, model metadata, costmap IO) used by the benchmark,
+export/ and deploy/; export/ and deploy/ on top. An import counts wherever it is written (lazy
+imports in functions included), and so does a module named by a string literal given to
+``importlib.import_module``, ``__import__`` or ``importlib.util.find_spec``.
+"""
 
 from __future__ import annotations
 
@@ -6,20 +13,28 @@ import ast
 from pathlib import Path
 
 import pytest
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 TORCH = ("torch", "torchvision", "lightning", "pytorch_lightning")
 TORCH_FREE = ("lightning_trav/geo", "lightning_trav/planning", "lightning_trav/runtime", "deploy")
+# export/ and deploy/ under their folder names and their installed names (pyproject's package-dir)
+APPS = ("export", "deploy", "lightning_trav_export", "lightning_trav_deploy")
+IMPORTERS = ("import_module", "__import__", "find_spec")
 
 
 def imported_modules(path: Path) -> set[str]:
-    """Every module an ``import`` or ``from ... import`` in the file names (lazy imports included)."""
+    """Every module an ``import``, ``from ... import`` or import call with a literal name in the file names."""
     mods = set()
     for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
         if isinstance(node, ast.Import):
             mods.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             mods.add(node.module)
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            func = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+            if func in IMPORTERS and isinstance(node.args[0].value, str):
+                mods.add(node.args[0].value)
     return mods
 
 
@@ -27,14 +42,14 @@ def upward_edges(folder: str, forbidden: tuple[str, ...], root: Path = ROOT) -> 
     """``file: module`` for every import under ``folder`` of a module in (or below) ``forbidden``."""
     bad = []
     for path in sorted((root / folder).rglob("*.py")):
-        for mod in imported_modules(path):
+        for mod in sorted(imported_modules(path)):
             if mod.split(".")[0] in forbidden:
                 bad.append(f"{path.relative_to(root)}: {mod}")
     return bad
 
 
 def test_core_never_imports_export_or_deploy() -> None:
-    assert upward_edges("lightning_trav", ("export", "deploy")) == []
+    assert upward_edges("lightning_trav", APPS) == []
 
 
 @pytest.mark.parametrize("folder", TORCH_FREE)
@@ -45,6 +60,30 @@ def test_torch_free_layers(folder: str) -> None:
 def test_an_added_upward_import_is_found(tmp_path) -> None:
     pkg = tmp_path / "lightning_trav" / "runtime"
     pkg.mkdir(parents=True)
-    (pkg / "bad.py").write_text("def f():\n    from deploy.onboard import cli\n    import torch.nn\n")
-    assert upward_edges("lightning_trav", ("export", "deploy"), tmp_path) == ["lightning_trav/runtime/bad.py: deploy.onboard"]
+    (pkg / "bad.py").write_text(
+        "import importlib\n\n\ndef f():\n    from deploy.onboard import cli\n    import torch.nn\n"
+        "    return importlib.import_module('lightning_trav_export.onnx_export')\n")
+    assert upward_edges("lightning_trav", APPS, tmp_path) == [
+        "lightning_trav/runtime/bad.py: deploy.onboard",
+        "lightning_trav/runtime/bad.py: lightning_trav_export.onnx_export",
+    ]
     assert upward_edges("lightning_trav/runtime", TORCH, tmp_path) == ["lightning_trav/runtime/bad.py: torch.nn"]
+
+
+def installed_packages(root: Path = ROOT) -> tuple[set[str], set[str]]:
+    """(packages pyproject.toml installs, packages the folders hold under their installed names)."""
+    tool = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folder_to_name = {src: name for name, src in tool.get("package-dir", {}).items()}
+    found = set()
+    for init in root.glob("*/**/__init__.py"):
+        parts = init.parent.relative_to(root).parts
+        if parts[0] in ("lightning_trav", *folder_to_name):
+            found.add(".".join((folder_to_name.get(parts[0], parts[0]), *parts[1:])))
+    return set(tool["packages"]), found
+
+
+def test_every_package_is_installed_and_no_generic_top_level_name() -> None:
+    listed, found = installed_packages()
+    assert listed == found
+    top_level = {name.split(".")[0] for name in listed}
+    assert top_level == {"lightning_trav", "lightning_trav_export", "lightning_trav_deploy"}
