@@ -42,7 +42,7 @@ def test_help_lists_every_command_and_imports_no_torch(installed: Path) -> None:
                           env=env, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     listed = _listed(proc.stdout)
-    assert tuple(listed) == COMMANDS
+    assert list(listed) == sorted(COMMANDS)
     assert all(summary and not summary.startswith("(not installed") for summary in listed.values()), listed
     imported = {line.split("|")[-1].strip().split(".")[0] for line in proc.stderr.splitlines()
                 if line.startswith("import time:")}

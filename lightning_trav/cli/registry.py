@@ -65,8 +65,8 @@ class Command:
 
 
 def commands() -> dict[str, Command]:
-    """Every registered command by name, in the order pyproject.toml lists them."""
-    return {ep.name: Command(ep.name, ep) for ep in metadata.entry_points(group=GROUP)}
+    """Every registered command by name, sorted (installers do not keep pyproject.toml's order)."""
+    return {ep.name: Command(ep.name, ep) for ep in sorted(metadata.entry_points(group=GROUP), key=lambda e: e.name)}
 
 
 @lru_cache(maxsize=None)
