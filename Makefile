@@ -28,7 +28,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(ROS_ENV) $(BIN)/python -m pytest -q
 
-# The robot's install: Python 3.12, only the deploy extra (+ test tools); torch must be absent.
+# The robot's install: Python 3.12, only the deploy extra (+ test tools); torch must be absent, and
+# export/ and deploy/ install as lightning_trav_export and lightning_trav_deploy, never under their
+# generic folder names (-I: not read from the checkout).
 test-deploy:
 	@test -n "$(PY312)" || { echo "error: python3.12 not found (set PY312=...)"; exit 2; }
 	rm -rf $(DEPLOY_VENV)
@@ -36,6 +38,8 @@ test-deploy:
 	$(DEPLOY_VENV)/bin/python -m pip install -q --upgrade pip
 	$(DEPLOY_VENV)/bin/python -m pip install -q '.[deploy,dev]'
 	$(DEPLOY_VENV)/bin/python -c "import importlib.util as u, sys; bad = [m for m in ('torch', 'lightning', 'torchvision') if u.find_spec(m)]; print('torch-free install:', not bad, sys.version.split()[0]); sys.exit(bool(bad))"
+	$(DEPLOY_VENV)/bin/python -I -c "import importlib.util as u, sys; bad = [m for m in ('export', 'deploy') if u.find_spec(m)]; print('generic top-level packages:', bad or 'none'); sys.exit(bool(bad))"
+	$(DEPLOY_VENV)/bin/lightning-trav --help
 	$(DEPLOY_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/deploy
 
 test-slow: $(STAMP)
