@@ -10,6 +10,7 @@ imports in functions included), and so does a module named by a string literal g
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -93,8 +94,13 @@ def test_every_package_is_installed_and_no_generic_top_level_name() -> None:
     assert top_level == {"lightning_trav", "lightning_trav_export", "lightning_trav_deploy"}
 
 
-def load_time_imports(path: Path) -> set[str]:
+def load_time_imports(path: Path) -> frozenset[str]:
     """Modules the file imports when it is loaded (not inside functions), with ``from m import x`` as m and m.x."""
+    return _load_time_imports(path.read_text())
+
+
+@functools.cache
+def _load_time_imports(source: str) -> frozenset[str]:
     mods: set[str] = set()
 
     def visit(node: ast.AST) -> None:
@@ -108,10 +114,11 @@ def load_time_imports(path: Path) -> set[str]:
                 mods.update(f"{child.module}.{a.name}" for a in child.names)
             visit(child)
 
-    visit(ast.parse(path.read_text(), filename=str(path)))
-    return mods
+    visit(ast.parse(source))
+    return frozenset(mods)
 
 
+@functools.cache
 def project_modules(root: Path = ROOT) -> dict[str, Path]:
     """Module name -> file, for lightning_trav, export/ and deploy/ (folder names as module names)."""
     out = {}
