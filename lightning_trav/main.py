@@ -30,7 +30,7 @@ def help_text(cmds: dict[str, Command]) -> str:
         note = f"  [unavailable, needs {', '.join(missing)}: {cmd.install_hint()}]" if missing else ""
         lines.append(f"  {name:<{width}}{cmd.summary()}{note}")
     if not cmds:
-        lines.append("  none registered: install the project (pip install -e .) to register them")
+        lines.append("  none registered: reinstall the project (pip install -e .)")
     lines += ["", "`lightning-trav <command> --help` shows the options of a command."]
     return "\n".join(lines)
 
@@ -43,6 +43,8 @@ def _run(argv: list[str]) -> int:
     if argv[0] == "--version":
         print(f"lightning_trav {__version__}")
         return 0
+    if not cmds:  # an install older than the entry points, or none (a bare checkout on PYTHONPATH)
+        raise InputError("lightning_trav: no commands registered; reinstall the project (pip install -e .)")
     cmd = cmds.get(argv[0])
     if cmd is None:
         raise InputError(f"{argv[0]}: not a command (`lightning-trav --help` lists them)")

@@ -89,3 +89,9 @@ def test_a_bug_in_a_command_is_not_a_user_error(registered: Path, tmp_path: Path
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(ModuleNotFoundError):
         main(["buggy"])
+
+
+def test_an_install_without_commands_says_to_reinstall(monkeypatch, capsys) -> None:
+    monkeypatch.setattr("lightning_trav.main.commands", dict)
+    assert main(["fit"]) == 2
+    assert "no commands registered; reinstall the project" in capsys.readouterr().err
