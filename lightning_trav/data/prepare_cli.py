@@ -100,7 +100,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """`python -m lightning_trav prepare ...`; returns the exit code (2 bad input, 1 a bug in a scene)."""
+    """Turn raw files into co-registered scenes (one per stem) with index.json and dataset totals.
+
+    Returns the exit code: 0, 2 on bad input, 1 on a bug in a scene.
+    """
     from lightning_trav.cli_errors import run_cli
 
     args = build_parser().parse_args(argv)
