@@ -33,14 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     prec = ap.add_mutually_exclusive_group()
     prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
     prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")
-<<<<<<< HEAD
-    ap.add_argument(
-        "--trusted", action="store_true", help="allow pickled objects in the checkpoint (trusted files only)"
-    )
-=======
     ap.add_argument("--trusted", action="store_true",
                     help="allow pickled objects in the checkpoint (trusted files only)")
->>>>>>> r3G
     return ap
 
 
@@ -59,17 +53,9 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     m = res.meta
-<<<<<<< HEAD
-    print(
-        f"wrote {res.path} (opset {m.opset}, {m.exporter}, "
-        f"{'fixed ' + str(m.tile) + ' tile' if m.fixed_tile else 'dynamic H/W, tile ' + str(m.tile)}, "
-        f"x{m.multiple}, config {m.training_config_hash[:12]})"
-    )
-=======
     shape = f"fixed {m.tile} tile" if m.fixed_tile else f"dynamic H/W, tile {m.tile}"
     print(f"wrote {res.path} (opset {m.opset}, {m.exporter}, {shape}, x{m.multiple}, "
           f"config {m.training_config_hash[:12]})")
->>>>>>> r3G
     if res.variant_path:
         print(f"wrote {res.variant_path} (max|diff| vs fp32 {res.variant_max_abs_diff:.2e})")
     return 0
