@@ -3,7 +3,7 @@
 # mean T on dense corridors than on sparse alternatives between the same endpoints, and a
 # larger gap than the corridor-only loss (A)?
 #
-# Trains A and D (configs/ablation_{A,D}.yaml: the paper's two heads) on one synthetic world
+# Trains A and D (default.yaml + the overlay configs/ablation_{A,D}.yaml: the paper's two heads) on one synthetic world
 # (seed 0; its own train/val split) with the same data, network and schedule, once per training
 # seed, and scores each seed's pair on a second world that no model saw (seed 1), with the
 # world's true cost as an oracle row and the loss's LiDAR priors as a costmap. Per seed it prints
@@ -40,7 +40,7 @@ world heldout 1 "$HELDOUT"
 for S in $SEEDS; do
   for V in A D; do
     R="$OUT/train_${V}_s$S"
-    RUN_ARGS="epochs=$EPOCHS fit_args=${FIT_ARGS:-} config=$(sha256sum "configs/ablation_$V.yaml" | cut -c1-12)"
+    RUN_ARGS="epochs=$EPOCHS fit_args=${FIT_ARGS:-} config=$(cat configs/default.yaml "configs/ablation_$V.yaml" | sha256sum | cut -c1-12)"
     if [ -f "$R/checkpoints/last.ckpt" ]; then
       if [ "$(cat "$R/run_args.txt" 2>/dev/null)" != "$RUN_ARGS" ]; then
         echo "error: $R was trained with other settings ($(cat "$R/run_args.txt" 2>/dev/null || echo unknown)); use another OUT" >&2
@@ -48,7 +48,8 @@ for S in $SEEDS; do
       fi
       continue
     fi
-    $PY -m lightning_trav fit --config "configs/ablation_$V.yaml" --data.scenes_root "$OUT/train/scenes" \
+    $PY -m lightning_trav fit --config configs/default.yaml --config "configs/ablation_$V.yaml" \
+      --data.scenes_root "$OUT/train/scenes" \
       --seed_everything "$S" --trainer.max_epochs "$EPOCHS" --trainer.default_root_dir "$R" \
       --trainer.logger configs/logger_csv.yaml --trainer.logger.init_args.save_dir "$R" \
       --trainer.enable_progress_bar false ${FIT_EXTRA[@]+"${FIT_EXTRA[@]}"}

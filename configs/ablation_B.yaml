@@ -1,57 +1,23 @@
 # Ablation B: A + OSM-track and aggregated-trajectory anchors on T.
-# Same data and schedule as default.yaml, on the paper's two heads (trav_coupling: false;
-# default.yaml adds logit(T) to the path logits, see models/network.py); A-D differ only in loss.
-#   python -m lightning_trav fit --config configs/ablation_B.yaml --data.init_args.scenes_root DIR
-seed_everything: 0
+# An overlay on default.yaml (same data, schedule and checkpointing); it holds only what differs:
+#   python -m lightning_trav fit --config configs/default.yaml --config configs/ablation_B.yaml \
+#       --data.init_args.scenes_root DIR
+# A-D differ from each other only in the loss variant, from default.yaml also in trav_coupling.
+# `network` and `loss` are plain dicts, which a later --config replaces whole (not key by key),
+# so both blocks are complete here; tests/trainers/test_ablation_configs.py checks that they
+# equal default.yaml's but for the keys named above.
 trainer:
-  accelerator: cpu
-  devices: 1
-  max_epochs: 6
-  log_every_n_steps: 4
   default_root_dir: runs/ablation_B
   logger:
-    class_path: lightning.pytorch.loggers.WandbLogger
     init_args:
-      project: lightning_trav
       name: ablation_B
-      save_dir: null  # <default_root_dir>
-      offline: true
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: null  # <default_root_dir>/checkpoints
-        monitor: val_loss
-        mode: min
-        save_top_k: 1
-        save_last: true
-        filename: "{epoch}-{val_loss:.4f}"
-    - class_path: lightning_trav.predict_writer.TravPredictionWriter
-      init_args:
-        output_dir: null  # default: <default_root_dir>/predictions
 model:
-  class_path: lightning_trav.module.TravTask
   init_args:
     network:
       image_encoder: small_cnn
       image_scale: 2
       fusion_stride: 4
-      trav_coupling: false  # the paper's ablation network
+      trav_coupling: false  # the paper's two heads (default.yaml couples them; models/network.py)
     loss:
       variant: B
       warmup_epochs: 3
-    optimizer: adamw
-    lr: 0.002
-    weight_decay: 0.0001
-    scheduler: cosine
-    warmup_steps: 10
-    predict_tile: 256
-    predict_overlap: 32
-data:
-  class_path: lightning_trav.data.datamodule.TravDataModule
-  init_args:
-    scenes_root: data/synth_default/scenes
-    crop: 64
-    batch_size: 8
-    samples_per_epoch: 192
-    eval_samples_per_scene: 16
-    num_workers: 0

@@ -1,42 +1,56 @@
-"""The ablation configs A-D differ from each other only in the loss variant."""
+"""The ablation configs are overlays on default.yaml holding only what differs: run names, loss variant, heads."""
 
 from __future__ import annotations
 
 import yaml
 
-from tests.trainers.conftest import CONFIGS
+from tests.trainers.conftest import CONFIGS, run_main
 
 
 def _load(name: str) -> dict:
     return yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())
 
 
-def _strip(doc: dict) -> dict:
-    """The config without what is meant to differ: the loss variant and the run's names."""
-    doc = yaml.safe_load(yaml.safe_dump(doc))
-    doc["model"]["init_args"]["loss"].pop("variant")
-    doc["trainer"].pop("default_root_dir")
-    doc["trainer"]["logger"]["init_args"].pop("name")
-    return doc
+# What an overlay may hold besides the complete network and loss dicts (which a later --config
+# replaces whole, so they are repeated in full and checked against default.yaml below).
+RUN_NAMES = {"trainer": {"default_root_dir": None, "logger": {"init_args": {"name": None}}}}
 
 
-def test_ablations_a_to_d_share_everything_but_the_loss():
-    docs = {v: _load(f"ablation_{v}") for v in "ABCD"}
-    assert {v: d["model"]["init_args"]["loss"]["variant"] for v, d in docs.items()} == {
-        v: v for v in "ABCD"
-    }
-    ref = _strip(docs["A"])
-    for v in "BCD":
-        assert _strip(docs[v]) == ref, v
-    # the paper's two heads: without the coupling, A's T gets no gradient from the corridors
-    assert ref["model"]["init_args"]["network"]["trav_coupling"] is False
+def _keys(doc: dict) -> dict:
+    return {k: _keys(v) if isinstance(v, dict) else None for k, v in doc.items()}
 
 
-def test_ablation_d_is_the_default_loss_and_data():
-    d, default = _load("ablation_D"), _load("default")
-    assert d["model"]["init_args"]["loss"] == default["model"]["init_args"]["loss"]
-    assert d["data"] == default["data"]
-    net_d = dict(d["model"]["init_args"]["network"])
-    net_default = dict(default["model"]["init_args"]["network"])
-    assert net_d.pop("trav_coupling") is False and net_default.pop("trav_coupling") is True
-    assert net_d == net_default
+def test_overlays_hold_only_what_differs():
+    default_net = dict(_load("default")["model"]["init_args"]["network"])
+    default_loss = dict(_load("default")["model"]["init_args"]["loss"])
+    assert default_loss.pop("variant") == "D"
+    assert default_net.pop("trav_coupling") is True
+    for v in "ABCDE":
+        doc = _load(f"ablation_{v}")
+        args = doc.pop("model")["init_args"]
+        assert set(args) == {"network", "loss"}, v
+        assert _keys(doc) == RUN_NAMES, v
+        assert doc["trainer"]["default_root_dir"] == f"runs/ablation_{v}"
+        assert doc["trainer"]["logger"]["init_args"]["name"] == f"ablation_{v}"
+        loss, net = dict(args["loss"]), dict(args["network"])
+        assert loss.pop("variant") == v and loss == default_loss, v
+        # A-D: the paper's two heads (without the coupling, A's T gets no gradient from the
+        # corridors); E: one head, no goal conditioning
+        assert net.pop("trav_coupling" if v != "E" else "single_head") is (v == "E"), v
+        assert net == default_net, v
+
+
+def test_overlay_merges_onto_default(capsys) -> None:
+    rc, out, err = run_main(capsys, [
+        "fit", "--config", CONFIGS / "default.yaml", "--config", CONFIGS / "ablation_A.yaml", "--print_config",
+    ])
+    assert rc == 0, err
+    cfg = yaml.safe_load(out)
+    assert cfg["trainer"]["default_root_dir"] == "runs/ablation_A"
+    assert cfg["trainer"]["logger"]["init_args"]["name"] == "ablation_A"
+    assert cfg["trainer"]["logger"]["init_args"]["project"] == "lightning_trav"  # kept from default.yaml
+    model = cfg["model"]["init_args"]
+    assert model["loss"] == {"variant": "A", "warmup_epochs": 3}
+    assert model["network"]["trav_coupling"] is False and model["network"]["image_encoder"] == "small_cnn"
+    assert model["lr"] == _load("default")["model"]["init_args"]["lr"]
+    assert cfg["data"]["init_args"]["scenes_root"] == "data/synth_default/scenes"

@@ -22,8 +22,11 @@ from tests.trainers.conftest import CONFIGS, SMALL, overlay, run_main
     *(pytest.param(c, marks=pytest.mark.slow) for c in ("ablation_B", "ablation_C", "ablation_D")),
 ])
 def test_fast_dev_run_every_config(config: str, prepared_scenes: Path, tmp_path: Path, capsys) -> None:
+    configs = ["--config", CONFIGS / "default.yaml"]
+    if config != "default":  # the ablations are overlays on default.yaml
+        configs += ["--config", CONFIGS / f"{config}.yaml"]
     rc, _, err = run_main(capsys, [
-        "fit", "--config", CONFIGS / f"{config}.yaml", "--config", overlay(tmp_path), *SMALL,
+        "fit", *configs, "--config", overlay(tmp_path), *SMALL,
         "--data.init_args.scenes_root", prepared_scenes, "--trainer.fast_dev_run", "1",
     ])
     assert rc == 0, err
