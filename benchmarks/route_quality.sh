@@ -19,6 +19,12 @@
 #   bash benchmarks/route_quality.sh [--quick] [OUT]
 #   env: TRAIN_SCENES (default 10), UNSEEN (default 12), EPOCHS (default 4), SEEDS (default
 #        "0 1 2"), K (default 4), PY (interpreter, default .venv/bin/python)
+#        VARIANTS: extra recipes trained and scored in the same run, "NAME=OVERLAY [NAME=OVERLAY...]",
+#          each OVERLAY a config laid on default.yaml (fit --config configs/default.yaml --config
+#          OVERLAY), trained for every seed in SEEDS as rows NAME_s<seed>, e.g. VARIANTS="irl=configs/irl.yaml"
+#        BEFORE_DIR: an earlier run's folder (e.g. runs/full) whose train_s<seed>/checkpoints/last.ckpt
+#          are scored as rows before_s<seed> (not retrained); its prepared worlds are linked into
+#          OUT when OUT has none, so every row plans on the same unseen world
 #   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
 # Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
 # with other settings. About 30 CPU-minutes with the defaults (69 min wall on 2 shared cores; README).
@@ -35,8 +41,37 @@ else
 fi
 K=${K:-4}
 PY=${PY:-.venv/bin/python}
+VARIANTS=${VARIANTS:-}
+BEFORE_DIR=${BEFORE_DIR:-}
 mkdir -p "$OUT"
 T0=$(date +%s)
+
+GROUPS_EXTRA=""  # row groups besides "learned", for the table
+if [ -n "$BEFORE_DIR" ]; then
+  for S in $SEEDS; do
+    [ -f "$BEFORE_DIR/train_s$S/checkpoints/last.ckpt" ] || {
+      echo "error: $BEFORE_DIR/train_s$S/checkpoints/last.ckpt: missing (BEFORE_DIR needs one model per seed in SEEDS)" >&2
+      exit 2
+    }
+  done
+  for W in train unseen; do  # reuse the earlier run's worlds unless OUT already has its own
+    if [ ! -e "$OUT/$W" ] && [ -f "$BEFORE_DIR/$W/scenes/index.json" ]; then
+      ln -s "$(cd "$BEFORE_DIR/$W" && pwd)" "$OUT/$W"
+    fi
+  done
+  GROUPS_EXTRA="before"
+fi
+for SPEC in $VARIANTS; do
+  NAME=${SPEC%%=*}
+  CFG=${SPEC#*=}
+  if [ "$NAME" = "$SPEC" ] || [ -z "$NAME" ] || [ ! -f "$CFG" ]; then
+    echo "error: VARIANTS: '$SPEC' must be NAME=CONFIG with an existing overlay config" >&2
+    exit 2
+  fi
+  case "$NAME" in before|learned|s[0-9]*|*[!A-Za-z0-9_]*)
+    echo "error: VARIANTS: '$NAME' is reserved or not a plain name (letters, digits, _)" >&2; exit 2;; esac
+  GROUPS_EXTRA="$GROUPS_EXTRA $NAME"
+done
 
 world() {  # NAME SEED N_SCENES
   [ -f "$OUT/$1/scenes/index.json" ] && return 0
@@ -60,23 +95,35 @@ unseen = [e["id"] for e in scene_entries(f"{out}/unseen/scenes") if e["labeled"]
 write_split_file(f"{out}/unseen_split.json", {"train": [], "val": [], "test": unseen})
 EOF
 
-MODELS=()
-for S in $SEEDS; do
-  R="$OUT/train_s$S"
-  RUN_ARGS="epochs=$EPOCHS scenes=$TRAIN_SCENES config=$(sha256sum configs/default.yaml | cut -c1-12)"
+fit_seed() {  # RUN_DIR SEED [OVERLAY]: train default.yaml (+ OVERLAY) unless RUN_DIR holds that fit
+  local R=$1 S=$2 RUN_ARGS
+  local CONFIGS=(--config configs/default.yaml ${3:+--config "$3"})
+  RUN_ARGS="epochs=$EPOCHS scenes=$TRAIN_SCENES config=$(cat configs/default.yaml ${3:+"$3"} | sha256sum | cut -c1-12)"
   if [ -f "$R/checkpoints/last.ckpt" ]; then
     if [ "$(cat "$R/run_args.txt" 2>/dev/null)" != "$RUN_ARGS" ]; then
       echo "error: $R was trained with other settings ($(cat "$R/run_args.txt" 2>/dev/null || echo unknown)); use another OUT" >&2
       exit 1
     fi
-  else
-    $PY -m lightning_trav fit --config configs/default.yaml --data.scenes_root "$OUT/train/scenes" \
-      --data.split_file "$OUT/train_split.json" --seed_everything "$S" --trainer.max_epochs "$EPOCHS" \
-      --trainer.default_root_dir "$R" --trainer.logger configs/logger_csv.yaml \
-      --trainer.logger.init_args.save_dir "$R" --trainer.enable_progress_bar false
-    echo "$RUN_ARGS" > "$R/run_args.txt"
+    return 0
   fi
-  MODELS+=(--model "s$S=$R/checkpoints/last.ckpt")
+  $PY -m lightning_trav fit "${CONFIGS[@]}" --data.scenes_root "$OUT/train/scenes" \
+    --data.split_file "$OUT/train_split.json" --seed_everything "$S" --trainer.max_epochs "$EPOCHS" \
+    --trainer.default_root_dir "$R" --trainer.logger configs/logger_csv.yaml \
+    --trainer.logger.init_args.save_dir "$R" --trainer.enable_progress_bar false
+  echo "$RUN_ARGS" > "$R/run_args.txt"
+}
+
+MODELS=()
+for S in $SEEDS; do
+  fit_seed "$OUT/train_s$S" "$S"
+  MODELS+=(--model "s$S=$OUT/train_s$S/checkpoints/last.ckpt")
+  for SPEC in $VARIANTS; do
+    fit_seed "$OUT/${SPEC%%=*}_s$S" "$S" "${SPEC#*=}"
+    MODELS+=(--model "${SPEC%%=*}_s$S=$OUT/${SPEC%%=*}_s$S/checkpoints/last.ckpt")
+  done
+  if [ -n "$BEFORE_DIR" ]; then
+    MODELS+=(--model "before_s$S=$BEFORE_DIR/train_s$S/checkpoints/last.ckpt")
+  fi
 done
 
 B="$OUT/benchmark"
@@ -85,11 +132,12 @@ $PY -m lightning_trav benchmark --scenes "$OUT/unseen/scenes" --split-file "$OUT
   "${MODELS[@]}" --oracle-costmap "truth=$OUT/unseen/raw/truth/{scene}_cost.tif" --k "$K" \
   --no-figures --no-progress --out "$B" > "$OUT/benchmark.log"
 
-$PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
-import csv, json, math, sys
+GROUPS_EXTRA="$GROUPS_EXTRA" $PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
+import csv, json, math, os, sys
 import numpy as np
 from lightning_trav.benchmark.stats import paired_wilcoxon
 b, wall, seeds = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+extra = os.environ.get("GROUPS_EXTRA", "").split()  # before, VARIANTS names: one row per group
 doc = json.load(open(f"{b}/table.json"))
 kinds = {m["method"]: m["kind"] for m in doc["methods"]}
 rows = list(csv.DictReader(open(f"{b}/rows.csv")))
@@ -108,7 +156,9 @@ for key, w in (("geometric", doc["geometric_weights"]), ("geometric_insample", d
         print(f"  {key} weights, site {site}: tuned on {v['tuned_on_kind']} ({v['n_trajectories']} trajectories of "
               f"{len(v['tuned_on'])} scenes): " + ", ".join(f"{f} {x:.2f}" for f, x in v["weights"].items() if x > 0))
 arr = {m: np.array([per[q][m] for q in common]) for m in kinds}  # (n, 2): d_F@1, d_F@K
-groups = {"learned": learned, **{m: [m] for m in kinds if m not in learned}}
+seeded = {"learned": learned, **{g: [f"{g}_s{s}" for s in seeds] for g in extra}}
+grouped = {m for ms in seeded.values() for m in ms}
+groups = {**seeded, **{m: [m] for m in kinds if m not in grouped}}
 def se(v): return float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
 mean = {g: [float(np.mean([arr[m][:, j].mean() for m in ms])) for j in (0, 1)] for g, ms in groups.items()}
 ora = "truth" if "truth" in groups else None
@@ -123,20 +173,21 @@ for g, ms in groups.items():
     for j in (0, 1):
         den = mean["geometric"][j] - mean[ora][j] if ora and "geometric" in mean else float("nan")
         share.append(f"{(mean[g][j] - mean[ora][j]) / den:.2f}" if ora and abs(den) > 1e-9 else "-")
-    kind = "learned" if g == "learned" else kinds[g]
-    print(f"| {g}{' (' + ', '.join(ms) + ')' if g == 'learned' else ''} | {kind} | {cells[0]} | {cells[1]} | {share[0]} | {share[1]} |")
+    kind = "learned" if g in seeded else kinds[g]
+    print(f"| {g}{' (' + ', '.join(ms) + ')' if g in seeded else ''} | {kind} | {cells[0]} | {cells[1]} | {share[0]} | {share[1]} |")
 for ref in ("geometric", "geometric_insample"):
     if ref not in arr:
         continue
-    for j, name in ((0, "d_F@1"), (1, "d_F@K")):
-        d = [arr[m][:, j] - arr[ref][:, j] for m in learned]
-        per_seed = [float(x.mean()) for x in d]
-        avg = np.mean([arr[m][:, j] for m in learned], axis=0)
-        p = paired_wilcoxon(avg, arr[ref][:, j])
-        p_seed = [paired_wilcoxon(arr[m][:, j], arr[ref][:, j]) for m in learned]
-        win = float(np.mean(avg < arr[ref][:, j]))
-        print(f"learned - {ref}, {name}: {np.mean(per_seed):+.2f} m (s.e. {se(per_seed):.2f} over seeds; per seed "
-              f"{' '.join(f'{x:+.2f}' for x in per_seed)}), Wilcoxon p {p:.2g} on the seed-averaged per-trajectory "
-              f"differences (per seed {' '.join(f'{x:.2g}' for x in p_seed)}), learned closer in {win:.2f} of queries")
+    for g, ms in seeded.items():
+        for j, name in ((0, "d_F@1"), (1, "d_F@K")):
+            d = [arr[m][:, j] - arr[ref][:, j] for m in ms]
+            per_seed = [float(x.mean()) for x in d]
+            avg = np.mean([arr[m][:, j] for m in ms], axis=0)
+            p = paired_wilcoxon(avg, arr[ref][:, j])
+            p_seed = [paired_wilcoxon(arr[m][:, j], arr[ref][:, j]) for m in ms]
+            win = float(np.mean(avg < arr[ref][:, j]))
+            print(f"{g} - {ref}, {name}: {np.mean(per_seed):+.2f} m (s.e. {se(per_seed):.2f} over seeds; per seed "
+                  f"{' '.join(f'{x:+.2f}' for x in per_seed)}), Wilcoxon p {p:.2g} on the seed-averaged per-trajectory "
+                  f"differences (per seed {' '.join(f'{x:.2g}' for x in p_seed)}), {g} closer in {win:.2f} of queries")
 EOF
 echo "results: $B (table.md, rows.csv); benchmark log: $OUT/benchmark.log"

@@ -40,11 +40,12 @@ def training_grid(scene_dirs: Sequence[str | Path], image_scale: int) -> dict:
     return {"g_res": g_res, "img_res": g_res / scale, "image_scale": scale}
 
 
-def load_init_weights(net, path: str | Path) -> None:
+def load_init_weights(net, path: str | Path) -> dict | None:
     """Copy the network weights of a TravTask checkpoint into ``net`` (weights-only read, strict).
 
     A checkpoint saved without a frozen image backbone keeps ``net``'s own backbone (it was
-    read from the weights file the config names).
+    read from the weights file the config names). Returns the checkpoint's ``grid`` (None when
+    it records none), for the caller to compare with the grid it trains on.
     """
     from lightning_trav.models.network import STATE_PREFIX, _load_checkpoint  # the one checkpoint reader
     from lightning_trav.models.state_dict import state_dict_mismatch
@@ -65,3 +66,15 @@ def load_init_weights(net, path: str | Path) -> None:
         raise InputError(f"{path}: model.init_weights does not fit the configured network ({detail}); "
                          f"it was trained with network={theirs}")
     net.load_state_dict(state, strict=True)
+    grid = ckpt.get(GRID_KEY)
+    return dict(grid) if isinstance(grid, dict) else None
+
+
+def grid_mismatch(pretrained: dict | None, training: dict | None) -> str:
+    """'' when two recorded grids share g_res and image_scale (or either is unknown), else what differs."""
+    if not pretrained or not training:
+        return ""
+    diff = [f"{k} {pretrained.get(k)} vs {training.get(k)}" for k in ("g_res", "image_scale")
+            if pretrained.get(k) is not None and training.get(k) is not None
+            and abs(float(pretrained[k]) - float(training[k])) > 1e-6 * abs(float(training[k]))]
+    return ", ".join(diff)

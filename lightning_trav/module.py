@@ -258,18 +258,20 @@ class TravTask(LightningModule):
     # -- fit preparation, route validation, what the checkpoint records ------------------------
     def _prepare_fit(self) -> None:
         """Training grid (one g_res), weights-only initialisation, the validation routes."""
-        from lightning_trav.checkpoint_extras import load_init_weights, training_grid
+        from lightning_trav.checkpoint_extras import grid_mismatch, load_init_weights, training_grid
 
         dm = getattr(self.trainer, "datamodule", None)
         if dm is not None and hasattr(dm, "split_dirs"):
             self._grid = training_grid(dm.split_dirs("train"), int(self.net.image_scale))
         if self.hparams.init_weights and self.trainer.ckpt_path is None:  # a resume restores its own weights
-            load_init_weights(self.net, self.hparams.init_weights)
+            diff = grid_mismatch(load_init_weights(self.net, self.hparams.init_weights), self._grid)
+            if diff:  # features learnt per cell (slopes, widths) do not transfer across cell sizes
+                log.warning("%s: pretrained on another grid than these scenes (%s)", self.hparams.init_weights, diff)
         if not self._select_routes():
             from lightning_trav.route_validation import FALLBACK_METRIC, METRIC, retarget_checkpoints
 
-            if self.hparams.val_routes > 0 and retarget_checkpoints(self.trainer.checkpoint_callbacks):
-                log.warning("no validation route to score: the checkpoint monitors %s instead of %s",
+            if retarget_checkpoints(self.trainer.checkpoint_callbacks):  # val_routes 0, or no route to score
+                log.warning("no validation route is scored: the checkpoint monitors %s instead of %s",
                             FALLBACK_METRIC, METRIC)
 
     def _select_routes(self) -> list:

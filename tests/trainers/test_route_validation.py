@@ -105,7 +105,7 @@ def test_no_route_anywhere_falls_back_to_val_loss(prepared_scenes: Path, tmp_pat
     rc, _, err = run_main(capsys, [
         "fit", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
         "--data.init_args.scenes_root", root, "--trainer.max_epochs", "1",
-        "--trainer.limit_train_batches", "1", "--trainer.limit_val_batches", "1",
+        "--trainer.limit_train_batches", "0.25", "--trainer.limit_val_batches", "1",
         "--model.init_args.val_maps", "0",
     ])
     assert rc == 0, err
