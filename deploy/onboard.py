@@ -82,11 +82,15 @@ def parse_pair(text: str, what: str) -> tuple[float, float]:
     return a, b
 
 
+RES_TOLERANCE = 0.01  # relative margin around the trained cell sizes
+
+
 def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch: bool = False) -> None:
     """InputError when the scene's grid or channels do not match the model's metadata.
 
-    A cell size other than the training G_res is an error unless ``allow_res_mismatch`` (then a
-    warning): the model then sees terrain at another scale, which it was not trained for.
+    A cell size outside the training G_res range (``g_res_range``, else ``g_res``; 1 % margin) is
+    an error unless ``allow_res_mismatch`` (then a warning): the model then sees terrain at a
+    scale it was not trained for.
     """
     m = session.meta
     if list(m.lidar_channels) != list(LIDAR_CHANNELS):
@@ -94,8 +98,10 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
             f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}"
         )
     g_res_m = scene.grid.res * linear_unit_to_metres(scene.grid.crs)
-    if m.g_res is not None and abs(g_res_m - m.g_res) > 0.01 * m.g_res:
-        msg = f"{scene.path}: scene cell size {g_res_m:.3f} m differs from the model's G_res {m.g_res:.3f} m"
+    lo, hi = m.g_res_range if m.g_res_range else (m.g_res, m.g_res)
+    if lo is not None and not (lo * (1 - RES_TOLERANCE) <= g_res_m <= hi * (1 + RES_TOLERANCE)):
+        trained = f"{lo:.3f}-{hi:.3f} m" if hi > lo else f"{lo:.3f} m"
+        msg = f"{scene.path}: scene cell size {g_res_m:.3f} m is outside the model's training G_res {trained}"
         if not allow_res_mismatch:
             raise InputError(msg + " (pass --allow-res-mismatch to run anyway)")
         print(f"warning: {msg}; running anyway (--allow-res-mismatch)", file=sys.stderr)

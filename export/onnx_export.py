@@ -139,12 +139,17 @@ def grid_from_checkpoint(grid: dict | None, net: nn.Module, g_res_flag: float | 
     if scale is not None and int(scale) != int(net.image_scale):
         raise InputError(f"{source}: checkpoint grid image_scale {scale} differs from the network's {net.image_scale}")
     img_res = grid.get("img_res")
+    rng = grid.get("g_res_range")
+    ok_rng = isinstance(rng, (list, tuple)) and len(rng) == 2 and all(isinstance(v, (int, float)) and v > 0
+                                                                     for v in rng)
     return {"g_res": float(g_res) if g_res is not None else g_res_flag,
-            "img_res": float(img_res) if isinstance(img_res, (int, float)) and img_res > 0 else None}
+            "img_res": float(img_res) if isinstance(img_res, (int, float)) and img_res > 0 else None,
+            "g_res_range": [float(rng[0]), float(rng[1])] if ok_rng else None}
 
 
 def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset: int, exporter: str,
-               g_res: float | None, img_res: float | None = None) -> ModelMeta:
+               g_res: float | None, img_res: float | None = None,
+               g_res_range: list[float] | None = None) -> ModelMeta:
     """The metadata of an export of ``net``.
 
     The hard constraints are the hparams' ``constraints`` (the defaults for a model trained
@@ -159,7 +164,7 @@ def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset
         image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),
         tile=int(tile), fixed_tile=not dynamic, multiple=size_multiple(net), opset=int(opset), exporter=exporter,
         training_config_hash=config_hash(cfg), training_config=cfg, version=lightning_trav.__version__,
-        img_res=img_res, constraints=constraints.to_dict(),
+        img_res=img_res, g_res_range=g_res_range, constraints=constraints.to_dict(),
     )
 
 
@@ -195,6 +200,7 @@ def export_network(
     exporter: str = "dynamo",
     g_res: float | None = None,
     img_res: float | None = None,
+    g_res_range: list[float] | None = None,
     precision: str | None = None,
     parity_atol: float = PARITY_ATOL,
     log=print,
@@ -215,7 +221,7 @@ def export_network(
         tile = round_up(int(tile or DEFAULT_TILE), m)
     ex_tile = tile if fixed else min(tile, round_up(64, m))  # dynamic: small example, any size at runtime
     meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res,
-                      img_res=img_res)
+                      img_res=img_res, g_res_range=g_res_range)
     with atomic_path(out) as tmp:
         torch_to_onnx(net, tmp, tile=ex_tile, dynamic=dynamic, opset=opset, exporter=exporter)
         model = onnx.load(str(tmp))
@@ -273,7 +279,8 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = Fals
     net, hparams = network_from_checkpoint(ckpt, trusted=trusted)
     raw = _load_checkpoint(Path(ckpt), trusted)  # the one checkpoint reader; the grid is not in the hparams
     grid = grid_from_checkpoint(raw.get("grid") if isinstance(raw, dict) else None, net, g_res, str(ckpt))
-    return export_network(net, out, hparams, g_res=grid["g_res"], img_res=grid["img_res"], **kw)
+    return export_network(net, out, hparams, g_res=grid["g_res"], img_res=grid["img_res"],
+                          g_res_range=grid["g_res_range"], **kw)
 
 
 __all__ = ["DEFAULT_OPSET", "ExportError", "ExportResult", "export_checkpoint", "export_network"]

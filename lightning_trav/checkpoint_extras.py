@@ -1,8 +1,9 @@
 """What a training checkpoint records besides weights, and weights-only initialisation from one.
 
-* ``checkpoint["grid"]``: the LiDAR cell size the model was trained at (``g_res``, metres), the
-  imagery resolution it saw (``img_res`` = g_res / image_scale) and ``image_scale``. The exporter
-  writes it into the ONNX metadata, and onboard refuses a scene of another cell size.
+* ``checkpoint["grid"]``: the LiDAR cell sizes the model was trained at (``g_res``, the median
+  over the training scenes, and ``g_res_range`` [min, max], metres), the imagery resolution it
+  saw (``img_res`` = g_res / image_scale) and ``image_scale``. The exporter writes it into the
+  ONNX metadata, and onboard refuses a scene whose cell size lies outside the trained range.
 * :func:`load_init_weights`: the network of a TravTask checkpoint, weights only (no optimiser,
   epoch or schedule), strict about the architecture: the fine-tuning half of pretrain/fine-tune.
 """
@@ -12,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from lightning_trav import InputError
 from lightning_trav.data.scene import read_meta
 
@@ -19,25 +22,20 @@ GRID_KEY = "grid"  # checkpoint key the exporter reads
 
 
 def training_grid(scene_dirs: Sequence[str | Path], image_scale: int) -> dict:
-    """``{"g_res", "img_res", "image_scale"}`` of the training scenes; InputError naming two that differ.
+    """``{"g_res", "g_res_range", "img_res", "image_scale"}`` of the training scenes.
 
-    A network learns features at one cell size (slopes, step heights and widths are per cell),
-    so every training scene must share ``g_res``.
+    The method sets each scene's cell size from its point density (>= 15 points a cell), so
+    training scenes differ in ``g_res``; the model has seen terrain at the recorded range of
+    cell sizes, and a robot scene outside it is refused (per-cell slopes, steps and widths scale
+    with the cell). ``g_res`` is the median.
     """
     dirs = [Path(d) for d in scene_dirs]
     if not dirs:
         raise InputError("training split: no scenes to record the grid from")
-    first = read_meta(dirs[0])
-    g_res = float(first.g_res)
-    for d in dirs[1:]:
-        other = float(read_meta(d).g_res)
-        if abs(other - g_res) > 1e-6 * g_res:
-            raise InputError(
-                f"{d}: g_res {other:g} m differs from {dirs[0]} ({g_res:g} m); "
-                f"all training scenes must share one LiDAR cell size (prepare them with the same --g-res)"
-            )
+    sizes = sorted(float(read_meta(d).g_res) for d in dirs)
+    g_res = float(np.median(sizes))
     scale = int(image_scale)
-    return {"g_res": g_res, "img_res": g_res / scale, "image_scale": scale}
+    return {"g_res": g_res, "g_res_range": [sizes[0], sizes[-1]], "img_res": g_res / scale, "image_scale": scale}
 
 
 def load_init_weights(net, path: str | Path) -> dict | None:
@@ -71,7 +69,7 @@ def load_init_weights(net, path: str | Path) -> dict | None:
 
 
 def grid_mismatch(pretrained: dict | None, training: dict | None) -> str:
-    """'' when two recorded grids share g_res and image_scale (or either is unknown), else what differs."""
+    """'' when two recorded grids share the median g_res and image_scale (or either is unknown), else what differs."""
     if not pretrained or not training:
         return ""
     diff = [f"{k} {pretrained.get(k)} vs {training.get(k)}" for k in ("g_res", "image_scale")

@@ -39,6 +39,7 @@ class ModelMeta:
     # defaults (a model exported before they were recorded)
     constraints: dict = field(default_factory=dict)
     img_res: float | None = None  # imagery pixel size (m) at training (g_res / image_scale); None if unknown
+    g_res_range: list[float] | None = None  # [min, max] training cell sizes (m); None: only g_res is known
     inputs: list[str] = field(default_factory=lambda: list(INPUT_NAMES))
     outputs: list[str] = field(default_factory=lambda: list(OUTPUT_NAMES))
     format: str = FORMAT

@@ -14,7 +14,8 @@ from lightning_trav.runtime.metadata import ModelMeta
 
 def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,
                    g_res: float | None = 1.0, seed: int = 0, opset: int = 18, lethal_water: bool = False,
-                   lidar_channels: list[str] | None = None, constraints: dict | None = None) -> Path:
+                   lidar_channels: list[str] | None = None, constraints: dict | None = None,
+                   g_res_range: list[float] | None = None) -> Path:
     """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal.
 
     ``lethal_water``: T is exactly 0 (cost 1, lethal) on and next to OSM water cells.
@@ -61,6 +62,7 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
         image_std=[0.229, 0.224, 0.225],
         image_scale=s,
         g_res=g_res,
+        g_res_range=g_res_range,
         tile=tile,
         fixed_tile=fixed_tile,
         multiple=1,

@@ -9,8 +9,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from deploy.onboard import cli
+from deploy.onboard import check_scene_matches, cli
+from lightning_trav import InputError
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.crs import from_wgs84, to_wgs84
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
@@ -69,6 +71,18 @@ def test_onboard_writes_every_output(tiny_model, prepared_scenes, tmp_path, caps
     assert summary["constraints"] == Constraints().to_dict() and summary["unknown_cells"] == 0
 
 
+def test_a_scene_inside_the_trained_cell_size_range_is_accepted(prepared_scenes, tmp_path) -> None:
+    from lightning_trav.data.scene import load_scene
+    from lightning_trav.runtime.session import ModelSession
+
+    scene = load_scene(scene_dir(prepared_scenes))
+    assert scene.grid.res == 1.0
+    wide = ModelSession(make_tiny_onnx(tmp_path / "wide.onnx", g_res=1.2, g_res_range=[0.9, 1.5]))
+    check_scene_matches(scene, wide)  # 1 m lies in the trained 0.9-1.5 m
+    with pytest.raises(InputError, match="outside the model's training G_res 1.200 m"):
+        check_scene_matches(scene, ModelSession(make_tiny_onnx(tmp_path / "one.onnx", g_res=1.2)))
+
+
 def test_default_start_is_scene_centre(tiny_model, prepared_scenes, tmp_path) -> None:
     sc = scene_dir(prepared_scenes)
     out = tmp_path / "o"
@@ -94,6 +108,8 @@ def test_bad_inputs(tiny_model, prepared_scenes, tmp_path, capsys) -> None:
     corrupt.write_bytes(b"\x08\x07garbage" * 50)
     _fails(["--model", str(corrupt), *base], out, capsys, "not a loadable ONNX model")
     _fails(["--model", str(make_tiny_onnx(tmp_path / "g2.onnx", g_res=2.0)), *base], out, capsys, "G_res")
+    narrow = make_tiny_onnx(tmp_path / "g3.onnx", g_res=2.0, g_res_range=[1.5, 3.0])  # scene at 1 m: outside
+    _fails(["--model", str(narrow), *base], out, capsys, "outside the model's training G_res 1.500-3.000 m")
     _fails(["--model", str(make_tiny_onnx(tmp_path / "ch.onnx", lidar_channels=["height"] * 8)), *base], out, capsys,
            "channel order")
     _fails(["--model", str(tiny_model), "--scene", str(tmp_path), *goal], out, capsys, "not a prepared scene")

@@ -8,7 +8,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 import torch
 
 from lightning_trav.route_validation import METRIC, score_routes, select_routes
@@ -38,7 +37,7 @@ def test_fit_writes_t_maps_as_pngs_for_the_csv_logger(trained: dict) -> None:
 def test_checkpoint_records_the_grid_and_the_constraints(trained: dict, prepared_scenes: Path) -> None:
     ckpt = torch.load(trained["ckpt"], map_location="cpu", weights_only=True)
     # tests.helpers scenes: 1 m cells, imagery x2; the default network sees imagery at x2
-    assert ckpt["grid"] == {"g_res": 1.0, "img_res": 0.5, "image_scale": 2}
+    assert ckpt["grid"] == {"g_res": 1.0, "g_res_range": [1.0, 1.0], "img_res": 0.5, "image_scale": 2}
     assert Constraints.from_dict(ckpt["hyper_parameters"]["constraints"]) == Constraints()
 
 
@@ -78,14 +77,12 @@ def test_score_routes_plans_on_the_constrained_cost(tmp_path: Path) -> None:
     assert blocked.failed == 2 and math.isnan(blocked.mean)
 
 
-def test_training_scenes_of_two_cell_sizes_are_refused(tmp_path: Path) -> None:
-    from lightning_trav import InputError
+def test_training_grid_records_the_median_and_range_of_cell_sizes(tmp_path: Path) -> None:
     from lightning_trav.checkpoint_extras import training_grid
 
     dirs = _scenes(tmp_path, [1, 1, 1], res=[1.0, 1.0, 0.5])
-    assert training_grid(dirs[:2], 2) == {"g_res": 1.0, "img_res": 0.5, "image_scale": 2}
-    with pytest.raises(InputError, match=r"s02.*g_res 0.5 m differs from .*s00 \(1 m\)"):
-        training_grid(dirs, 2)
+    assert training_grid(dirs[:2], 2) == {"g_res": 1.0, "g_res_range": [1.0, 1.0], "img_res": 0.5, "image_scale": 2}
+    assert training_grid(dirs, 2) == {"g_res": 1.0, "g_res_range": [0.5, 1.0], "img_res": 0.5, "image_scale": 2}
 
 
 def test_no_route_anywhere_falls_back_to_val_loss(prepared_scenes: Path, tmp_path: Path, capsys) -> None:
