@@ -25,6 +25,9 @@
 #        BEFORE_DIR: an earlier run's folder (e.g. runs/full) whose train_s<seed>/checkpoints/last.ckpt
 #          are scored as rows before_s<seed> (not retrained); its prepared worlds are linked into
 #          OUT when OUT has none, so every row plans on the same unseen world
+#        JOBS: fits run at once (default 1; each then gets 2/JOBS torch threads on this 2-core box)
+#   The learned rows score each fit's selected checkpoint (the ModelCheckpoint's best by
+#   val_dfrechet_m), not its last epoch; BEFORE_DIR rows score that run's last.ckpt as it did.
 #   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
 # Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
 # with other settings. About 30 CPU-minutes with the defaults (69 min wall on 2 shared cores; README).
@@ -106,20 +109,42 @@ fit_seed() {  # RUN_DIR SEED [OVERLAY]: train default.yaml (+ OVERLAY) unless RU
     fi
     return 0
   fi
+  mkdir -p "$R"
   $PY -m lightning_trav fit "${CONFIGS[@]}" --data.scenes_root "$OUT/train/scenes" \
     --data.split_file "$OUT/train_split.json" --seed_everything "$S" --trainer.max_epochs "$EPOCHS" \
     --trainer.default_root_dir "$R" --trainer.logger configs/logger_csv.yaml \
-    --trainer.logger.init_args.save_dir "$R" --trainer.enable_progress_bar false
+    --trainer.logger.init_args.save_dir "$R" --trainer.enable_progress_bar false > "$R/fit.log" 2>&1 \
+    || { echo "error: fit $R failed; see $R/fit.log" >&2; tail -5 "$R/fit.log" >&2; return 1; }
   echo "$RUN_ARGS" > "$R/run_args.txt"
 }
 
+selected() {  # RUN_DIR: the checkpoint the fit's ModelCheckpoint kept (its monitor's best), else last.ckpt
+  local best
+  best=$(ls "$1"/checkpoints/*.ckpt 2>/dev/null | grep -v '/last\(-v[0-9]*\)\?\.ckpt$' | head -1 || true)
+  echo "${best:-$1/checkpoints/last.ckpt}"
+}
+
+JOBS=${JOBS:-1}
+THREADS=$(( 2 / JOBS > 0 ? 2 / JOBS : 1 ))
+FITS=()
+for S in $SEEDS; do
+  FITS+=("$OUT/train_s$S $S")
+  for SPEC in $VARIANTS; do FITS+=("$OUT/${SPEC%%=*}_s$S $S ${SPEC#*=}"); done
+done
+RUNNING=0
+for F in "${FITS[@]}"; do
+  # shellcheck disable=SC2086  # F is "RUN_DIR SEED [OVERLAY]"
+  OMP_NUM_THREADS=$THREADS fit_seed $F &
+  RUNNING=$((RUNNING + 1))
+  if [ "$RUNNING" -ge "$JOBS" ]; then wait -n; RUNNING=$((RUNNING - 1)); fi
+done
+while [ "$RUNNING" -gt 0 ]; do wait -n; RUNNING=$((RUNNING - 1)); done
+
 MODELS=()
 for S in $SEEDS; do
-  fit_seed "$OUT/train_s$S" "$S"
-  MODELS+=(--model "s$S=$OUT/train_s$S/checkpoints/last.ckpt")
+  MODELS+=(--model "s$S=$(selected "$OUT/train_s$S")")
   for SPEC in $VARIANTS; do
-    fit_seed "$OUT/${SPEC%%=*}_s$S" "$S" "${SPEC#*=}"
-    MODELS+=(--model "${SPEC%%=*}_s$S=$OUT/${SPEC%%=*}_s$S/checkpoints/last.ckpt")
+    MODELS+=(--model "${SPEC%%=*}_s$S=$(selected "$OUT/${SPEC%%=*}_s$S")")
   done
   if [ -n "$BEFORE_DIR" ]; then
     MODELS+=(--model "before_s$S=$BEFORE_DIR/train_s$S/checkpoints/last.ckpt")
