@@ -57,24 +57,8 @@ def test_tuning_never_reads_a_test_trajectory(tmp_path, prepared_scenes, monkeyp
     assert "global: train split of every site" in (out / "table.md").read_text()
     # only the explicit flag reads them, and its row is labelled optimistic
     seen.clear()
-    assert (
-        cli(
-            [
-                "--scenes",
-                str(prepared_scenes),
-                "--out",
-                str(tmp_path / "res2"),
-                "--no-progress",
-                "--no-figures",
-                *FAST,
-                "--methods",
-                "geometric",
-                "uniform",
-                "--tune-in-sample",
-            ]
-        )
-        == 0
-    )
+    argv = ["--scenes", str(prepared_scenes), "--out", str(tmp_path / "res2"), "--no-progress", "--no-figures", *FAST]
+    assert cli([*argv, "--methods", "geometric", "uniform", "--tune-in-sample"]) == 0
     assert {s for s, _ in seen} & test_ids
     doc = json.loads((tmp_path / "res2" / "table.json").read_text())
     kinds = {m["method"]: m["kind"] for m in doc["methods"]}

@@ -165,27 +165,9 @@ def test_deploy_runs_without_torch(tiny_model, prepared_scenes, tmp_path) -> Non
     out = tmp_path / "out"
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            NO_TORCH,
-            "--model",
-            str(tiny_model),
-            "--scene",
-            str(sc),
-            "--goal-utm",
-            utm_of(sc, 8, 50),
-            "--out",
-            str(out),
-            "--k",
-            "2",
-            "--no-png",
-        ],
-        cwd=root,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
+        [sys.executable, "-c", NO_TORCH, "--model", str(tiny_model), "--scene", str(sc),
+         "--goal-utm", utm_of(sc, 8, 50), "--out", str(out), "--k", "2", "--no-png"],
+        cwd=root, capture_output=True, text=True, timeout=120, check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "route.csv").is_file() and (out / "costmap.tif").is_file()
@@ -202,28 +184,9 @@ def test_jsonl_mode_replans_without_the_network(tiny_model, prepared_scenes, tmp
     ]
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "deploy.onboard",
-            "--model",
-            str(tiny_model),
-            "--scene",
-            str(sc),
-            "--goal-utm",
-            f"{float(ox) + 25},{float(oy)}",
-            "--out",
-            str(tmp_path / "o"),
-            "--k",
-            "1",
-            "--no-png",
-            "--jsonl",
-        ],
-        cwd=root,
-        input="\n".join(json.dumps(m) for m in msgs) + "\n",
-        capture_output=True,
-        text=True,
-        timeout=120,
+        [sys.executable, "-m", "deploy.onboard", "--model", str(tiny_model), "--scene", str(sc), "--goal-utm",
+         f"{float(ox) + 25},{float(oy)}", "--out", str(tmp_path / "o"), "--k", "1", "--no-png", "--jsonl"],
+        cwd=root, input="\n".join(json.dumps(m) for m in msgs) + "\n", capture_output=True, text=True, timeout=120,
         check=False,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]

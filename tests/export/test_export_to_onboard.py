@@ -11,6 +11,7 @@ import pytest
 from deploy.onboard import cli as onboard
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.crs import to_wgs84
+from lightning_trav.runtime.constraints import Constraints, constrained_cost
 
 
 def _latlon(grid, row: int, col: int) -> str:
@@ -39,8 +40,8 @@ def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared
     assert summary["start_cell"] == [60, 3] and summary["goal_cell"] == [4, 60]
     assert summary["config_hash"] and 1 <= len(summary["routes"]) <= 4
     # The written costmap is 1 - T of the checkpoint's network on this scene's imagery and LiDAR
-    # (same tiling, torch instead of onnxruntime): channel order, imagery scaling and orientation,
-    # and the LiDAR stack all reach the robot as in training.
+    # (same tiling, torch instead of onnxruntime) under the model's hard constraints: channel
+    # order, imagery scaling and orientation, and the LiDAR stack all reach the robot as in training.
     net, _ = network_from_checkpoint(small_ckpt)
 
     def torch_run(image, lidar):
@@ -50,34 +51,19 @@ def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared
     t = tiled_predict(torch_run, scene.rgb, build_lidar_stack(scene.rasters, scene.meta.height_offset), 2, tile=32,
                       overlap=8, multiple=net.size_multiple)
     cost, _ = read_costmap(out / "costmap.tif")
-    assert np.ptp(t) > 0.3 and np.abs(cost - (1.0 - t)).max() < 1e-4
+    assert summary["constraints"] == Constraints().to_dict()  # the checkpoint records none: the defaults
+    want = constrained_cost(np.clip(1.0 - t.astype(np.float64), 0.0, 1.0), scene.rasters)
+    assert (want == 1.0).any()  # the scene's OSM water
+    assert np.ptp(t) > 0.3 and np.abs(cost - want).max() < 1e-4
     # The chosen route is the cheapest route on that costmap (A* on it, independently)
-    best = astar(np.clip(1.0 - t.astype(np.float64), 0.0, 1.0), (60, 3), (4, 60))
+    best = astar(want, (60, 3), (4, 60))
     r0 = summary["routes"][0]
     assert r0["length_m"] == pytest.approx(path_length(best.cells, 1.0), abs=1e-3)
-    assert r0["mean_cost"] == pytest.approx(path_mean_cost(1.0 - t, best.cells), abs=1e-4)
+    assert r0["mean_cost"] == pytest.approx(path_mean_cost(want, best.cells), abs=1e-4)
     assert (out / "routes.png").stat().st_size > 10_000
     # the fp16 variant plans too, on nearly the same costmap
-    assert (
-        onboard(
-            [
-                "--model",
-                str(small_onnx.with_name("model.fp16.onnx")),
-                "--scene",
-                str(sc),
-                "--goal",
-                _latlon(g, 4, 60),
-                "--out",
-                str(tmp_path / "fp16"),
-                "--no-png",
-                "--tile",
-                "32",
-                "--overlap",
-                "8",
-            ]
-        )
-        == 0
-    )
+    fp16 = ["--model", str(small_onnx.with_name("model.fp16.onnx")), "--scene", str(sc), "--goal", _latlon(g, 4, 60)]
+    assert onboard([*fp16, "--out", str(tmp_path / "fp16"), "--no-png", "--tile", "32", "--overlap", "8"]) == 0
     half, _ = read_costmap(tmp_path / "fp16" / "costmap.tif")
     assert np.abs(half - cost).max() < 0.02 * np.ptp(t)
 
@@ -98,18 +84,8 @@ def test_onboard_plans_on_prepared_autzen(real_data: Path, small_onnx, tmp_path)
     far = np.argmax(rows - cols)  # a valid cell towards the bottom-left corner
     goal = _latlon(g, int(rows[far]), int(cols[far]))
     out = tmp_path / "out"
-    argv = [
-        "--model",
-        str(small_onnx),
-        "--scene",
-        str(scenes / "autzen"),
-        "--goal",
-        goal,
-        "--out",
-        str(out),
-        "--k",
-        "2",
-    ]
+    argv = ["--model", str(small_onnx), "--scene", str(scenes / "autzen"), "--goal", goal, "--out", str(out)]
+    argv += ["--k", "2"]
     assert onboard(argv) == 2 and not out.exists()  # exported at G_res 1 m; Autzen's cells are coarser
     assert onboard(argv + ["--allow-res-mismatch"]) == 0
     summary = json.loads((out / "summary.json").read_text())
