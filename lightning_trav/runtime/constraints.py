@@ -11,8 +11,8 @@ evaluated with. Torch-free (numpy + scipy).
 
 The slope and step checks are off by default: a prepared scene's ``height`` is the mean of all
 LiDAR returns and ``slope`` the normal of a plane fitted to them, canopy and shrubs included, so
-on the synthetic world (``benchmarks/bench_constraints.py``) a 30 degree slope limit makes 28 % of
-driven cells lethal and a 0.5 m step limit 43 %. They suit scenes whose height is bare ground.
+on the synthetic world (``benchmarks/bench_constraints.py``) a 30 degree slope limit makes 29 % of
+driven cells lethal and a 0.5 m step limit 44 %. They suit scenes whose height is bare ground.
 """
 
 from __future__ import annotations
