@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from deploy.onboard import imagery_at_scale
+from deploy.imagery import imagery_at_scale
 from lightning_trav.data.channels import rgb_to_float
 from lightning_trav.data.dataset import resample_imagery
 
