@@ -36,6 +36,10 @@ STEPS = tuple(math.hypot(dr, dc) for dr, dc in MOVES)
 # Cost-to-go of cells that cannot reach the goal: finite, so log-sum-exp and its gradient stay
 # NaN-free (exp(-BIG) underflows to an exact 0), and far above any reachable value.
 BIG = 1e6
+# Backups stop early once no value moved by more than CONVERGED nats in a backup (checked every
+# CHECK_EVERY backups): a factor exp(1e-4) on a route's probability.
+CONVERGED = 1e-4
+CHECK_EVERY = 4
 
 
 def default_iterations(height: int, width: int) -> int:
@@ -54,6 +58,17 @@ def edge_costs(cost: torch.Tensor, beta: float, length_weight: float) -> torch.T
     return torch.stack(out, 0)
 
 
+class _Padded:
+    """An (N, H, W) field inside a border of BIG, with a view of it shifted by each move."""
+
+    def __init__(self, like: torch.Tensor) -> None:
+        """Buffer for fields shaped like ``like`` (..., N, H, W)."""
+        n, h, w = like.shape[-3:]
+        self.full = like.new_full((n, h + 2, w + 2), BIG)
+        self.inner = self.full[:, 1:-1, 1:-1]
+        self.shifted = [self.full[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr, dc in MOVES]
+
+
 class _Backup:
     """Reusable buffers for q(a, s) = edge cost of move a from s + V of the cell it reaches.
 
@@ -62,17 +77,16 @@ class _Backup:
     """
 
     def __init__(self, edge_cost: torch.Tensor) -> None:
+        """Buffers shaped like ``edge_cost`` (8, N, H, W)."""
         self.edge_cost = edge_cost
-        _, n, h, w = edge_cost.shape
         self.q = torch.empty_like(edge_cost)
-        self.vp = edge_cost.new_full((n, h + 2, w + 2), BIG)
+        self.v = _Padded(edge_cost)
 
     def neighbour_costs(self, v: torch.Tensor) -> torch.Tensor:
-        """Q (8, N, H, W) for the values ``v`` (N, H, W); valid until the next call."""
-        h, w = v.shape[-2:]
-        self.vp[:, 1:-1, 1:-1] = v
-        for a, (dr, dc) in enumerate(MOVES):
-            torch.add(self.edge_cost[a], self.vp[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w], out=self.q[a])
+        """Neighbour costs q (8, N, H, W) for the values ``v`` (N, H, W); valid until the next call."""
+        self.v.inner.copy_(v)
+        for a, nb in enumerate(self.v.shifted):
+            torch.add(self.edge_cost[a], nb, out=self.q[a])
         return self.q
 
     def soft_min(self, v: torch.Tensor) -> torch.Tensor:
@@ -80,13 +94,13 @@ class _Backup:
         q = self.neighbour_costs(v)
         m = q.amin(0)
         # exponents below -80 add under e^-80 relative: clamping them keeps exp off denormals
-        q.sub_(m).neg_().clamp_(min=-80.0).exp_()
+        torch.sub(m, q, out=q).clamp_(min=-80.0).exp_()
         return m - q.sum(0).log_()
 
     def policy(self, v_prev: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """pi(a|s) = exp(V(s) - q(a, s)) (8, N, H, W) of the backup v_prev -> v; valid until the next call."""
         q = self.neighbour_costs(v_prev)
-        return q.sub_(v).neg_().clamp_(min=-80.0, max=0.0).exp_()
+        return torch.sub(v, q, out=q).clamp_(min=-80.0, max=0.0).exp_()
 
 
 class _SoftValueIteration(torch.autograd.Function):
@@ -102,9 +116,12 @@ class _SoftValueIteration(torch.autograd.Function):
         backup = _Backup(edge_cost)
         v = fixed
         values = [v]
-        for _ in range(iterations):
+        for k in range(1, iterations + 1):
             v = torch.where(keep, fixed, backup.soft_min(v).clamp_(max=BIG))
             values.append(v)
+            # Converged (every route the horizon allows is in): the remaining backups change nothing.
+            if k % CHECK_EVERY == 0 and float((v - values[-2]).abs().max()) <= CONVERGED:
+                break
         ctx.save_for_backward(edge_cost, keep, *values)
         return v
 
@@ -112,19 +129,18 @@ class _SoftValueIteration(torch.autograd.Function):
     def backward(ctx, grad_v: torch.Tensor):  # noqa: D102
         edge_cost, keep, *values = ctx.saved_tensors
         backup = _Backup(edge_cost)
-        n, h, w = grad_v.shape
         d_edge = torch.zeros_like(edge_cost)
-        gp = grad_v.new_zeros(n, h + 2, w + 2)
+        into = _Padded(edge_cost)  # collects the flow into each cell from its neighbours
         g = grad_v
         for k in range(len(values) - 1, 0, -1):
             # Only backed-up cells depend on the inputs: not the goal, banned or unreached ones.
             g = torch.where(keep | (values[k] >= BIG), 0.0, g)
             flow = backup.policy(values[k - 1], values[k]).mul_(g)  # expected use of each move
             d_edge += flow
-            gp.zero_()
-            for a, (dr, dc) in enumerate(MOVES):
-                gp[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] += flow[a]
-            g = gp[:, 1:-1, 1:-1].clone()
+            into.full.zero_()
+            for a, nb in enumerate(into.shifted):
+                nb += flow[a]
+            g = into.inner.clone()
         return d_edge, None, None, None
 
 
@@ -133,8 +149,8 @@ def soft_values(
 ) -> torch.Tensor:
     """(N, H, W) soft cost-to-go toward ``goal`` (N,) flat cell indices, after ``iterations`` backups.
 
-    ``allowed`` (N, H, W) bool restricts routes to its cells (the goal must be inside it).
-    Differentiable in ``edge_cost`` (the MaxEnt gradient, see ``_SoftValueIteration``).
+    Fewer backups when the values have converged before (see ``CONVERGED``). ``allowed``
+    (N, H, W) bool restricts routes to its cells (the goal must be inside it). Differentiable in ``edge_cost`` (the MaxEnt gradient, see ``_SoftValueIteration``).
     """
     _, n, h, w = edge_cost.shape
     at_goal = F.one_hot(goal, h * w).view(n, h, w).bool()
@@ -228,4 +244,7 @@ def maxent_irl_term(
     cost = 1.0 - trav[idx, 0].float()
     nll = maxent_irl_nll(cost, start[idx], goal[idx], corridor, beta=beta, length_weight=length_weight,
                          iterations=n_iter)
-    return nll.sum() / demo.flatten(1).sum().clamp_min(1)
+    # A corridor that does not join its ends (a broken mask) has no routes: leave it out.
+    joined = nll < 0.5 * BIG
+    cells = (demo.flatten(1).sum(1) * joined).sum()
+    return torch.where(joined, nll, 0.0).sum() / cells.clamp_min(1)
