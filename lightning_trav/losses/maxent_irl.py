@@ -150,7 +150,8 @@ def soft_values(
     """(N, H, W) soft cost-to-go toward ``goal`` (N,) flat cell indices, after ``iterations`` backups.
 
     Fewer backups when the values have converged before (see ``CONVERGED``). ``allowed``
-    (N, H, W) bool restricts routes to its cells (the goal must be inside it). Differentiable in ``edge_cost`` (the MaxEnt gradient, see ``_SoftValueIteration``).
+    (N, H, W) bool restricts routes to its cells (the goal must be inside it). Differentiable
+    in ``edge_cost`` (the MaxEnt gradient, see ``_SoftValueIteration``).
     """
     _, n, h, w = edge_cost.shape
     at_goal = F.one_hot(goal, h * w).view(n, h, w).bool()
