@@ -182,12 +182,12 @@ def test_term_skips_crops_without_a_demonstration_and_stays_finite():
     kw = {"beta": 20.0, "length_weight": LW, "corridor_radius": 1}
     both = maxent_irl_term(trav, batch, **kw)
     alone = maxent_irl_term(trav[:1], {k: v[:1] for k, v in batch.items()}, **kw)
-    assert float(both) == pytest.approx(float(alone), rel=1e-6) and float(both) > 0
+    assert float(both.detach()) == pytest.approx(float(alone.detach()), rel=1e-6) and float(both.detach()) > 0
     both.backward()
     assert torch.isfinite(trav.grad).all() and float(trav.grad[1].abs().sum()) == 0.0
     empty = _batch(h, w, [[], []])
     zero = maxent_irl_term(trav, empty, **kw)
-    assert float(zero) == 0.0 and zero.requires_grad
+    assert float(zero.detach()) == 0.0 and zero.requires_grad
 
 
 def test_term_saturated_map_and_winding_demonstration_stay_finite():
@@ -206,7 +206,7 @@ def test_term_saturated_map_and_winding_demonstration_stay_finite():
         trav[0, 0, r, c] = 1.0  # T exactly 0 and 1: cost 1 off the demonstration, 0 on it
     trav.requires_grad_(True)
     out = maxent_irl_term(trav, _batch(h, w, [links]), beta=20.0, length_weight=LW, corridor_radius=0)
-    assert math.isfinite(float(out)) and float(out) < BIG
+    assert math.isfinite(float(out.detach())) and float(out.detach()) < BIG
     out.backward()
     assert torch.isfinite(trav.grad).all()
 
