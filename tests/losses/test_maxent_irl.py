@@ -232,4 +232,4 @@ def test_term_leaves_out_a_corridor_that_does_not_join_its_ends():
     kw = {"beta": 20.0, "length_weight": LW, "corridor_radius": 0}
     both = maxent_irl_term(trav, _batch(h, w, [line, broken]), **kw)
     alone = maxent_irl_term(trav[:1], _batch(h, w, [line]), **kw)
-    assert float(both) == pytest.approx(float(alone), rel=1e-6)
+    assert float(both.detach()) == pytest.approx(float(alone.detach()), rel=1e-6)
