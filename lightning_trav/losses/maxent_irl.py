@@ -14,11 +14,11 @@ a corridor), not an ordered path, so its likelihood is that of the routes stayin
 
     nll = V_corridor(start) - V(start) = -log P(route inside the demonstration corridor) >= 0.
 
-Autograd through the backups gives the MaxEnt gradient exactly: d nll / d c(s) = beta * (mu_D(s) - E[D](s)),
-with E[D] the expected visitation of the soft-optimal routes from the start and mu_D that of the
-routes restricted to the corridor (the demonstration's own cells when it is a simple chain);
-a cell's visitation counts half of the length of each step into and out of it, so the visitation
-of a route sums to its length in cells.
+The backward pass (``_SoftValueIteration``) gives the MaxEnt gradient exactly,
+d nll / d c(s) = beta * (mu_D(s) - E[D](s)), with E[D] the expected visitation of the
+soft-optimal routes from the start and mu_D that of the routes restricted to the corridor (the
+demonstration's own cells when it is a simple chain); a cell's visitation counts half of the
+length of each step into and out of it, so the visitation of a route sums to its length in cells.
 """
 
 from __future__ import annotations
