@@ -25,6 +25,8 @@
 #        BEFORE_DIR: an earlier run's folder (e.g. runs/full) whose train_s<seed>/checkpoints/last.ckpt
 #          are scored as rows before_s<seed> (not retrained); its prepared worlds are linked into
 #          OUT when OUT has none, so every row plans on the same unseen world
+#        CKPT: which checkpoint of each fit of this run is scored: best (default: the one its
+#          checkpoint callback selected, by val_dfrechet_m in default.yaml) or last (last.ckpt)
 #   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
 # Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
 # with other settings. About 30 CPU-minutes with the defaults (69 min wall on 2 shared cores; README).
@@ -42,6 +44,8 @@ fi
 K=${K:-4}
 PY=${PY:-.venv/bin/python}
 VARIANTS=${VARIANTS:-}
+CKPT=${CKPT:-best}
+case "$CKPT" in best|last) ;; *) echo "error: CKPT: '$CKPT' is not best or last" >&2; exit 2;; esac
 BEFORE_DIR=${BEFORE_DIR:-}
 mkdir -p "$OUT"
 T0=$(date +%s)
@@ -113,13 +117,26 @@ fit_seed() {  # RUN_DIR SEED [OVERLAY]: train default.yaml (+ OVERLAY) unless RU
   echo "$RUN_ARGS" > "$R/run_args.txt"
 }
 
+scored() {  # RUN_DIR -> the checkpoint scored (CKPT): the callback's best_model_path, else last.ckpt
+  local LAST="$1/checkpoints/last.ckpt"
+  if [ "$CKPT" = last ]; then echo "$LAST"; return 0; fi
+  $PY - "$LAST" <<'PYEOF'
+import os, sys
+import torch
+last = sys.argv[1]
+state = torch.load(last, map_location="cpu", weights_only=True).get("callbacks", {})
+best = [v.get("best_model_path") for k, v in state.items() if k.startswith("ModelCheckpoint")]
+print(next((b for b in best if b and os.path.isfile(b)), last))
+PYEOF
+}
+
 MODELS=()
 for S in $SEEDS; do
   fit_seed "$OUT/train_s$S" "$S"
-  MODELS+=(--model "s$S=$OUT/train_s$S/checkpoints/last.ckpt")
+  MODELS+=(--model "s$S=$(scored "$OUT/train_s$S")")
   for SPEC in $VARIANTS; do
     fit_seed "$OUT/${SPEC%%=*}_s$S" "$S" "${SPEC#*=}"
-    MODELS+=(--model "${SPEC%%=*}_s$S=$OUT/${SPEC%%=*}_s$S/checkpoints/last.ckpt")
+    MODELS+=(--model "${SPEC%%=*}_s$S=$(scored "$OUT/${SPEC%%=*}_s$S")")
   done
   if [ -n "$BEFORE_DIR" ]; then
     MODELS+=(--model "before_s$S=$BEFORE_DIR/train_s$S/checkpoints/last.ckpt")
@@ -190,4 +207,5 @@ for ref in ("geometric", "geometric_insample"):
                   f"{' '.join(f'{x:+.2f}' for x in per_seed)}), Wilcoxon p {p:.2g} on the seed-averaged per-trajectory "
                   f"differences (per seed {' '.join(f'{x:.2g}' for x in p_seed)}), {g} closer in {win:.2f} of queries")
 EOF
+echo "scored ($CKPT): ${MODELS[*]}"
 echo "results: $B (table.md, rows.csv); benchmark log: $OUT/benchmark.log"
