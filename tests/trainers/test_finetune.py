@@ -67,3 +67,21 @@ def test_finetune_config_starts_from_the_pretrained_weights(
     assert params and all(torch.equal(tuned["state_dict"][k], pre["state_dict"][k]) for k in params)
     untouched = _task().state_dict()
     assert not all(torch.equal(tuned["state_dict"][k], untouched[k]) for k in params)
+
+
+def test_pretrain_and_finetune_overlays_merge_onto_default(capsys) -> None:
+    import yaml
+
+    default = yaml.safe_load((CONFIGS / "default.yaml").read_text())["model"]["init_args"]
+    for name, want in (("pretrain_synth", {"init_weights": None, "val_routes": 32}),
+                       ("finetune", {"init_weights": "runs/pretrain_synth/checkpoints/last.ckpt", "lr": 0.0005})):
+        rc, out, err = run_main(capsys, [
+            "fit", "--config", CONFIGS / "default.yaml", "--config", CONFIGS / f"{name}.yaml", "--print_config",
+        ])
+        assert rc == 0, err
+        cfg = yaml.safe_load(out)
+        model = cfg["model"]["init_args"]
+        assert {k: model[k] for k in want} == want, name
+        assert model["network"] == default["network"] and model["loss"] == default["loss"], name
+        assert cfg["trainer"]["default_root_dir"] == f"runs/{name}"
+        assert cfg["trainer"]["callbacks"][0]["init_args"]["monitor"] == "val_dfrechet_m"
