@@ -167,13 +167,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--world-seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=240, help="training steps per decoder in the quality check")
     p.add_argument("--speed-steps", type=int, default=8, help="timed training steps per decoder")
-    p.add_argument("--skip-quality", action="store_true")
+    p.add_argument("--skip-speed", action="store_true", help="only the quality check")
+    p.add_argument("--skip-quality", action="store_true", help="only the speed check")
     args = p.parse_args(argv)
     data = default_config()["data"]
     crop, batch = int(data["crop"]), int(data["batch_size"])
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, load average {os.getloadavg()[0]:.1f}")
     print("\n| decoder | train steps/s (CPU, crop 64, batch 8) | inference 512x512 (s) |\n|---|---|---|")
-    for dec in DECODERS:
+    for dec in DECODERS if not args.skip_speed else ():
         sps = time_training(dec, crop, batch, args.speed_steps)
         inf = time_inference(dec, 512, reps=3)
         print(f"| {dec} | {sps:.2f} | {inf:.3f} |", flush=True)

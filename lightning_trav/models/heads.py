@@ -1,4 +1,4 @@
-"""Output heads: a two-stage conv block to one logit channel, upsampled to the label grid."""
+"""Output heads: a two-stage conv block to one logit channel at the grid of its input features."""
 
 from __future__ import annotations
 
