@@ -173,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     data = default_config()["data"]
     crop, batch = int(data["crop"]), int(data["batch_size"])
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, load average {os.getloadavg()[0]:.1f}")
-    print("\n| decoder | train steps/s (CPU, crop 64, batch 8) | inference 512x512 (s) |\n|---|---|---|")
+    if not args.skip_speed:
+        print("\n| decoder | train steps/s (CPU, crop 64, batch 8) | inference 512x512 (s) |\n|---|---|---|")
     for dec in DECODERS if not args.skip_speed else ():
         sps = time_training(dec, crop, batch, args.speed_steps)
         inf = time_inference(dec, 512, reps=3)

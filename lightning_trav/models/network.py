@@ -52,22 +52,26 @@ HPARAMS_KEY = "network"  # TravTask saves build_network's kwargs under hparams["
 
 
 class TravNet(nn.Module):
-    """Dual-stream network; see the module docstring. Build it with ``build_network``."""
+    """Dual-stream network; see the module docstring.
+
+    Build it with ``build_network``: the options' defaults and checks live in ``NetworkOptions``.
+    """
 
     def __init__(
         self,
         image_encoder: ImageEncoder,
-        fusion_stride: int = 4,
-        image_scale: int = 1,
-        single_head: bool = False,
-        feat_channels: int = 64,
-        goal_channels: int = 32,
-        lidar_width: int = 64,
-        n_refine: int = 2,
+        *,
+        fusion_stride: int,
+        image_scale: int,
+        single_head: bool,
+        feat_channels: int,
+        goal_channels: int,
+        lidar_width: int,
+        n_refine: int,
+        trav_coupling: bool,
+        decoder: str,
+        decoder_width: int,
         fixed_tile: int | None = None,
-        trav_coupling: bool = True,
-        decoder: str = "unet",
-        decoder_width: int = 32,
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
