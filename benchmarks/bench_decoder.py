@@ -8,7 +8,7 @@ the learned cost 1 - T is compared with the world's true cost: Spearman on passa
 (lightning_trav.benchmark.agreement), mean cost on truly lethal cells, and the share of truly
 lethal cells whose learned cost lies in the scene's top decile.
 
-    nice -n 5 .venv/bin/python benchmarks/bench_decoder.py [--work DIR] [--steps 240] [--scenes 4]
+    nice -n 5 .venv/bin/python benchmarks/bench_decoder.py [--work DIR] [--steps 72] [--scenes 4] [--skip-speed | --skip-quality]
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenes", type=int, default=4, help="synthetic scenes (the last --val validate)")
     p.add_argument("--val", type=int, default=1, help="validation scenes")
     p.add_argument("--world-seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=240, help="training steps per decoder in the quality check")
+    p.add_argument("--steps", type=int, default=72, help="training steps per decoder in the quality check")
     p.add_argument("--speed-steps", type=int, default=8, help="timed training steps per decoder")
     p.add_argument("--skip-speed", action="store_true", help="only the quality check")
     p.add_argument("--skip-quality", action="store_true", help="only the speed check")
