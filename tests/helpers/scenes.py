@@ -113,7 +113,9 @@ def make_prepared_scene(
     return d
 
 
-def make_prepared_scenes(root: Path, n_scenes: int = 3, size: int = 64, seed: int = 0, img_factor: int = 2) -> list[Path]:
+def make_prepared_scenes(
+    root: Path, n_scenes: int = 3, size: int = 64, seed: int = 0, img_factor: int = 2
+) -> list[Path]:
     """Write ``n_scenes`` disjoint prepared scenes and the index under ``root``."""
     root = Path(root)
     dirs = [make_prepared_scene(root, f"s{i:02d}", i, size, seed, img_factor) for i in range(n_scenes)]

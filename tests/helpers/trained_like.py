@@ -106,8 +106,10 @@ def _coarse_t_logit(net, image, lidar):
 
 
 def spread_stats(net, seed: int = 7) -> dict[str, float]:
-    """T's std and 2-98 % range on fresh probe inputs; mean |change of T| when the imagery is fed
-    BGR, zeros or flipped north-south, and when the LiDAR is flipped north-south.
+    """T's spread on fresh probe inputs and how much T changes when its inputs are disturbed.
+
+    Returns T's std and 2-98 % range, and the mean |change of T| when the imagery is fed BGR,
+    zeros or flipped north-south, and when the LiDAR is flipped north-south.
     """
     import torch
 
