@@ -72,8 +72,8 @@ def best_of(fn, repeat: int) -> float:
 
 def bench_latency(net, onnx_path: Path, repeat: int) -> None:
     import torch
+    from lightning_trav_export.onnx_export import example_inputs
 
-    from export.onnx_export import example_inputs
     from lightning_trav.runtime.session import ModelSession
 
     sess = ModelSession(onnx_path)
@@ -117,7 +117,8 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
     Obstacles are dropped on the current best route and it is replanned from the same pose
     each time; K = 4 distinct and, for reference, K = 1 (one A*).
     """
-    from deploy.replan import Replanner
+    from lightning_trav_deploy.replan import Replanner
+
     from lightning_trav.geo.grid import SceneGrid
     from lightning_trav.planning import snap_to_traversable
 
@@ -213,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_replan()
         return 0
     import torch
+    from lightning_trav_export.onnx_export import export_network
 
-    from export.onnx_export import export_network
     from lightning_trav.models.network import build_network, network_from_checkpoint
 
     torch.set_num_threads(os.cpu_count() or 1)

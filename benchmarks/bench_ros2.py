@@ -1,6 +1,6 @@
 """Replanning latency through the ROS 2 node, message in -> Path out, beside the < 1 s budget.
 
-The node (``python -m deploy.ros2 --costmap ...``, K = 4 distinct routes) runs in its own process
+The node (``lightning-trav ros2 --costmap ...``, K = 4 distinct routes) runs in its own process
 on a synthetic off-road costmap (``bench_deploy.terrain``) of 1024^2 and 4096^2 one-metre cells;
 this process publishes over the real middleware (Fast DDS, loopback only, a domain id of its own)
 and times from ``publish()`` of a goal (PoseStamped) or an obstacle (PointCloud2, r = 8 m on the
@@ -34,14 +34,14 @@ BUDGET_S = 1.0
 import rclpy  # noqa: E402 - after the environment above: rclpy reads it on import
 from bench_deploy import terrain  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+from lightning_trav_deploy.replan import Replanner  # noqa: E402
+from lightning_trav_deploy.ros2 import LATCHED  # noqa: E402
 from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
-from deploy.replan import Replanner  # noqa: E402
-from deploy.ros2 import LATCHED  # noqa: E402
 from lightning_trav.geo.grid import SceneGrid  # noqa: E402
 from lightning_trav.planning import snap_to_traversable  # noqa: E402
 from lightning_trav.runtime.costmap_io import write_costmaps  # noqa: E402
@@ -98,7 +98,8 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
         return cell[1] + 0.5, n - cell[0] - 0.5
 
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "deploy.ros2", "--costmap", str(f), "--ros-args", "-p", "k:=4"],
+    proc = subprocess.Popen([sys.executable, "-m", "lightning_trav_deploy.ros2",
+            "--costmap", str(f), "--ros-args", "-p", "k:=4"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     node_cpu = psutil.Process(proc.pid)
     local = Replanner(cost, grid, k=4)  # the same replan without ROS, for reference

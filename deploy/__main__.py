@@ -2,7 +2,7 @@
 
 import sys
 
-from deploy.onboard import cli
+from lightning_trav_deploy.onboard import cli
 
 if __name__ == "__main__":
     sys.exit(cli())

@@ -1,6 +1,6 @@
 """Onboard planning: ONNX model over the whole scene -> costmap -> K distinct routes -> waypoints.
 
-``python -m deploy.onboard --model model.onnx --scene SCENE --goal LAT,LON --out DIR``
+``lightning-trav onboard --model model.onnx --scene SCENE --goal LAT,LON --out DIR``
 
 * ``SCENE`` is a PREPARED scene folder (``python -m lightning_trav prepare`` turns raw LAZ +
   orthophoto + OSM into one); the same rasters and channel order as training, read with
@@ -39,19 +39,19 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-
-import lightning_trav
-from deploy.imagery import imagery_at_scale
-from deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
-from deploy.replan import serve
-from deploy.replanner import DEFAULT_SPACING_M, Replanner, Route, check_projected, position_to_cell
-from deploy.waypoints import (
+from lightning_trav_deploy.imagery import imagery_at_scale
+from lightning_trav_deploy.nav2_map import MapFrame, map_frame_for, write_nav2_map
+from lightning_trav_deploy.replan import serve
+from lightning_trav_deploy.replanner import DEFAULT_SPACING_M, Replanner, Route, check_projected, position_to_cell
+from lightning_trav_deploy.waypoints import (
     elevation_at,
     utm_crs_of,
     write_gpx,
     write_routes_geojson,
     write_waypoints_csv,
 )
+
+import lightning_trav
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
@@ -258,9 +258,9 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the onboard CLI."""
     ap = argparse.ArgumentParser(
-        prog="python -m deploy.onboard", description="Plan routes onboard with an exported ONNX model."
+        prog="lightning-trav onboard", description="Plan routes onboard with an exported ONNX model."
     )
-    ap.add_argument("--model", required=True, help="ONNX file written by `python -m export`")
+    ap.add_argument("--model", required=True, help="ONNX file written by `lightning-trav export`")
     ap.add_argument("--scene", required=True, help="prepared scene folder (output of `prepare`)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--goal", help="goal as LAT,LON (WGS84); default: end of the scene's longest recorded trajectory")

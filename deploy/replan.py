@@ -12,7 +12,7 @@ Each pose/goal/obstacle message replans once both pose and goal are known (else 
 Fallbacks: a pose or goal on lethal terrain is snapped to the nearest traversable cell within
 ``snap_radius_m`` (reported in the reply's ``snapped``: ``{"pose": null | {"utm": [E, N],
 "distance_m": d}, "goal": ...}``); beyond it, an error. Run standalone on the costmap GeoTIFF
-written by ``deploy.onboard``: ``python -m deploy.replan --costmap OUT/costmap.tif``.
+written by ``deploy.onboard``: ``lightning-trav replan --costmap OUT/costmap.tif``.
 
 The loop survives any line: a line over ``MAX_LINE_BYTES``, invalid UTF-8 (read as bytes,
 whatever the locale), JSON nested too deeply, or a value of the wrong type each get an
@@ -34,7 +34,7 @@ from typing import IO
 import numpy as np
 
 # The planner object lives in deploy.replanner; it is importable from here too (its first home).
-from deploy.replanner import (  # noqa: F401
+from lightning_trav_deploy.replanner import (  # noqa: F401
     DEFAULT_SPACING_M,
     Replanner,
     Route,
@@ -42,6 +42,7 @@ from deploy.replanner import (  # noqa: F401
     check_projected,
     position_to_cell,
 )
+
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.crs import transformer
@@ -197,7 +198,7 @@ def cli(argv: list[str] | None = None) -> int:
     """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
     from lightning_trav.runtime.costmap_io import read_costmap
 
-    ap = argparse.ArgumentParser(prog="python -m deploy.replan", description=cli.__doc__)
+    ap = argparse.ArgumentParser(prog="lightning-trav replan", description=cli.__doc__)
     ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by deploy.onboard")
     ap.add_argument("--k", type=arg_type(int, 1, "at least 1 route"), default=DEFAULTS.k)
     ap.add_argument("--mode", choices=MODES, default=DEFAULTS.mode)

@@ -11,9 +11,9 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from lightning_trav_deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from rasterio.crs import CRS
 
-from deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from lightning_trav import InputError
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid

@@ -3,7 +3,7 @@
 Routes are replanned on every goal, pose and obstacle message (no torch; needs the ``ros``
 extra: rclpy, ROS 2 Jazzy).
 
-``python -m deploy.ros2 --model model.onnx --scene SCENES/<id> [--ros-args -p k:=4 ...]`` runs the
+``lightning-trav ros2 --model model.onnx --scene SCENES/<id> [--ros-args -p k:=4 ...]`` runs the
 network once over the scene (as ``deploy.onboard``); ``--costmap OUT/costmap.tif`` starts from a
 costmap ``deploy.onboard`` wrote. Every position is in the ``map`` frame of ``deploy.nav2_map``
 (UTM shifted by ``map_origin_easting``/``map_origin_northing``, default the costmap's lower-left
@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Point, PoseStamped
+from lightning_trav_deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
+from lightning_trav_deploy.replanner import DEFAULT_SPACING_M, Replanner, Route
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
@@ -36,8 +38,6 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus, PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
-from deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
-from deploy.replanner import DEFAULT_SPACING_M, Replanner, Route
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.grid import SceneGrid
@@ -341,7 +341,8 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
 
         cost, grid = read_costmap(args.costmap)
         return cost.astype(np.float64), grid, None
-    from deploy.onboard import model_constraints, scene_cost
+    from lightning_trav_deploy.onboard import model_constraints, scene_cost
+
     from lightning_trav.data.scene import load_scene
     from lightning_trav.runtime.session import ModelSession
 
@@ -356,7 +357,7 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
 def build_parser() -> argparse.ArgumentParser:
     """Arguments before ``--ros-args`` (ROS parameters follow it: ``-p k:=4``)."""
     ap = argparse.ArgumentParser(
-        prog="python -m deploy.ros2", description="ROS 2 route planner on the learned costmap."
+        prog="lightning-trav ros2", description="ROS 2 route planner on the learned costmap."
     )
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--costmap", help="costmap.tif written by deploy.onboard")
@@ -373,7 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """ROS 2 node: the costmap as an OccupancyGrid, K routes as nav_msgs/Path, replanned on every message."""
-    argv = sys.argv if argv is None else ["deploy.ros2", *argv]
+    argv = sys.argv if argv is None else ["lightning_trav_deploy.ros2", *argv]
     args = build_parser().parse_args(remove_ros_args(argv)[1:])
     if args.model and not args.scene:
         build_parser().error("--model needs --scene")

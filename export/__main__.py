@@ -1,7 +1,7 @@
 """``lightning-trav export --ckpt CKPT --out model.onnx``: a checkpoint to a checked, parity-tested ONNX file.
 
 Also ``python -m lightning_trav_export`` (the installed name of this folder) or, from the
-checkout's root, ``python -m export``.
+checkout's root, ``lightning-trav export``.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from export.onnx_export import ExportError, export_checkpoint
+    from lightning_trav_export.onnx_export import ExportError, export_checkpoint
 
     if not args.out.endswith(".onnx"):
         raise InputError(f"{args.out}: output must end with .onnx")

@@ -22,10 +22,15 @@ from pathlib import Path
 
 import onnx
 import torch
+from lightning_trav_export.onnx_validate import (
+    example_inputs,
+    parity_check,
+    reduced_precision_error,
+    reduced_precision_model,
+)
 from torch import nn
 
 import lightning_trav
-from export.onnx_validate import example_inputs, parity_check, reduced_precision_error, reduced_precision_model
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.geo.raster_io import atomic_path

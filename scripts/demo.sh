@@ -31,13 +31,13 @@ $PY -m lightning_trav benchmark --scenes "$OUT/scenes" --split test --model "$CK
   --oracle-costmap "truth=$OUT/raw/truth/{scene}_cost.tif" --no-progress --out "$OUT/benchmark"
 
 echo "== 5/6 export: ONNX with CPU parity -> $OUT/model.onnx"
-$PY -m export --ckpt "$CKPT" --out "$OUT/model.onnx"
+$PY -m lightning_trav export --ckpt "$CKPT" --out "$OUT/model.onnx"
 
 echo "== 6/6 onboard: route on a held-out scene -> $OUT/onboard"
 TEST_SCENE=$($PY -c "
 from lightning_trav.data.splits import scene_split
 print(scene_split('$OUT/scenes', 'test')[0])")
-$PY -m deploy.onboard --model "$OUT/model.onnx" --scene "$TEST_SCENE" --out "$OUT/onboard"
+$PY -m lightning_trav onboard --model "$OUT/model.onnx" --scene "$TEST_SCENE" --out "$OUT/onboard"
 
 # The real Autzen sample (LiDAR in Oregon Lambert US feet + JPEG orthophoto) when the team's
 # shared data is present: prepare it and plan on it with the same model.
@@ -48,7 +48,7 @@ if [ -d "$AUTZEN" ]; then
   ln -sf "$(realpath $AUTZEN/autzen_trim.laz)" "$RAW/pointcloud/autzen.laz"
   for f in autzen.jpg autzen.wld autzen.jpg.aux.xml; do ln -sf "$(realpath $AUTZEN/$f)" "$RAW/geotiff/$f"; done
   $PY -m lightning_trav prepare --raw "$RAW" --out "$OUT/autzen/scenes" --require lidar,imagery
-  $PY -m deploy.onboard --model "$OUT/model.onnx" --scene "$OUT/autzen/scenes/autzen" \
+  $PY -m lightning_trav onboard --model "$OUT/model.onnx" --scene "$OUT/autzen/scenes/autzen" \
     --start-utm 494128.3,4877559.6 --goal-utm 494469.7,4877469.3 --allow-res-mismatch --out "$OUT/autzen/onboard"
 fi
 echo "demo finished: outputs under $OUT/"

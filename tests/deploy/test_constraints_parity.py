@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+from lightning_trav_deploy.onboard import cli, model_constraints, scene_cost
 
-from deploy.onboard import cli, model_constraints, scene_cost
 from lightning_trav.benchmark.learned import LearnedCostmap
 from lightning_trav.benchmark.runner import Method, planner_cost
 from lightning_trav.data.scene import load_scene

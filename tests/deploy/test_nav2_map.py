@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from lightning_trav_deploy.nav2_map import cost_to_occupancy, map_frame_for, write_nav2_map
+from lightning_trav_deploy.onboard import cli
 from rasterio.crs import CRS
 
-from deploy.nav2_map import cost_to_occupancy, map_frame_for, write_nav2_map
-from deploy.onboard import cli
 from lightning_trav import InputError
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.grid import SceneGrid

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lightning_trav_deploy.onboard import check_scene_matches, cli
 
-from deploy.onboard import check_scene_matches, cli
 from lightning_trav import InputError
 from lightning_trav.data.scene import read_meta
 from lightning_trav.geo.crs import from_wgs84, to_wgs84
@@ -169,8 +169,8 @@ sys.modules["torch"] = None          # any `import torch` now raises ImportError
 sys.modules["lightning"] = None
 sys.modules["pytorch_lightning"] = None
 import lightning_trav.runtime.session, lightning_trav.runtime.costmap_io
-import deploy.replan, deploy.onboard, deploy.waypoints
-rc = deploy.onboard.cli(sys.argv[1:])
+import lightning_trav_deploy.replan, lightning_trav_deploy.onboard, lightning_trav_deploy.waypoints
+rc = lightning_trav_deploy.onboard.cli(sys.argv[1:])
 assert sys.modules["torch"] is None
 sys.exit(rc)
 """
@@ -200,7 +200,8 @@ def test_jsonl_mode_replans_without_the_network(tiny_model, prepared_scenes, tmp
     ]
     root = Path(__file__).resolve().parents[2]
     proc = subprocess.run(
-        [sys.executable, "-m", "deploy.onboard", "--model", str(tiny_model), "--scene", str(sc), "--goal-utm",
+        [sys.executable, "-m", "lightning_trav_deploy.onboard",
+                "--model", str(tiny_model), "--scene", str(sc), "--goal-utm",
          f"{float(ox) + 25},{float(oy)}", "--out", str(tmp_path / "o"), "--k", "1", "--no-png", "--jsonl"],
         cwd=root, input="\n".join(json.dumps(m) for m in msgs) + "\n", capture_output=True, text=True, timeout=120,
         check=False,

@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import pytest
+from lightning_trav_deploy.replan import Replanner, serve
 from rasterio.crs import CRS
 
-from deploy.replan import Replanner, serve
 from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.grid import SceneGrid
@@ -112,14 +112,16 @@ def test_replan_cli_on_written_costmap(tmp_path) -> None:
     root = Path(__file__).resolve().parents[2]
     msgs = [{"type": "goal", "x": world(20, 57)[0], "y": world(20, 57)[1]},
             {"type": "pose", "x": world(20, 2)[0], "y": world(20, 2)[1]}]
-    proc = subprocess.run([sys.executable, "-m", "deploy.replan", "--costmap", str(f), "--k", "1"], cwd=root,
+    proc = subprocess.run([sys.executable, "-m", "lightning_trav_deploy.replan",
+            "--costmap", str(f), "--k", "1"], cwd=root,
                           input="\n".join(json.dumps(m) for m in msgs), capture_output=True, text=True, timeout=120,
                           check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     replies = [json.loads(line) for line in proc.stdout.splitlines()]
     assert [r["type"] for r in replies] == ["ack", "route"]
     assert replies[1]["routes"][0]["length_m"] == pytest.approx(55.0)
-    bad = subprocess.run([sys.executable, "-m", "deploy.replan", "--costmap", str(tmp_path / "none.tif")], cwd=root,
+    bad = subprocess.run([sys.executable, "-m", "lightning_trav_deploy.replan",
+            "--costmap", str(tmp_path / "none.tif")], cwd=root,
                          input="", capture_output=True, text=True, timeout=120, check=False)
     assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "not found" in bad.stderr
 

@@ -32,8 +32,9 @@ except ImportError:
         raise
     pytest.skip("rclpy not installed (the `ros` extra; `make test` installs it)", allow_module_level=True)
 
-from deploy.nav2_map import cost_to_occupancy
-from deploy.ros2 import LATCHED, PlannerNode
+from lightning_trav_deploy.nav2_map import cost_to_occupancy
+from lightning_trav_deploy.ros2 import LATCHED, PlannerNode
+
 from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.grid import SceneGrid
@@ -205,7 +206,8 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
     f, _ = write_costmaps(tmp_path, cost.astype(np.float32), GRID)
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "deploy.ros2", "--costmap", str(f), "--ros-args", "-p", "k:=2", "-p", "spacing:=5",
+    cmd = [sys.executable, "-m", "lightning_trav_deploy.ros2",
+            "--costmap", str(f), "--ros-args", "-p", "k:=2", "-p", "spacing:=5",
            "-p", "map_origin_easting:=500010.0", "-p", "map_origin_northing:=4200000.0"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     probe = Probe(context)
@@ -250,7 +252,7 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
 
 NO_TORCH = (
     "import runpy, sys; sys.modules['torch'] = None; sys.modules['lightning'] = None; "
-    "sys.argv[0] = 'deploy.ros2'; runpy.run_module('deploy.ros2', run_name='__main__')"
+    "sys.argv[0] = 'lightning_trav_deploy.ros2'; runpy.run_module('lightning_trav_deploy.ros2', run_name='__main__')"
 )
 
 

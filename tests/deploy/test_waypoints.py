@@ -7,10 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from lxml import etree
-from rasterio.crs import CRS
-
-from deploy.waypoints import (
+from lightning_trav_deploy.waypoints import (
     elevation_at,
     route_waypoints,
     utm_crs_of,
@@ -18,6 +15,9 @@ from deploy.waypoints import (
     write_routes_geojson,
     write_waypoints_csv,
 )
+from lxml import etree
+from rasterio.crs import CRS
+
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, transformer
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import resample_by_chord

@@ -33,8 +33,8 @@ def small_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def small_onnx(small_ckpt: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``python -m export --ckpt small.ckpt --out model.onnx --tile 64 --g-res 1 --fp16`` (the real CLI)."""
-    from export.__main__ import cli
+    """``lightning-trav export --ckpt small.ckpt --out model.onnx --tile 64 --g-res 1 --fp16`` (the real CLI)."""
+    from lightning_trav_export.__main__ import cli
 
     out = tmp_path_factory.mktemp("onnx") / "model.onnx"
     assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--fp16"]) == 0

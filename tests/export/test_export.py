@@ -6,10 +6,10 @@ import numpy as np
 import onnx
 import pytest
 import torch
+from lightning_trav_export.__main__ import cli
+from lightning_trav_export.onnx_export import example_inputs, export_checkpoint
+from lightning_trav_export.onnx_validate import parity_check, reduced_precision_error, reduced_precision_model
 
-from export.__main__ import cli
-from export.onnx_export import example_inputs, export_checkpoint
-from export.onnx_validate import parity_check, reduced_precision_error, reduced_precision_model
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.inference import tiled_predict

@@ -1,4 +1,4 @@
-"""Checkpoint -> `python -m export` -> `python -m deploy.onboard` on a held-out scene and on Autzen."""
+"""Checkpoint -> `lightning-trav export` -> `lightning-trav onboard` on a held-out scene and on Autzen."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lightning_trav_deploy.onboard import cli as onboard
 
-from deploy.onboard import cli as onboard
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.runtime.constraints import Constraints, constrained_cost

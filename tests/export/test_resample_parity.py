@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lightning_trav_deploy.imagery import imagery_at_scale
 
-from deploy.imagery import imagery_at_scale
 from lightning_trav.data.channels import rgb_to_float
 from lightning_trav.data.dataset import resample_imagery
 

@@ -92,7 +92,7 @@ def test_ckpt_path_checks(tmp_path):
 
 
 def test_export_out_naming_a_folder(tmp_path, capsys):
-    from export.__main__ import cli
+    from lightning_trav_export.__main__ import cli
 
     assert cli(["--ckpt", str(tmp_path / "x.ckpt"), "--out", str(tmp_path / "dir.onnx")]) == 2  # missing ckpt
     assert "checkpoint not found" in _error_line(capsys.readouterr().err)
@@ -103,7 +103,7 @@ def test_export_out_naming_a_folder(tmp_path, capsys):
 
 
 def test_onboard_out_naming_a_file(tmp_path, capsys):
-    from deploy.onboard import cli
+    from lightning_trav_deploy.onboard import cli
 
     f = tmp_path / "out.txt"
     f.write_text("x")

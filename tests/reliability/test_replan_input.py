@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lightning_trav_deploy import replan
+from lightning_trav_deploy.replan import Replanner, serve
 from rasterio.crs import CRS
 
-from deploy import replan
-from deploy.replan import Replanner, serve
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.runtime.costmap_io import write_costmaps
@@ -83,7 +83,8 @@ def _costmap(tmp_path: Path, crs: int = 26910) -> Path:
 
 def _replan(args: list[str], **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "LC_ALL": "C.UTF-8", "PYTHONUTF8": "0"}
-    return subprocess.Popen([sys.executable, "-m", "deploy.replan", *args], cwd=ROOT, env=env, stdin=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "lightning_trav_deploy.replan",
+            *args], cwd=ROOT, env=env, stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
 
 
