@@ -8,7 +8,8 @@ the learned cost 1 - T is compared with the world's true cost: Spearman on passa
 (lightning_trav.benchmark.agreement), mean cost on truly lethal cells, and the share of truly
 lethal cells whose learned cost lies in the scene's top decile.
 
-    nice -n 5 .venv/bin/python benchmarks/bench_decoder.py [--work DIR] [--steps 72] [--scenes 4] [--skip-speed | --skip-quality]
+    nice -n 5 .venv/bin/python benchmarks/bench_decoder.py [--work DIR] [--steps 72] [--scenes 4]
+        [--skip-speed | --skip-quality]
 """
 
 from __future__ import annotations

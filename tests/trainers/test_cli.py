@@ -167,7 +167,8 @@ def test_scene_with_mismatched_shapes(prepared_scenes: Path, tmp_path: Path, cap
     root = _copy_scenes(prepared_scenes, tmp_path / "scenes")
     for sid in sorted(p.name for p in root.iterdir() if p.is_dir()):
         g = read_meta(root / sid).scene_grid
-        write_geotiff(root / sid / "slope.tif", np.zeros((g.height - 1, g.width), np.float32), g.window(0, 0, g.height - 1, g.width))
+        write_geotiff(root / sid / "slope.tif", np.zeros((g.height - 1, g.width), np.float32),
+                      g.window(0, 0, g.height - 1, g.width))
     rc, _, err = run_main(capsys, [
         "fit", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
         "--data.init_args.scenes_root", root, "--trainer.fast_dev_run", "1",
