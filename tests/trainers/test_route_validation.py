@@ -115,17 +115,21 @@ def test_no_route_anywhere_falls_back_to_val_loss(prepared_scenes: Path, tmp_pat
 
 
 def test_t_maps_reach_every_logger(tmp_path: Path, monkeypatch) -> None:
+    import wandb
     from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger, WandbLogger
 
     from lightning_trav.map_logging import log_maps
 
     monkeypatch.setenv("WANDB_MODE", "offline")
+    if wandb.run is not None:  # an earlier fit's run (Lightning leaves it open): the logger would reuse it
+        wandb.finish()
     t = np.linspace(0, 1, 48 * 40, dtype=np.float32).reshape(48, 40)
     csv_lg = CSVLogger(tmp_path / "csv", name="run", version=0)
     tb = TensorBoardLogger(tmp_path / "tb", name="run", version=0)
     wb = WandbLogger(save_dir=str(tmp_path / "wb"), project="lightning_trav_test", offline=True)
     written = log_maps([csv_lg, tb, wb], {"a": t, "b": 1 - t}, epoch=3, step=12)
     tb.experiment.flush()
+    run_dir = Path(wb.experiment.dir)
     wb.experiment.finish()
     assert [p.name for p in written] == ["epoch=003_a.png", "epoch=003_b.png"]
     from matplotlib.image import imread
@@ -133,4 +137,5 @@ def test_t_maps_reach_every_logger(tmp_path: Path, monkeypatch) -> None:
     img = imread(written[0])
     assert img.shape[:2] == (48, 40) and not np.allclose(img[0, 0], img[-1, -1])  # low T dark, high T bright
     assert any(p.stat().st_size > 1000 for p in (tmp_path / "tb" / "run" / "version_0").glob("events.*"))
-    assert len(list((tmp_path / "wb").rglob("media/images/val_traversability_*.png"))) == 2
+    assert run_dir.is_relative_to(tmp_path / "wb")
+    assert len(list(run_dir.rglob("media/images/val_traversability_*.png"))) == 2
