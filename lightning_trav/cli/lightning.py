@@ -119,7 +119,8 @@ def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
     """InputError unless ``--ckpt_path`` is a readable checkpoint (missing, truncated, pickled).
 
     Weights only, as LightningCLI and the Trainer load it, so a file they would refuse fails
-    here with one line instead of a traceback from inside Lightning.
+    here with one line instead of a traceback from inside Lightning; so do hyperparameters this
+    version's typed network options reject (LightningCLI rebuilds the model from them).
     """
     if ckpt_path is None or str(ckpt_path) in _CKPT_KEYWORDS or str(ckpt_path).startswith("registry:"):
         return
@@ -128,4 +129,12 @@ def check_ckpt_path(ckpt_path: Any, trusted: bool = False) -> None:
         raise InputError(f"{path}: --ckpt_path names a folder, not a checkpoint file")
     from lightning_trav.models.network import _load_checkpoint  # the one checkpoint reader
 
-    _load_checkpoint(path, trusted)
+    ckpt = _load_checkpoint(path, trusted)
+    hparams = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
+    if isinstance(hparams, dict) and hparams.get("network") is not None:
+        from lightning_trav.models.options import NetworkOptions
+
+        try:
+            NetworkOptions.from_dict(hparams["network"])
+        except InputError as exc:
+            raise InputError(f"{path}: the checkpoint's hyperparameters do not fit this version ({exc})") from None
