@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import lightning as L
 import numpy as np
-import pytest
-
-torch = pytest.importorskip("torch")
-L = pytest.importorskip("lightning")
+import torch
 
 from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
 from lightning_trav.data.datamodule import TravDataModule
@@ -40,8 +38,9 @@ def test_short_fit_ranks_tracks_above_vegetation(prepared_scenes: Path) -> None:
     torch.set_num_threads(1)  # tiny convolutions: one thread is faster, and far faster on a busy machine
     try:
         L.seed_everything(0, verbose=False)
+        # thresholds below were set on the bilinear network; the U-Net (gap 0.12 here) is scored by bench_decoder
         task = TravTask(network={"image_encoder": "small_cnn", "image_scale": 2, "feat_channels": 16,
-                                 "goal_channels": 8, "n_refine": 1},
+                                 "goal_channels": 8, "n_refine": 1, "decoder": "bilinear"},
                         loss={"variant": "D", "warmup_epochs": 0}, lr=3e-3, warmup_steps=10)
         before = track_and_vegetation_t(task.net, prepared_scenes)
         dm = TravDataModule(str(prepared_scenes), crop=32, batch_size=4, samples_per_epoch=4 * STEPS,
