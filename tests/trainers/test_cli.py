@@ -201,8 +201,8 @@ def test_checkpoint_from_incompatible_config(trained: dict, prepared_scenes: Pat
         "test", "--config", CONFIGS / "default.yaml", "--config", overlay(tmp_path), *SMALL,
         "--data.init_args.scenes_root", prepared_scenes, "--ckpt_path", bad,
     ])
-    # the typed network options refuse the unknown key while the checkpoint's hparams are parsed
-    assert rc == 2 and "ckpt_path hyperparameters" in err and "Option 'n_wheels' is not accepted" in err
+    # the typed network options refuse the unknown key before LightningCLI rebuilds the model from it
+    assert rc == 2 and "alien.ckpt" in err and "model.network" in err and "n_wheels" in err
 
 
 def test_missing_scenes_root(tmp_path: Path, capsys) -> None:
