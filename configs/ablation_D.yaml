@@ -3,9 +3,8 @@
 #   python -m lightning_trav fit --config configs/default.yaml --config configs/ablation_D.yaml \
 #       --data.init_args.scenes_root DIR
 # A-D differ from each other only in the loss variant, from default.yaml also in trav_coupling.
-# `network` and `loss` are plain dicts, which a later --config replaces whole (not key by key),
-# so both blocks are complete here; tests/trainers/test_ablation_configs.py checks that they
-# equal default.yaml's but for the keys named above.
+# `network` and `loss` are typed options, merged key by key onto default.yaml's
+# (tests/trainers/test_ablation_configs.py checks the overlay and the merge).
 trainer:
   default_root_dir: runs/ablation_D
   logger:
@@ -14,10 +13,6 @@ trainer:
 model:
   init_args:
     network:
-      image_encoder: small_cnn
-      image_scale: 2
-      fusion_stride: 4
       trav_coupling: false  # the paper's two heads (default.yaml couples them; models/network.py)
     loss:
       variant: D
-      warmup_epochs: 3

@@ -1,9 +1,10 @@
 # Pretraining on a large synthetic world (docs/training.md): many scenes, a longer schedule.
 # An overlay on default.yaml:
 #   python -m lightning_trav fit --config configs/default.yaml --config configs/pretrain_synth.yaml
-# The world: several generator seeds merged into one prepared scenes root (docs/training.md), at
-# the LiDAR cell size of the scenes you will fine-tune on (prepare --g-res): fit refuses training
-# scenes of mixed cell sizes, and fine-tuning warns when the pretraining grid differs.
+# The world: several generator seeds merged into one prepared scenes root (docs/training.md),
+# ideally at the LiDAR cell sizes of the scenes you will fine-tune on (prepare --g-res): the
+# checkpoint records the median and range of its scenes' cell sizes, onboard refuses scenes
+# outside that range, and fine-tuning warns when the pretraining grid differs.
 trainer:
   max_epochs: 30
   default_root_dir: runs/pretrain_synth

@@ -11,8 +11,7 @@ def _load(name: str) -> dict:
     return yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())
 
 
-# What an overlay may hold besides the complete network and loss dicts (which a later --config
-# replaces whole, so they are repeated in full and checked against default.yaml below).
+# What an overlay may hold besides its network and loss keys: the run's names.
 RUN_NAMES = {"trainer": {"default_root_dir": None, "logger": {"init_args": {"name": None}}}}
 
 
@@ -21,36 +20,36 @@ def _keys(doc: dict) -> dict:
 
 
 def test_overlays_hold_only_what_differs():
-    default_net = dict(_load("default")["model"]["init_args"]["network"])
-    default_loss = dict(_load("default")["model"]["init_args"]["loss"])
-    assert default_loss.pop("variant") == "D"
-    assert default_net.pop("trav_coupling") is True
     for v in "ABCDE":
         doc = _load(f"ablation_{v}")
         args = doc.pop("model")["init_args"]
-        assert set(args) == {"network", "loss"}, v
         assert _keys(doc) == RUN_NAMES, v
         assert doc["trainer"]["default_root_dir"] == f"runs/ablation_{v}"
         assert doc["trainer"]["logger"]["init_args"]["name"] == f"ablation_{v}"
-        loss, net = dict(args["loss"]), dict(args["network"])
-        assert loss.pop("variant") == v and loss == default_loss, v
         # A-D: the paper's two heads (without the coupling, A's T gets no gradient from the
         # corridors); E: one head, no goal conditioning
-        assert net.pop("trav_coupling" if v != "E" else "single_head") is (v == "E"), v
-        assert net == default_net, v
+        net = {"single_head": True} if v == "E" else {"trav_coupling": False}
+        assert args == {"network": net, "loss": {"variant": v}}, v
+
+
+def _merged(capsys, *configs: str) -> dict:
+    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
+    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
+    assert rc == 0, err
+    return yaml.safe_load(out)
 
 
 def test_overlay_merges_onto_default(capsys) -> None:
-    rc, out, err = run_main(capsys, [
-        "fit", "--config", CONFIGS / "default.yaml", "--config", CONFIGS / "ablation_A.yaml", "--print_config",
-    ])
-    assert rc == 0, err
-    cfg = yaml.safe_load(out)
+    base = _merged(capsys, "default")
+    cfg = _merged(capsys, "default", "ablation_A")
     assert cfg["trainer"]["default_root_dir"] == "runs/ablation_A"
     assert cfg["trainer"]["logger"]["init_args"]["name"] == "ablation_A"
     assert cfg["trainer"]["logger"]["init_args"]["project"] == "lightning_trav"  # kept from default.yaml
-    model = cfg["model"]["init_args"]
-    assert model["loss"] == {"variant": "A", "warmup_epochs": 3}
-    assert model["network"]["trav_coupling"] is False and model["network"]["image_encoder"] == "small_cnn"
-    assert model["lr"] == _load("default")["model"]["init_args"]["lr"]
-    assert cfg["data"]["init_args"]["scenes_root"] == "data/synth_default/scenes"
+    model, ref = cfg["model"]["init_args"], base["model"]["init_args"]
+    # typed options merge key by key: only the overlay's keys change
+    assert model["loss"] == {**ref["loss"], "variant": "A"}
+    assert model["network"] == {**ref["network"], "trav_coupling": False}
+    assert model["network"]["decoder"] == "unet" and model["network"]["image_scale"] == 2
+    assert {k: v for k, v in model.items() if k not in ("network", "loss")} == {
+        k: v for k, v in ref.items() if k not in ("network", "loss")}
+    assert cfg["data"] == base["data"]

@@ -72,7 +72,9 @@ def test_finetune_config_starts_from_the_pretrained_weights(
 def test_pretrain_and_finetune_overlays_merge_onto_default(capsys) -> None:
     import yaml
 
-    default = yaml.safe_load((CONFIGS / "default.yaml").read_text())["model"]["init_args"]
+    rc, out, err = run_main(capsys, ["fit", "--config", CONFIGS / "default.yaml", "--print_config"])
+    assert rc == 0, err
+    default = yaml.safe_load(out)["model"]["init_args"]
     for name, want in (("pretrain_synth", {"init_weights": None, "val_routes": 32}),
                        ("finetune", {"init_weights": "runs/pretrain_synth/checkpoints/last.ckpt", "lr": 0.0005})):
         rc, out, err = run_main(capsys, [
