@@ -160,8 +160,13 @@ def test_goal_in_path_out_and_an_obstacle_moves_it(wire) -> None:
     assert np.hypot(xy2[:, 0] - 60.5, xy2[:, 1] - 60.5).min() > 8.0
     assert np.allclose(xy2[-1], [110.5, 60.5]) and len(xy2) > len(xy)
     # and the published map now holds the obstacle as occupied
-    spin_until(lambda: len(probe.maps) >= 2, "the updated map")
-    occ = np.frombuffer(bytes(probe.maps[-1].data), np.int8).reshape(GRID.shape)[::-1]
+    # (the map topic is latched with depth 1: a subscription matched late sees only the newest map,
+    # so wait for a map that holds the obstacle rather than counting maps)
+    def occupancy() -> np.ndarray:
+        return np.frombuffer(bytes(probe.maps[-1].data), np.int8).reshape(GRID.shape)[::-1]
+
+    spin_until(lambda: bool(probe.maps) and occupancy()[59, 60] == 100, "the updated map")
+    occ = occupancy()
     assert occ[59, 60] == 100 and occ[59, 10] == cost_to_occupancy(np.array([0.3]))[0]
 
 
