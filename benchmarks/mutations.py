@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+INSTALLED_AS = {"lightning_trav_export": "export", "lightning_trav_deploy": "deploy"}
 IGNORE = shutil.ignore_patterns(".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", "*.egg-info",
                                 "runs", "demo_out", "lightning_logs", "wandb", "shared")
 
@@ -143,10 +144,16 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lt_mutations_"))
     copy = tmp / "project"
     shutil.copytree(ROOT, copy, ignore=IGNORE, symlinks=True)
+    # export/ and deploy/ are installed under these names (pyproject package-dir): links in the copy
+    # put the copy's folders first on the path, ahead of the editable install's mapping to ROOT
+    for name, folder in INSTALLED_AS.items():
+        (copy / name).symlink_to(copy / folder, target_is_directory=True)
     print(f"copy: {copy}  python: {args.python}", flush=True)
-    check = subprocess.run([args.python, "-c", "import lightning_trav; print(lightning_trav.__file__)"], cwd=copy,
+    probe = ("import lightning_trav as c, lightning_trav_deploy as d, lightning_trav_export as e; "
+             "print(c.__file__, d.__file__, e.__file__)")
+    check = subprocess.run([args.python, "-c", probe], cwd=copy,
                            env={**os.environ, "PYTHONPATH": str(copy)}, capture_output=True, text=True, check=False)
-    if not check.stdout.strip().startswith(str(copy)):
+    if not all(f.startswith(str(copy)) for f in check.stdout.split()) or not check.stdout.strip():
         print(f"error: {args.python} does not import lightning_trav from the copy ({check.stdout.strip()}"
               f"{check.stderr.strip()[-200:]})", file=sys.stderr)
         return 2
