@@ -301,8 +301,8 @@ class TravTask(LightningModule):
 
     def _predict_loaded_scene(self, scene) -> np.ndarray:
         """T (H, W) of a loaded scene, by the tiled whole-scene inference of ``predict``."""
+        from lightning_trav.benchmark.learned import model_imagery
         from lightning_trav.data.channels import build_lidar_stack
-        from lightning_trav.route_validation import model_imagery
 
         image = model_imagery(scene, int(self.net.image_scale))
         return self.predict_scene(image, build_lidar_stack(scene.rasters, scene.meta.height_offset))

@@ -74,17 +74,6 @@ def select_routes(scene_dirs: Sequence[str | Path], n_max: int) -> list[RouteQue
     return [found[i] for i in picks]
 
 
-def model_imagery(scene: Scene, scale: int) -> np.ndarray:
-    """Scene imagery at ``scale`` pixels per LiDAR cell (uint8 untouched when it already matches)."""
-    if int(scene.meta.img_factor) == int(scale):
-        return scene.rgb
-    from lightning_trav.data.channels import rgb_to_float
-    from lightning_trav.data.dataset import resample_imagery  # the training-time resampling
-
-    h, w = scene.grid.shape
-    return resample_imagery(rgb_to_float(scene.rgb), (h * scale, w * scale)).numpy()
-
-
 def score_routes(
     predict: PredictFn,
     routes: Sequence[RouteQuery],

@@ -31,6 +31,19 @@ def parse_model_spec(spec: str) -> tuple[str, Path]:
     return name, Path(path)
 
 
+def model_imagery(scene: Scene, scale: int) -> np.ndarray:
+    """Scene imagery at ``scale`` pixels per LiDAR cell (uint8 untouched when it already matches)."""
+    if scene.rgb.size == 0:
+        raise InputError(f"{scene.path}: the learned costmap needs the scene imagery (rgb.tif)")
+    if int(scene.meta.img_factor) == int(scale):
+        return scene.rgb
+    from lightning_trav.data.channels import rgb_to_float
+    from lightning_trav.data.dataset import resample_imagery  # the training-time resampling
+
+    h, w = scene.grid.shape
+    return resample_imagery(rgb_to_float(scene.rgb), (h * scale, w * scale)).numpy()
+
+
 class LearnedCostmap:
     """Costmaps from one trained model; the model is loaded on first use."""
 
@@ -95,23 +108,11 @@ class LearnedCostmap:
         self._load()
         return self._constraints
 
-    def _imagery(self, scene: Scene, scale: int) -> np.ndarray:
-        """Scene imagery at ``scale`` pixels per LiDAR cell (uint8 untouched when it matches)."""
-        if scene.rgb.size == 0:
-            raise InputError(f"{scene.path}: the learned costmap needs the scene imagery (rgb.tif)")
-        if int(scene.meta.img_factor) == scale:
-            return scene.rgb
-        from lightning_trav.data.channels import rgb_to_float
-        from lightning_trav.data.dataset import resample_imagery  # the training-time resampling
-
-        h, w = scene.grid.shape
-        return resample_imagery(rgb_to_float(scene.rgb), (h * scale, w * scale)).numpy()
-
     def traversability(self, scene: Scene, progress: bool = False) -> np.ndarray:
         """Predicted traversability (H, W) float32 in [0, 1] on the scene grid."""
         self._load()
         info = self._info
-        image = self._imagery(scene, info["image_scale"])
+        image = model_imagery(scene, info["image_scale"])
         lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
         asked = None if info["fixed_tile"] else self.tile  # --tile applies to dynamic models only
         tile, overlap = tile_and_overlap(info["tile"] or DEFAULT_TILE, info["fixed_tile"], asked, self.overlap,
