@@ -44,6 +44,8 @@ class LidarPoints:
     source_crs: str  # WKT of the file's (or overridden) CRS
     n_read: int  # points in the file before dropping noise / withheld
     extra: dict = field(default_factory=dict)
+    classification: np.ndarray | None = None  # uint8 ASPRS class (N,); None: not read
+    first_return: np.ndarray | None = None  # bool (N,): return number 1 (the pulse's first echo)
 
     @property
     def n_points(self) -> int:
@@ -246,13 +248,16 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
         y = np.empty(n_total, np.float64)
         z = np.empty(n_total, np.float64)
         inten = np.empty(n_total, np.uint16)
+        cls = np.empty(n_total, np.uint8)  # the ground model reads the classes and first returns
+        first = np.empty(n_total, bool)
         kept = 0
         read = 0
         try:
             for pts in reader.chunk_iterator(chunk_points):
                 m = len(pts)
                 read += m
-                keep = ~np.isin(np.asarray(pts.classification), NOISE_CLASSES)
+                pc = np.asarray(pts.classification)
+                keep = ~np.isin(pc, NOISE_CLASSES)
                 try:
                     keep &= ~np.asarray(pts.withheld, dtype=bool)
                 except (AttributeError, ValueError, KeyError):
@@ -266,6 +271,9 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
                 y[kept:kept + k] = py
                 z[kept:kept + k] = np.asarray(pts.z, np.float64)[keep] * unit_z
                 inten[kept:kept + k] = np.asarray(pts.intensity)[keep]
+                cls[kept:kept + k] = pc[keep]
+                # return number 0 (a legacy writer's "unset") counts as a first return
+                first[kept:kept + k] = np.asarray(pts.return_number)[keep] <= 1
                 kept += k
         except InputError:
             raise
@@ -278,11 +286,12 @@ def read_lidar(path: str | Path, lidar_crs: str | None = None, chunk_points: int
         raise InputError(f"{path}: no points left after dropping noise and withheld points")
     if kept < n_total:
         x, y, z, inten = x[:kept].copy(), y[:kept].copy(), z[:kept].copy(), inten[:kept].copy()
+        cls, first = cls[:kept].copy(), first[:kept].copy()
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
         raise InputError(f"{path}: non-finite coordinates after reprojection")
     extra = {"source_crs_name": src.name, "source_unit_m": unit_h if hsrc.is_projected else None, "z_unit_m": unit_z,
              "las_version": str(h.version), "point_format": int(h.point_format.id)}
-    return LidarPoints(x, y, z, inten, dst, path, src.to_wkt(), n_total, extra)
+    return LidarPoints(x, y, z, inten, dst, path, src.to_wkt(), n_total, extra, cls, first)
 
 
 def point_density(x: np.ndarray, y: np.ndarray, tile: float = DENSITY_TILE_M, chunk: int = CHUNK_POINTS) -> float:

@@ -26,7 +26,8 @@ _INTENSITY_SAMPLE = 1_000_000  # points sampled for the percentiles (exact enoug
 
 
 @numba.njit(cache=True)  # O(N) and memory-bound: threads would buy little and cost a parfor compile
-def _cell_ids(x, y, x0, y0, res, width, height):  # pragma: no cover - numba
+def cell_ids(x, y, x0, y0, res, width, height):  # pragma: no cover - numba
+    """Flat cell index (row * width + col) of each point on a north-up grid, -1 outside."""
     n = x.shape[0]
     out = np.empty(n, np.int32)
     inv = 1.0 / res
@@ -284,7 +285,7 @@ def rasterize_points(
     if n >= 2**31:
         raise ValueError(f"{n} points exceed the int32 point index; rasterise in tiles")
     zbase = float(np.floor(np.min(z) / voxel) * voxel)
-    cell = _cell_ids(x, y, grid.x0, grid.y0, grid.res, W, H)
+    cell = cell_ids(x, y, grid.x0, grid.y0, grid.res, W, H)
     offsets, perm = _counting_sort(cell, H * W)
     del cell
     n_cells = H * W

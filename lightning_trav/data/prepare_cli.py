@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from lightning_trav import InputError
+from lightning_trav.data.ground import DEFAULT_FOOTPRINT_M
 from lightning_trav.data.lidar import MIN_POINTS_PER_CELL
 from lightning_trav.data.lidar_raster import MIN_CELL_POINTS
 from lightning_trav.data.prepare import __doc__ as PREPARE_DOC
@@ -63,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: cluster scene centres)")
     p.add_argument("--site-radius-km", type=float, default=DEFAULT_SITE_RADIUS_KM,
                    help="without --sites: scenes whose centres lie within this distance are one site (default 20)")
+    p.add_argument("--ground-footprint", type=float, default=DEFAULT_FOOTPRINT_M, metavar="M",
+                   help=f"vehicle footprint (m): the baseline of ground_slope.tif (default {DEFAULT_FOOTPRINT_M:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -73,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
         min_points=args.min_points, min_cell_points=args.min_cell_points, img_res=args.img_res,
         min_imagery_cover=args.min_imagery_cover, seed=args.seed, trace_filter=_parse_kv(args.trace_filter),
         max_cells=args.max_cells, sites_file=args.sites, site_radius_km=args.site_radius_km,
+        ground_footprint_m=args.ground_footprint,
     )
     res = prepare(args.raw, args.out, cfg, workers=args.workers, progress=not args.no_progress)
     for m in res.metas:

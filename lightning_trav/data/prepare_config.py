@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from lightning_trav import InputError
+from lightning_trav.data.ground import DEFAULT_FOOTPRINT_M
 from lightning_trav.data.lidar import MIN_POINTS_PER_CELL
 from lightning_trav.data.lidar_raster import MIN_CELL_POINTS
 from lightning_trav.data.sites import DEFAULT_SITE_RADIUS_KM
@@ -39,6 +40,7 @@ class PrepareConfig:
     max_cells: int = MAX_SCENE_CELLS  # largest scene raster (cells or imagery pixels)
     sites_file: Path | None = None  # stem -> site (data/sites.py); None: cluster the scene centres
     site_radius_km: float = DEFAULT_SITE_RADIUS_KM
+    ground_footprint_m: float = DEFAULT_FOOTPRINT_M  # baseline of ground_slope (the vehicle's footprint)
 
 
 def _finite_positive(value: float | None, flag: str) -> None:
@@ -74,6 +76,7 @@ def validate_config(cfg: PrepareConfig) -> None:
     _finite_positive(cfg.g_res, "--g-res")
     _finite_positive(cfg.img_res, "--img-res")
     _finite_positive(cfg.site_radius_km, "--site-radius-km")
+    _finite_positive(cfg.ground_footprint_m, "--ground-footprint")
     for flag, v in (("--min-points", cfg.min_points), ("--min-cell-points", cfg.min_cell_points),
                     ("--max-cells", cfg.max_cells)):
         if v < 1:

@@ -87,7 +87,16 @@ def scene_meta(scene_id: str, sources: Sources, cfg: PrepareConfig, lidar: Lidar
             "imagery_crs": info.crs.to_wkt() if info is not None else None,
             "imagery_src_res_m": info.res_m if info is not None else None,
         },
+        ground=ground_record(lidar),
     )
+
+
+def ground_record(lidar: LidarGrid) -> dict:
+    """meta.json's "ground" block, its shares recomputed on the (possibly cropped) scene grid."""
+    r = lidar.rasters
+    inside = np.isfinite(r["dtm"])
+    return {**lidar.ground, "filled_share": round(float(r["dtm_filled"][inside].mean()) if inside.any() else 0.0, 4),
+            "dtm_cells": int(inside.sum())}
 
 
 def prepare_scene(scene_id: str, sources: Sources, out_root: str | Path, cfg: PrepareConfig) -> SceneMeta:

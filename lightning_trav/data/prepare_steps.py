@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
+from lightning_trav.data.channels import GROUND_MASK, GROUND_RASTERS, LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
+from lightning_trav.data.ground import ground_model
 from lightning_trav.data.imagery import ImageryInfo, coverage_mask, warp_imagery
 from lightning_trav.data.lidar import DENSITY_TILE_M, LidarPoints, choose_g_res, point_density
 from lightning_trav.data.lidar_raster import rasterize_points
@@ -44,6 +45,7 @@ class LidarGrid:
     factor: int  # imagery pixels per cell side
     density: float  # points per m^2
     source_crs_name: str | None
+    ground: dict = field(default_factory=dict)  # meta.json's "ground" record (data/ground.py)
 
 
 def lidar_grid(pts: LidarPoints, lidar_path: Path, img_res: float | None, cfg: PrepareConfig) -> LidarGrid:
@@ -65,7 +67,9 @@ def lidar_grid(pts: LidarPoints, lidar_path: Path, img_res: float | None, cfg: P
     check_size(lidar_path, grid.width * factor, grid.height * factor, cfg.max_cells,
                f"imagery pixels at x{factor} per cell")
     r = rasterize_points(pts.x, pts.y, pts.z, pts.intensity, grid, min_cell_points=cfg.min_cell_points)
-    return LidarGrid(grid, r, pts.crs, g_res, factor, density, pts.extra.get("source_crs_name"))
+    ground = ground_model(pts, grid, cfg.ground_footprint_m)
+    r.update(ground.rasters)
+    return LidarGrid(grid, r, pts.crs, g_res, factor, density, pts.extra.get("source_crs_name"), ground.info)
 
 
 def crop_to_imagery(scene_id: str, lidar: LidarGrid, info: ImageryInfo, img_path: Path, lidar_path: Path,
@@ -171,6 +175,9 @@ def write_scene_files(out_dir: Path, scene_id: str, lidar: LidarGrid, masks: dic
     for name in LIDAR_RASTERS:
         write_geotiff(out_dir / f"{name}.tif", r[name], grid, nodata=float("nan"), band_names=[name], tags=tags)
     write_geotiff(out_dir / f"{VALID_FILE}.tif", r["valid"], grid, band_names=[VALID_FILE], tags=tags)
+    for name in GROUND_RASTERS:
+        write_geotiff(out_dir / f"{name}.tif", r[name], grid, nodata=float("nan"), band_names=[name], tags=tags)
+    write_geotiff(out_dir / f"{GROUND_MASK}.tif", r[GROUND_MASK], grid, band_names=[GROUND_MASK], tags=tags)
     for name in OSM_MASKS:
         write_geotiff(out_dir / f"{name}.tif", masks[name].astype(np.uint8), grid, band_names=[name], tags=tags)
     write_geotiff(out_dir / f"{TRAJ_COUNT_FILE}.tif", labels.traj_count.astype(np.uint16), grid,

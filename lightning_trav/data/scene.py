@@ -8,6 +8,10 @@ Layout of ``SCENES/<scene_id>/``::
     slope.tif            float32 slope arccos(n_z) in radians, nodata NaN
     inv_intensity.tif    float32 1 - normalised intensity in [0, 1], nodata NaN
     valid.tif            uint8 1 where the cell holds enough LiDAR points
+    dtm.tif, chm.tif, canopy_cover.tif, ground_slope.tif, ground_step.tif, ground_roughness.tif,
+    water_evidence.tif   float32 ground model (data/ground.py), NaN beyond the survey
+    dtm_filled.tif       uint8 1 where dtm was interpolated (no ground return in the cell)
+                         (the ground files are optional: scenes prepared before them lack them)
     osm_road.tif, osm_track.tif, osm_path.tif, osm_water.tif   uint8 masks
     traj_count.tif       uint16: number of kept trajectories through each cell
     trajectories.geojson LineStrings in WGS84 lon/lat (RFC 7946); properties: id, source,
@@ -29,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
+from lightning_trav.data.channels import GROUND_MASK, GROUND_RASTERS, LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
 from lightning_trav.geo.geojson import projected_sibling
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path, read_geotiff
@@ -40,6 +44,7 @@ INDEX_FILE = "index.json"
 TRAJ_FILE = "trajectories.geojson"
 TRAJ_COUNT_FILE = "traj_count"
 REQUIRED_RASTERS = (*LIDAR_RASTERS, VALID_FILE, *OSM_MASKS)
+OPTIONAL_RASTERS = (*GROUND_RASTERS, GROUND_MASK)  # the ground model: absent in scenes prepared before it
 SCENE_FILES = tuple(f"{n}.tif" for n in (*REQUIRED_RASTERS, TRAJ_COUNT_FILE, RGB_FILE))  # + meta.json
 RESERVED_IDS = {INDEX_FILE}  # names in a scenes root that are not scenes
 
@@ -76,6 +81,9 @@ class SceneMeta:
     sources: dict = field(default_factory=dict)  # modality -> source file
     extra: dict = field(default_factory=dict)
     site: str | None = None  # region of the scene (data/sites.py); None: the scene is its own site
+    # how the ground model was made: {"source": "classes" | "filter", "classes" | "filter" + "params",
+    # "interpolation", "filled_share", "ground_share", ...}; {} in a scene prepared before it
+    ground: dict = field(default_factory=dict)
 
     @property
     def scene_grid(self) -> SceneGrid:
@@ -131,6 +139,16 @@ class Scene:
     def scene_id(self) -> str:
         """Scene identifier."""
         return self.meta.scene_id
+
+    @property
+    def missing_rasters(self) -> tuple[str, ...]:
+        """The optional rasters (the ground model) this scene has no file for, in OPTIONAL_RASTERS order."""
+        return tuple(n for n in OPTIONAL_RASTERS if n not in self.rasters)
+
+    @property
+    def has_ground(self) -> bool:
+        """True when every ground raster (and the dtm_filled mask) was loaded."""
+        return not self.missing_rasters
 
 
 def load_trajectories(path: str | Path) -> list[dict]:
@@ -209,6 +227,12 @@ def load_scene(scene_dir: str | Path, with_rgb: bool = True) -> Scene:
         arr, g = _read_raster(p)
         check_on_grid(p, arr.shape, g, grid)
         rasters[name] = arr
+    for name in OPTIONAL_RASTERS:
+        p = scene_dir / f"{name}.tif"
+        if p.exists():
+            arr, g = _read_raster(p)
+            check_on_grid(p, arr.shape, g, grid)
+            rasters[name] = arr
     rgb = np.zeros((3, 0, 0), np.uint8)
     if with_rgb:
         p = scene_dir / f"{RGB_FILE}.tif"

@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--density", type=float, default=10.0,
                    help="LiDAR pulses per m^2; points are ~15%% more from multiple returns (default 10)")
     p.add_argument("--img-res", type=float, default=0.3, help="orthophoto resolution in metres (default 0.3)")
+    p.add_argument("--unclassified", action="store_true",
+                   help="write the point clouds with their classes erased (every point class 1, unassigned), "
+                        "as a survey without a ground classification; truth/ keeps the true ground")
     p.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1),
                    help="parallel processes over scenes (default min(4, CPUs))")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -42,7 +45,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError(f"--workers: must be >= 1, got {args.workers}")
     cfg = SynthConfig(n_scenes=args.scenes, seed=args.seed, size_m=args.size_m, density=args.density,
-                      img_res=args.img_res).check()
+                      img_res=args.img_res, unclassified=args.unclassified).check()
     world = generate_world(cfg, args.out, workers=args.workers, progress=not args.quiet)
     t = world["totals"]
     print(f"synth: {t['scenes']} scenes ({t['area_km2']:.3f} km^2, {world['crs']}), seed {cfg.seed}, "
@@ -52,5 +55,5 @@ def _run(args: argparse.Namespace) -> int:
               f"({s['n_vehicle_traces']} vehicle), {s['n_ways']} ways ({s['n_ways_mapped']} in OSM), "
               f"{s['n_trees']} trees, {s['seconds']:.1f} s")
     print(f"  inputs: {args.out}/{{geotiff,pointcloud,OSM,trajectories}}/; hidden truth: {args.out}/truth/ "
-          "(world.json, <scene>_cost.tif, <scene>_drivers.json)")
+          "(world.json, <scene>_cost.tif, <scene>_dem.tif, <scene>_landcover.tif, <scene>_drivers.json)")
     return 0

@@ -24,6 +24,7 @@ class SynthConfig:
     gap_m: float = 200.0  # empty ground between neighbouring scenes (scenes never overlap)
     lon0: float = -122.95  # south-west corner of the scene layout (Willamette valley, Oregon)
     lat0: float = 44.05
+    unclassified: bool = False  # write every LiDAR point as class 1 (a survey without a ground classification)
 
     def check(self) -> SynthConfig:
         """Raise InputError on options the generator cannot honour."""

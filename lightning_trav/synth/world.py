@@ -54,6 +54,11 @@ REFLECTANCE = {"road": 0.62, "grade1": 0.58, "grade2": 0.54, "grade3": 0.5, "gra
 ANTENNA_M = 1.5  # GPS antenna above ground
 SURVEY_DATE = dt.date(2023, 6, 14)
 ALIGN_M = 60.0
+UNASSIGNED = 1  # ASPRS "processed, unclassified": what --unclassified writes for every point
+# truth/<scene>_landcover.tif codes (truth grid): what lies over most of each cell
+OPEN, CANOPY, WATER_COVER, SHRUB, CANOPY_EDGE = 0, 1, 2, 3, 4
+LANDCOVER_MEANING = ("0 open ground or grass, 1 under tree canopy (> 2 m crowns over >= half the cell), 2 water, "
+                     "3 shrubs, 4 canopy edge (crowns over part of the cell)")
 
 
 def layout_crs(cfg: SynthConfig) -> CRS:
@@ -149,6 +154,21 @@ def build_world(cfg: SynthConfig, index: int) -> dict:
             "way_dist": way_dist, "way_idx": way_idx, "pits": pits, "pit_depth": pit_depth, "veg": veg,
             "chm_f": chm_f, "top_f": top_f, "cost": cost, "water_level": water_level, "reflectance": refl,
             "shape": shape}
+
+
+def landcover(w: dict, cfg: SynthConfig) -> np.ndarray:
+    """uint8 land cover on the truth grid (codes OPEN .. CANOPY_EDGE) from the world's base-grid fields."""
+    f = round(cfg.truth_res / cfg.base_res)
+    crowns, _ = w["veg"].canopy_height(w["shape"], cfg.base_res)
+    canopy = block_mean((np.nan_to_num(crowns) > 2.0).astype(float), f)
+    water = block_mean(w["hyd"].water.astype(float), f) >= 0.5
+    shrub = block_mean((w["veg"].shrub_height > 0.3).astype(float), f) >= 0.5
+    out = np.full(canopy.shape, OPEN, np.uint8)
+    out[shrub] = SHRUB
+    out[canopy > 0] = CANOPY_EDGE
+    out[canopy >= 0.5] = CANOPY
+    out[water] = WATER_COVER
+    return out
 
 
 def _to_world(grid: SceneGrid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -263,6 +283,8 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         "osm": out / MODALITY_DIRS["osm"] / f"{sid}.gpkg",
         "traces_kml": out / MODALITY_DIRS["traces"] / f"{sid}.kml",
         "cost": out / TRUTH_DIR / f"{sid}_cost.tif",
+        "dem": out / TRUTH_DIR / f"{sid}_dem.tif",
+        "landcover": out / TRUTH_DIR / f"{sid}_landcover.tif",
         "drivers": out / TRUTH_DIR / f"{sid}_drivers.json",
     }
     write_geotiff(paths["imagery"], rgb, grid_i, band_names=["red", "green", "blue"],
@@ -270,7 +292,8 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
     X, Y = _to_world(grid_b, np.stack([pts.x, pts.y], axis=1))
     write_laz(paths["lidar"], X, Y, pts.z, {
         "intensity": pts.intensity, "return_number": pts.return_number, "number_of_returns": pts.number_of_returns,
-        "classification": pts.classification, "scan_angle": pts.scan_angle, "point_source_id": pts.point_source_id,
+        "classification": np.full(len(pts), UNASSIGNED, np.uint8) if cfg.unclassified else pts.classification,
+        "scan_angle": pts.scan_angle, "point_source_id": pts.point_source_id,
         "gps_time": pts.gps_time + 3.3e8}, grid_b.crs, SURVEY_DATE)
     write_gpkg(paths["osm"], _osm_layers(w, grid_b, rng["osm"], osm_base=(index + 1) * 100000))
     write_kml(paths["traces_kml"], sid, kml_traces)
@@ -279,6 +302,12 @@ def generate_scene(cfg: SynthConfig, index: int, out: str | Path) -> dict:
         write_gpx(paths["traces_gpx"], gpx_traces)
     write_geotiff(paths["cost"], cost, grid_t, band_names=["true_cost"],
                   tags={"meaning": "hidden true cost C = 1 - T in [0, 1]; 1 = lethal; never a model input"})
+    f = round(cfg.truth_res / cfg.base_res)
+    write_geotiff(paths["dem"], block_mean(w["height"], f).astype(np.float32), grid_t, band_names=["ground_m"],
+                  tags={"meaning": "true bare-earth elevation (m, the LiDAR's vertical datum), cell mean; "
+                                   "under water the bed"})
+    write_geotiff(paths["landcover"], landcover(w, cfg), grid_t, band_names=["landcover"],
+                  tags={"meaning": LANDCOVER_MEANING})
     ways_d = [dict(wy.to_dict(), id=i) for i, wy in enumerate(w["ways"])]
     truth = {
         "scene": sid, "crs": grid_t.crs.to_string(), "truth_grid": grid_t.to_dict(),
