@@ -6,19 +6,24 @@ points the SMRF-style filter of ``ground_filter`` keeps. From them, per cell:
 
 - ``dtm``: mean z of the cell's ground points (m, the LiDAR's vertical datum, as height.tif);
   cells without one are interpolated (``ground_surface.fill_holes``) and flagged in
-  ``dtm_filled``. Empty cells connected to the grid's edge are beyond the survey: NaN in every
-  float raster (and 0 in ``dtm_filled``); an empty area inside the survey (a lake) is filled.
+  ``dtm_filled``. Cells outside the convex hull of the occupied cells are beyond the survey:
+  NaN in every float raster (and 0 in ``dtm_filled``); an empty area inside it (a lake, a
+  river) is filled.
 - ``chm``: highest return minus dtm, >= 0 (0 in a cell without returns).
 - ``canopy_cover``: share of the cell's first returns more than ``CANOPY_M`` above dtm.
 - ``ground_slope``: Horn's slope (radians) of dtm over the vehicle's footprint (stencil
   neighbours ``step`` = round(footprint / (2 G_res)) >= 1 cells away).
 - ``ground_step``: largest |dtm difference| to an 8-neighbour (m).
 - ``ground_roughness``: RMS residual of dtm about its least-squares plane in 3x3 (m).
-- ``water_evidence`` in [0, 1]: max(share of the cell's returns in class 9, void x low x flat),
-  where void = 1 - first returns / the scene's median first returns per occupied cell (water
-  absorbs most pulses: a lake is a hole or a thinning of the cloud), low = dtm within
-  ``LOW_M`` of the lowest dtm within ``LOW_WINDOW_M``, and flat = ground_slope below
-  ``FLAT_RAD``. A void on a hilltop or a slope (a missing strip, a dark roof) is not water.
+- ``water_evidence`` in [0, 1]: max(share of the cell's returns in class 9, void x low x flat).
+  Water absorbs or mirrors away most pulses, so a lake is a hole or a thinning of the cloud:
+  with ratio = first returns in the 3x3 neighbourhood / (9 x the scene's median first returns
+  per occupied cell), void = clip((VOID_RATIO - ratio) / VOID_RATIO, 0, 1) (1 for no return,
+  0 from VOID_RATIO of the usual density up: strip overlap and Poisson noise stay 0). low =
+  dtm within ``LOW_M`` of the lowest ground-return cell within ``LOW_WINDOW_M`` (the window
+  widens x3 until it holds one, so a large void is compared with its shore), flat =
+  ground_slope below ``FLAT_RAD``. A void on a hilltop or a slope (a missing strip, a dark roof) is not water, nor
+  are the partly covered cells along the survey's outline.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ CANOPY_M = 2.0  # a first return this far above ground is canopy
 LOW_M = 0.5  # water lies at most this far above the lowest ground around it
 LOW_WINDOW_M = 15.0
 FLAT_RAD = 0.06  # ~3.4 degrees: still water is level
+VOID_RATIO = 0.6  # first returns (3x3) below this share of the scene's median per cell start to read as a void
 
 
 @dataclass
@@ -131,7 +137,7 @@ def ground_rasters(x: np.ndarray, y: np.ndarray, z: np.ndarray, is_ground: np.nd
     wtr = np.ascontiguousarray(is_water, bool)
     count, gcount, gsum, zmax, nfirst, nwater = _cell_sums(cell, z, g, f, wtr, n)
     shape = (H, W)
-    outside = outside_survey((count == 0).reshape(shape))
+    outside = outside_survey((count > 0).reshape(shape))
     has_ground = (gcount > 0).reshape(shape)
     dtm_raw = np.where(gcount > 0, gsum / np.maximum(gcount, 1), np.nan).reshape(shape)
     full = fill_holes(dtm_raw, has_ground)  # everywhere, so slope and step see ground up to the edge
@@ -144,7 +150,7 @@ def ground_rasters(x: np.ndarray, y: np.ndarray, z: np.ndarray, is_ground: np.nd
     cover = np.where(nfirst > 0, above / np.maximum(nfirst, 1), 0.0)
     step = footprint_step(footprint_m, grid.res)
     slope = horn_slope(full, grid.res, step)
-    water = _water_evidence(full, slope, count, nfirst, nwater, outside, grid.res)
+    water = _water_evidence(full, has_ground, slope, count, nfirst, nwater, outside, grid.res)
     out = {
         "dtm": full, "chm": chm, "canopy_cover": cover, "ground_slope": slope, "ground_step": max_step(full),
         "ground_roughness": plane_roughness(full), "water_evidence": water,
@@ -166,17 +172,43 @@ def ground_rasters(x: np.ndarray, y: np.ndarray, z: np.ndarray, is_ground: np.nd
     return out, info
 
 
-def _water_evidence(dtm: np.ndarray, slope: np.ndarray, count: np.ndarray, nfirst: np.ndarray, nwater: np.ndarray,
-                    outside: np.ndarray, res: float) -> np.ndarray:
+def _low(dtm: np.ndarray, known: np.ndarray, res: float) -> np.ndarray:
+    """Cells within LOW_M of the lowest ground return cell around them (LOW_WINDOW_M, x3 until one is found).
+
+    Only cells with ground returns count as "around": inside a large void the interpolated
+    surface is its own minimum, so the window widens until it reaches real ground.
+    """
+    big = np.where(known, dtm, np.inf)
+    out = np.zeros(dtm.shape, bool)
+    todo = np.ones(dtm.shape, bool)
+    span = LOW_WINDOW_M
+    for _ in range(4):
+        m = ndimage.minimum_filter(big, size=max(3, 2 * round(span / (2 * res)) + 1), mode="nearest")
+        found = todo & np.isfinite(m)
+        out[found] = dtm[found] - m[found] <= LOW_M
+        todo &= ~found
+        if not todo.any():
+            break
+        span *= 3.0
+    return out
+
+
+def _water_evidence(dtm: np.ndarray, known: np.ndarray, slope: np.ndarray, count: np.ndarray, nfirst: np.ndarray,
+                    nwater: np.ndarray, outside: np.ndarray, res: float) -> np.ndarray:
     """Class-9 share, or pulse voids over low flat ground (see the module docstring)."""
     share9 = np.where(count > 0, nwater / np.maximum(count, 1), 0.0)
     occupied = nfirst[nfirst > 0]
     expected = float(np.median(occupied)) if occupied.size else 0.0
-    void = np.clip(1.0 - nfirst / expected, 0.0, 1.0) if expected > 0 else np.zeros(dtm.shape)
-    win = max(3, 2 * round(LOW_WINDOW_M / (2 * res)) + 1)
-    low = (dtm - ndimage.minimum_filter(dtm, size=win, mode="nearest")) <= LOW_M
+    if expected > 0:
+        # 3x3 sums: a single cell's Poisson count would make speckle of flat open ground
+        ratio = ndimage.uniform_filter(nfirst.astype(np.float64), 3, mode="nearest") / expected
+        void = np.clip((VOID_RATIO - ratio) / VOID_RATIO, 0.0, 1.0)
+    else:
+        void = np.zeros(dtm.shape)
     flat = slope <= FLAT_RAD
-    ev = np.maximum(share9, void * (low & flat))
+    # the survey's outline cuts its edge cells: their few pulses are no void (the grid's edge is no outline)
+    edge = ~ndimage.binary_erosion(~outside, np.ones((3, 3), bool), border_value=1)
+    ev = np.maximum(share9, void * (_low(dtm, known, res) & flat & ~edge))
     ev[outside] = 0.0
     return ev
 

@@ -52,19 +52,27 @@ def _cell_min(cell, z, n_cells):  # pragma: no cover - numba
     return out
 
 
-def _bilinear(surface: np.ndarray, grid: SceneGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``surface`` (values at cell centres) at world points, clamped at the edge cells."""
-    row, col = grid.world_to_pixel(x, y)
-    r = np.clip(row - 0.5, 0.0, grid.height - 1.0)
-    c = np.clip(col - 0.5, 0.0, grid.width - 1.0)
-    r0 = np.minimum(r.astype(np.int64), max(grid.height - 2, 0))
-    c0 = np.minimum(c.astype(np.int64), max(grid.width - 2, 0))
-    r1 = np.minimum(r0 + 1, grid.height - 1)
-    c1 = np.minimum(c0 + 1, grid.width - 1)
-    tr, tc = r - r0, c - c0
-    top = surface[r0, c0] * (1 - tc) + surface[r0, c1] * tc
-    bot = surface[r1, c0] * (1 - tc) + surface[r1, c1] * tc
-    return top * (1 - tr) + bot * tr
+@numba.njit(cache=True)
+def _near_surface(x, y, z, cell, surface, tol, x0, y0, res, height, width):  # pragma: no cover - numba
+    """Points within their cell's ``tol`` of ``surface`` (bilinear between cell centres, clamped at the edge)."""
+    out = np.zeros(x.shape[0], np.bool_)
+    for i in range(x.shape[0]):
+        c = cell[i]
+        if c < 0:
+            continue
+        r = min(max((y0 - y[i]) / res - 0.5, 0.0), height - 1.0)
+        q = min(max((x[i] - x0) / res - 0.5, 0.0), width - 1.0)
+        r0 = min(int(r), max(height - 2, 0))
+        q0 = min(int(q), max(width - 2, 0))
+        r1 = min(r0 + 1, height - 1)
+        q1 = min(q0 + 1, width - 1)
+        tr = r - r0
+        tq = q - q0
+        top = surface[r0, q0] * (1.0 - tq) + surface[r0, q1] * tq
+        bot = surface[r1, q0] * (1.0 - tq) + surface[r1, q1] * tq
+        zs = top * (1.0 - tr) + bot * tr
+        out[i] = abs(z[i] - zs) <= tol[c // width, c % width]
+    return out
 
 
 def smrf_ground(x: np.ndarray, y: np.ndarray, z: np.ndarray, grid: SceneGrid,
@@ -88,9 +96,4 @@ def smrf_ground(x: np.ndarray, y: np.ndarray, z: np.ndarray, grid: SceneGrid,
     surface = fill_holes(zmin, known & ~obj)
     gy, gx = np.gradient(surface, grid.res)
     tol = params.threshold_m + params.scaling * np.hypot(gx, gy)
-    zs = _bilinear(surface, grid, x, y)
-    r, c = grid.world_to_cell(x, y)
-    on = cell >= 0
-    ok = np.zeros(x.shape[0], bool)
-    ok[on] = np.abs(z[on] - zs[on]) <= tol[r[on], c[on]]
-    return ok
+    return _near_surface(x, y, z, cell, surface, tol, grid.x0, grid.y0, grid.res, H, W)

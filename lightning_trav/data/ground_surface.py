@@ -99,11 +99,43 @@ def plane_roughness(dem: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(rss, 0.0) / 9.0).astype(np.float32)
 
 
-def outside_survey(empty: np.ndarray) -> np.ndarray:
-    """Empty cells connected (8-way) to the grid's edge: beyond the survey, not a void inside it."""
-    lab, n = ndimage.label(empty, structure=np.ones((3, 3), bool))
-    if n == 0:
-        return np.zeros(empty.shape, bool)
-    edge = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    edge = edge[edge > 0]
-    return np.isin(lab, edge)
+def outside_survey(occupied: np.ndarray) -> np.ndarray:
+    """Cells beyond the survey: centres outside the convex hull of the occupied cells.
+
+    Empty cells inside the hull are voids within the survey (water rarely returns a pulse: a
+    river crossing the scene's edge leaves empty cells connected to the edge, still inside);
+    the grid's corners beyond a rotated or irregular survey's outline are not. A concave
+    outline's notch counts as inside. Colinear occupied cells (no 2-D hull): every empty cell
+    is outside.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    occupied = np.asarray(occupied, bool)
+    H, W = occupied.shape
+    rows = np.flatnonzero(occupied.any(axis=1))
+    if rows.size == 0:
+        return np.ones((H, W), bool)
+    left = occupied[rows].argmax(axis=1)
+    right = W - 1 - occupied[rows, ::-1].argmax(axis=1)
+    # the outer corners of each row's first and last occupied cell (x = col, y = row, cell units)
+    pts = np.concatenate([np.stack([left, rows], 1), np.stack([left, rows + 1], 1),
+                          np.stack([right + 1, rows], 1), np.stack([right + 1, rows + 1], 1)]).astype(np.float64)
+    try:
+        eq = ConvexHull(pts).equations  # a x + b y + c <= 0 inside
+    except QhullError:
+        return ~occupied
+    yc = np.arange(H) + 0.5
+    lo = np.full(H, -np.inf)
+    hi = np.full(H, np.inf)
+    tol = 1e-9
+    for a, b, c in eq:
+        rhs = -(b * yc + c)
+        if a > tol:
+            hi = np.minimum(hi, rhs / a)
+        elif a < -tol:
+            lo = np.maximum(lo, rhs / a)
+        else:
+            hi[rhs < -tol] = -np.inf  # a horizontal edge: rows beyond it are outside
+    xc = np.arange(W) + 0.5
+    inside = (xc[None, :] >= lo[:, None] - tol) & (xc[None, :] <= hi[:, None] + tol)
+    return ~(inside | occupied)

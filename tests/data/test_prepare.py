@@ -173,6 +173,15 @@ def test_autzen_real(real_data, tmp_path, capsys):
     assert count_ok and m.g_res <= 4.0
     h = sc.rasters["height"][sc.rasters["valid"].astype(bool)]
     assert 115 < np.median(h) < 145  # metres above the datum (the file holds 406-520 ft)
+    # the ground model from the file's classes (26 107 of its 110 000 points are class 2); the
+    # Willamette crosses the north of the scene: few returns, so a void read as water
+    gm = m.ground
+    assert gm["source"] == "classes" and 0.2 < gm["ground_share"] < 0.3
+    dtm = sc.rasters["dtm"]
+    inside = np.isfinite(dtm)
+    assert inside.mean() > 0.85 and 0.15 < gm["filled_share"] < 0.45
+    assert 115 < np.median(dtm[inside]) < 145 and np.nanmedian(sc.rasters["height"] - dtm) > -0.05
+    assert 0.2 < np.mean(sc.rasters["water_evidence"][inside] > 0.5) < 0.5
     # co-registration: the points' own RGB matches the warped orthophoto best at zero offset
     import laspy
 
