@@ -34,7 +34,7 @@ import numpy as np
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import read_geotiff
 
-OPEN, CANOPY = 0, 1  # synth truth land cover codes (lightning_trav/synth/world.py)
+OPEN, CANOPY, WATER = 0, 1, 2  # synth truth land cover codes (lightning_trav/synth/world.py)
 MAX_RELIEF_M = 1.0
 
 
@@ -204,6 +204,7 @@ def main() -> None:
         total, ground_s, n = timed_prepare(src, out)
         acc_dtm: dict = {}
         acc_h: dict = {}
+        wet = [0.0, 0, 0, 0]  # evidence sum on water, water cells, land cells > 0.5, land cells
         for meta_path in sorted(out.glob("*/meta.json")):
             sdir = meta_path.parent
             dtm, grid = read_geotiff(sdir / "dtm.tif")
@@ -211,19 +212,29 @@ def main() -> None:
             g, lc, flat = truth_on(src, sdir.name, grid)
             _merge(acc_dtm, rmse_by_cover(dtm, g, lc, flat))
             _merge(acc_h, rmse_by_cover(height, g, lc, flat))
-        rows[label] = (acc_dtm, acc_h, total / n, ground_s / n, out)
+            ev, _ = read_geotiff(sdir / "water_evidence.tif")
+            ok = np.isfinite(ev)
+            wet[0] += float(ev[ok & (lc == WATER)].sum())
+            wet[1] += int((ok & (lc == WATER)).sum())
+            wet[2] += int((ok & (lc != WATER) & (ev > 0.5)).sum())
+            wet[3] += int((ok & (lc != WATER)).sum())
+        rows[label] = (acc_dtm, acc_h, total / n, ground_s / n, out, wet)
     print(f"DTM RMSE (m) on cells with <= {MAX_RELIEF_M:g} m true relief in 3x3; world seed {args.seed}, "
           f"{args.scenes} scenes ({raw})")
     print(f"{'clouds':<14}{'raster':<22}{'open':>8}{'forest':>8}{'cells open/forest':>20}")
-    for label, (acc_dtm, acc_h, *_rest) in rows.items():
+    for label, (acc_dtm, acc_h, *_rest) in rows.items():  # noqa: B007 - unpacking documents the row
         cells = f"{acc_dtm['open'][1]}/{acc_dtm['forest'][1]}"
         print(f"{label:<14}{'dtm (ground model)':<22}{_rmse(acc_dtm, 'open'):>8}{_rmse(acc_dtm, 'forest'):>8}"
               f"{cells:>20}")
         print(f"{label:<14}{'height (mean z)':<22}{_rmse(acc_h, 'open'):>8}{_rmse(acc_h, 'forest'):>8}")
     print("targets: classified <= 0.15 open / <= 0.5 forest; filter (unclassified) <= 0.3 / <= 1.0")
+    print("\nwater_evidence: mean on true water cells, share of land cells > 0.5")
+    for label, row in rows.items():
+        w = row[5]
+        print(f"{label:<14}{w[0] / max(w[1], 1):8.3f} ({w[1]} cells){w[2] / max(w[3], 1):10.4f}")
     print("\nprepare time per scene (one worker, wall s)")
     print(f"{'clouds':<14}{'with ground':>12}{'ground step':>12}{'share':>8}{'without':>10}{'ratio':>8}")
-    for label, (_a, _h, per, gs, _o) in rows.items():
+    for label, (_a, _h, per, gs, *_rest) in rows.items():
         print(f"{label:<14}{per:12.2f}{gs:12.2f}{100 * gs / per:7.1f}%{per - gs:10.2f}{per / (per - gs):8.2f}")
     print("target: with / without <= 1.5")
     cand = candidates(raw_u, rows["unclassified"][4], raw_u, not args.no_csf)
