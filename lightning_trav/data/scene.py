@@ -121,6 +121,8 @@ def scene_complete(scene_dir: str | Path) -> bool:
     except InputError:
         return False
     files = [*SCENE_FILES, *([TRAJ_FILE] if meta.sources.get("traces") else [])]
+    if meta.ground:  # prepared with the ground model: its files are part of the scene
+        files += [f"{n}.tif" for n in OPTIONAL_RASTERS]
     return all((scene_dir / f).is_file() for f in files)
 
 

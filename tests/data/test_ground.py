@@ -215,6 +215,7 @@ def test_old_scene_without_ground_loads(tmp_path):
     full = load_scene(a, with_rgb=False)
     for name in OPTIONAL_RASTERS:
         (a / f"{name}.tif").unlink()
+    assert not scene_complete(a)  # a scene prepared with the ground model lost its files: rebuild it
     meta = json.loads((a / META_FILE).read_text())
     del meta["ground"]
     (a / META_FILE).write_text(json.dumps(meta))
