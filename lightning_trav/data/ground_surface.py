@@ -30,11 +30,17 @@ def fill_holes(values: np.ndarray, known: np.ndarray, iterations: int = RELAX_IT
         return v.copy()
     idx = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
     out = v[idx[0], idx[1]]
-    holes = ~known
+    if iterations <= 0:
+        return out
+    # the sweeps touch only the holes and their 4 neighbours (clamped at the edge): O(holes) each
+    H, W = out.shape
+    hr, hc = np.nonzero(~known)
+    at = hr * W + hc
+    nb = [np.maximum(hr - 1, 0) * W + hc, np.minimum(hr + 1, H - 1) * W + hc,
+          hr * W + np.maximum(hc - 1, 0), hr * W + np.minimum(hc + 1, W - 1)]
+    flat = out.ravel()
     for _ in range(iterations):
-        p = np.pad(out, 1, mode="edge")
-        mean4 = 0.25 * (p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:])
-        out[holes] = mean4[holes]
+        flat[at] = 0.25 * (flat[nb[0]] + flat[nb[1]] + flat[nb[2]] + flat[nb[3]])
     return out
 
 

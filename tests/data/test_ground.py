@@ -226,3 +226,36 @@ def test_old_scene_without_ground_loads(tmp_path):
     assert set(full.rasters) - set(old.rasters) == set(OPTIONAL_RASTERS)
     for name in old.rasters:
         np.testing.assert_array_equal(old.rasters[name], full.rasters[name])
+
+
+def test_ground_footprint_flag(tmp_path, capsys):
+    # --ground-footprint sets the slope's baseline (recorded, and part of the fingerprint); 0 is refused.
+    from lightning_trav.data.ground import footprint_step
+    from lightning_trav.data.prepare_cli import cli
+    from tests.helpers.raw_data import write_raw_scene
+
+    raw = tmp_path / "raw"
+    write_raw_scene(raw, "s", 0, 60.0, osm=False, traces=False)
+    base = ["--raw", str(raw), "--out", str(tmp_path / "out"), "--require", "lidar", "--no-progress"]
+    assert cli([*base, "--ground-footprint", "0"]) == 2
+    assert "error: --ground-footprint" in capsys.readouterr().err
+    assert cli([*base, "--ground-footprint", "9"]) == 0
+    sc = load_scene(tmp_path / "out" / "s", with_rgb=False)
+    g = sc.meta.ground
+    assert g["footprint_m"] == 9.0 and g["slope_step_cells"] == footprint_step(9.0, sc.meta.g_res) > 1
+    assert sc.meta.extra["fingerprint"]["options"]["ground_footprint_m"] == 9.0
+    # the ramp rises 0.1 m per m eastwards: a 9 m baseline measures it as well (away from the edge)
+    inner = sc.rasters["ground_slope"][5:-5, 5:-5]
+    assert np.median(inner) == pytest.approx(math.atan(0.1), abs=0.01)
+
+
+def test_fill_holes_keeps_known_cells_and_bridges_a_plane():
+    from lightning_trav.data.ground_surface import fill_holes
+
+    rows, cols = np.mgrid[0:40, 0:40]
+    plane_z = 0.3 * cols - 0.2 * rows
+    known = np.ones((40, 40), bool)
+    known[18:22, 10:14] = False  # a 4 x 4 hole: nearest neighbour alone is off by up to ~0.5 m
+    out = fill_holes(np.where(known, plane_z, np.nan), known)
+    np.testing.assert_array_equal(out[known], plane_z[known])
+    assert np.abs(out - plane_z).max() < 0.05
