@@ -198,6 +198,7 @@ def main() -> None:
     raw_u = raw.parent / (raw.name + "_unclassified")
     synth(raw, args.scenes, args.seed, False)
     synth(raw_u, args.scenes, args.seed, True)
+    timed_prepare(raw, work / "warmup")  # imports, numba's cache and the file cache: not in the first row's time
     rows = {}
     for label, src in (("classified", raw), ("unclassified", raw_u)):
         out = work / f"scenes_{label}"
