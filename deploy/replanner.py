@@ -204,7 +204,9 @@ class Replanner:
                 rank=i, cells=p.cells, cost=float(p.cost), length_m=length,
                 mean_cost=mean,
                 cost_per_m=float(p.cost) * self.res_m / length if length > 0 else 0.0,
-                waypoints=route_waypoints(p.cells, self.grid, self.spacing_m, self.utm_crs),
+                # the costmap the route was planned on: no waypoint segment may cross its blocked cells
+                waypoints=route_waypoints(p.cells, self.grid, self.spacing_m, self.utm_crs, cost=self.cost,
+                                          lethal=self.lethal),
             ))
         return routes
 

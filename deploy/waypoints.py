@@ -19,8 +19,10 @@ from rasterio.crs import CRS
 import lightning_trav
 from lightning_trav.geo.crs import to_wgs84, transformer, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.geo.polyline import resample_by_chord
+from lightning_trav.geo.polyline import chord_stations, drop_repeated_points, point_at
 from lightning_trav.geo.raster_io import atomic_path
+from lightning_trav.planning.costs import LETHAL
+from lightning_trav.planning.line_of_sight import clear_stations
 
 
 @dataclass
@@ -57,12 +59,31 @@ def utm_crs_of(grid: SceneGrid) -> CRS:
     return utm_crs_for(float(lon[0]), float(lat[0]))
 
 
-def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None) -> Waypoints:
-    """Waypoints every ``spacing_m`` metres (measured in UTM) along a route of grid cells."""
+def route_waypoints(cells: np.ndarray, grid: SceneGrid, spacing_m: float, utm_crs: CRS | None = None, *,
+                    cost: np.ndarray | None, lethal: float = LETHAL) -> Waypoints:
+    """Waypoints every ``spacing_m`` metres (measured in UTM) along a route of grid cells, never across a blocked cell.
+
+    Every route writer (GeoJSON, GPX, CSV, the replan replies, the ROS 2 path) takes its
+    waypoints from here. Resampled at ``spacing_m``, the straight segment between two waypoints
+    can cut the corner of a lethal or unknown block the grid path goes around; with ``cost``
+    (the planner's costmap, obstacles included), grid-path vertices are added wherever a segment
+    would touch a cell the planner may not enter (``planning.line_of_sight``), so those gaps are
+    shorter than ``spacing_m``. ``cost=None`` (no costmap at hand) gives the plain resampling.
+    """
     utm = utm_crs or utm_crs_of(grid)
+    cells = drop_repeated_points(np.asarray(cells))
     x, y = grid.cell_to_world(cells[:, 0], cells[:, 1])
     e, n = transformer(grid.crs, utm).transform(x, y)
-    pts = resample_by_chord(np.stack([np.asarray(e), np.asarray(n)], axis=1), spacing_m)
+    en = np.stack([np.asarray(e, np.float64), np.asarray(n, np.float64)], axis=1)
+    if len(en) < 2:  # start == goal: one waypoint
+        pts = en.copy()
+    else:
+        if spacing_m <= 0:
+            raise ValueError(f"waypoint spacing must be positive, got {spacing_m}")
+        seg, u = chord_stations(en, spacing_m)
+        if cost is not None:
+            seg, u = clear_stations(cells + 0.5, seg, u, cost, lethal)  # cell centres, in cell units
+        pts = point_at(en, seg, u)
     lon, lat = transformer(utm, 4326).transform(pts[:, 0], pts[:, 1])
     return Waypoints(pts[:, 0], pts[:, 1], np.asarray(lon), np.asarray(lat), utm)
 

@@ -82,15 +82,41 @@ def resample_by_chord(xy: np.ndarray, spacing: float) -> np.ndarray:
         raise ValueError(f"waypoint spacing must be positive, got {spacing}")
     if len(xy) < 2:
         return xy.copy()
-    keep = np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])
-    xy = xy[keep]  # repeated points would give zero-length segments
+    xy = drop_repeated_points(xy)  # repeated points would give zero-length segments
     if len(xy) < 2:
         return np.concatenate([xy, xy])
+    return point_at(xy, *chord_stations(xy, spacing))
+
+
+def drop_repeated_points(xy: np.ndarray) -> np.ndarray:
+    """``xy`` without the points equal to the one before them (the first point always kept)."""
+    xy = np.asarray(xy)
+    if len(xy) < 2:
+        return xy
+    return xy[np.concatenate([[True], np.any(np.diff(xy, axis=0) != 0, axis=1)])]
+
+
+def point_at(xy: np.ndarray, seg: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Points ``xy[seg] + u * (xy[seg + 1] - xy[seg])`` (a station with ``u == 0`` is the vertex itself)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    seg, u = np.asarray(seg, dtype=np.int64), np.asarray(u, dtype=np.float64)
+    nxt = np.minimum(seg + 1, len(xy) - 1)  # the last vertex is a station (seg = N - 1, u = 0)
+    return xy[seg] + u[:, None] * (xy[nxt] - xy[seg])
+
+
+def chord_stations(xy: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where :func:`resample_by_chord`'s points lie: segment index and fraction along it.
+
+    ``xy`` has at least 2 points and none equal to the one before it (:func:`drop_repeated_points`).
+    Point i is ``point_at(xy, seg, u)[i]``; the first is (0, 0.0), the last (N - 1, 0.0). Callers
+    that must add polyline vertices between points (deploy's line-of-sight repair) need the
+    segments, not only the points.
+    """
     # Plain floats: this loop runs once per segment and waypoint, numpy 2-vectors cost 10x more.
     px, py = xy[:, 0].tolist(), xy[:, 1].tolist()
     n = len(px)
     cx, cy = px[0], py[0]
-    out = [(cx, cy)]
+    segs, us = [0], [0.0]
     seg, u0 = 0, 0.0
     r2 = float(spacing) * float(spacing)
     while True:
@@ -109,7 +135,9 @@ def resample_by_chord(xy: np.ndarray, spacing: float) -> np.ndarray:
         if not hit:
             break
         cx, cy = px[seg] + u0 * (px[seg + 1] - px[seg]), py[seg] + u0 * (py[seg + 1] - py[seg])
-        out.append((cx, cy))
+        segs.append(seg)
+        us.append(u0)
     if math.hypot(px[-1] - cx, py[-1] - cy) > 1e-9 * spacing:
-        out.append((px[-1], py[-1]))
-    return np.array(out, dtype=np.float64)
+        segs.append(n - 1)
+        us.append(0.0)
+    return np.array(segs, dtype=np.int64), np.array(us, dtype=np.float64)

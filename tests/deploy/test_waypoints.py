@@ -56,7 +56,7 @@ def test_route_waypoints_spacing_in_metres_on_a_feet_grid() -> None:
     crs = CRS.from_epsg(2992)
     grid = SceneGrid(crs, 636_000.0, 849_000.0, 3.28084, 200, 200)  # ~1 m cells in feet
     cells = np.stack([np.arange(0, 150), np.full(150, 20)], axis=1)  # 149 cells south ~ 149 m
-    wp = route_waypoints(cells, grid, 10.0)
+    wp = route_waypoints(cells, grid, 10.0, cost=np.zeros(grid.shape))  # nothing blocked: nothing added
     assert utm_crs_of(grid).to_epsg() == 26910
     gaps = np.hypot(np.diff(wp.easting), np.diff(wp.northing))
     assert np.allclose(gaps[:-1], 10.0, atol=1e-6) and gaps[-1] <= 10.0 + 1e-6
@@ -67,12 +67,12 @@ def test_route_waypoints_spacing_in_metres_on_a_feet_grid() -> None:
 def test_writers(tmp_path) -> None:
     grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, 64, 64)
     cells = np.stack([np.arange(10, 40), np.arange(5, 35)], axis=1)
-    wp = route_waypoints(cells, grid, 7.0)
+    wp = route_waypoints(cells, grid, 7.0, cost=None)
     write_waypoints_csv(tmp_path / "r.csv", wp)
     rows = list(csv.DictReader((tmp_path / "r.csv").read_text().splitlines()))
     assert len(rows) == len(wp) and rows[0]["epsg"] == "26910" and rows[0]["utm_zone"] == "10N"
     assert float(rows[1]["easting"]) == wp.easting[1]  # full precision: exact float round trip
-    wp2 = route_waypoints(cells[::-1], grid, 5.0)
+    wp2 = route_waypoints(cells[::-1], grid, 5.0, cost=None)
     height = np.arange(64 * 64, dtype=np.float32).reshape(64, 64)
     height[:, :12] = np.nan  # no LiDAR: no <ele>
     ele = [elevation_at(w, grid, height) for w in (wp, wp2)]
