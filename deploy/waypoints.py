@@ -102,13 +102,19 @@ def write_waypoints_csv(path: str | Path, wp: Waypoints) -> Path:
 def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints) -> Path:
     """GeoJSON (RFC 7946, lon/lat): every alternative as a LineString, the chosen one's waypoints as Points.
 
-    ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties.
+    ``routes``: dicts with ``lonlat`` (N, 2) and the route's properties. A route of one position
+    (start and goal in one cell: nothing to drive) is a Point feature of kind ``route``, since
+    RFC 7946 requires two or more positions in a LineString.
     """
     feats = []
     for r in routes:
         props = {k: v for k, v in r.items() if k != "lonlat"}
-        feats.append({"type": "Feature", "properties": {"kind": "route", **props},
-                      "geometry": {"type": "LineString", "coordinates": np.asarray(r["lonlat"]).tolist()}})
+        coords = np.asarray(r["lonlat"], dtype=np.float64).reshape(-1, 2).tolist()
+        if len(coords) >= 2:
+            geom = {"type": "LineString", "coordinates": coords}
+        else:
+            geom = {"type": "Point", "coordinates": coords[0]}
+        feats.append({"type": "Feature", "properties": {"kind": "route", **props}, "geometry": geom})
     for i in range(len(chosen)):
         feats.append({"type": "Feature",
                       "properties": {"kind": "waypoint", "index": i, "easting": float(chosen.easting[i]),

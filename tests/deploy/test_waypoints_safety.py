@@ -221,3 +221,4 @@ def test_onboard_outputs_never_cross_a_blocked_cell(tiny_model, tmp_path) -> Non
     e = np.array([float(r["easting"]) for r in rows])
     n = np.array([float(r["northing"]) for r in rows])
     assert crossings(to_rowcol(grid, e, n), blocked) == []
+
