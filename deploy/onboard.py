@@ -53,6 +53,7 @@ from lightning_trav_deploy.waypoints import (
 
 import lightning_trav
 from lightning_trav import InputError
+from lightning_trav.cli.pair_args import join_pair_values, parse_pair
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
 from lightning_trav.data.scene import Scene, load_scene
@@ -69,18 +70,6 @@ from lightning_trav.runtime.constraints import (
 from lightning_trav.runtime.costmap_io import write_costmaps
 from lightning_trav.runtime.session import ModelSession
 from lightning_trav.runtime.tiling import tile_and_overlap
-
-
-def parse_pair(text: str, what: str) -> tuple[float, float]:
-    """'A,B' -> (A, B) floats; InputError naming the option otherwise."""
-    try:
-        a, b = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"{what}: expected two comma-separated numbers, got {text!r}") from None
-    if not (np.isfinite(a) and np.isfinite(b)):
-        raise InputError(f"{what}: non-finite coordinates {text!r}")
-    return a, b
-
 
 RES_TOLERANCE = 0.01  # relative margin around the trained cell sizes
 
@@ -255,6 +244,9 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
     (stage / "summary.json").write_text(json.dumps(summary, indent=2))
 
 
+PAIR_OPTIONS = ("--goal", "--goal-utm", "--start", "--start-utm", "--map-origin-utm")  # values "A,B"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the onboard CLI."""
     ap = argparse.ArgumentParser(
@@ -368,7 +360,8 @@ def run(args: argparse.Namespace) -> int:
 
 def cli(argv: list[str] | None = None) -> int:
     """Plan K routes on a prepared scene with an ONNX model: waypoints, costmaps, a Nav2 map (no torch)."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(join_pair_values(argv, PAIR_OPTIONS))  # --goal -33.8,151.2 is a value
     return run_cli(lambda: run(args))
 
 
