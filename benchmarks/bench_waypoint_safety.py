@@ -114,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, default=Path("/tmp/wp_world"))
     ap.add_argument("--spacing", type=float, default=10.0, help="waypoint spacing (m), the CLIs' default")
     ap.add_argument("--k", type=int, default=4)
+    ap.add_argument("--max-queries", type=int, default=20, help="trajectories per scene (the first ones; 0: all)")
     args = ap.parse_args(argv)
     root = args.scenes or make_world(args.work, args.make or 6)
     test = {Path(p).name for p in scene_split(root, "test")}
@@ -126,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
             cost = planner_cost(m, scene, constraints)
             blocked = blocked_cells(cost)
             rp = Replanner(cost, scene.grid, k=args.k, spacing_m=args.spacing)
-            for q in queries(scene, config):
+            qs = queries(scene, config)
+            for q in qs[: args.max_queries] if args.max_queries else qs:
                 cells = [np.clip(scene.grid.world_to_cell(*q["xy"][i]), 0, np.array(scene.grid.shape) - 1)
                          for i in (0, -1)]
                 rp.set_pose_cell(tuple(int(v) for v in cells[0]))

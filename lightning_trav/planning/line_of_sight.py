@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from lightning_trav.planning.costs import LETHAL
 
@@ -39,33 +40,54 @@ def segment_cells(a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
     within ``TOUCH_EPS`` of a grid line counts as on it, so a corner that rounding moved by
     1e-12 cells is still touched. Cells may lie off the grid (negative or beyond its size).
     """
-    (r0, c0), (r1, c1) = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
-    ts = [np.array([0.0, 1.0])]
-    for p, q in ((r0, r1), (c0, c1)):
-        if p != q:
-            lo, hi = min(p, q), max(p, q)
-            k = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=np.float64)
-            ts.append((k - p) / (q - p))
-    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
-    t = np.concatenate([t, 0.5 * (t[:-1] + t[1:])])
-    r, c = r0 + t * (r1 - r0), c0 + t * (c1 - c0)
-    rows = np.stack([np.floor(r - TOUCH_EPS), np.floor(r + TOUCH_EPS)]).astype(np.int64)
-    cols = np.stack([np.floor(c - TOUCH_EPS), np.floor(c + TOUCH_EPS)]).astype(np.int64)
-    rr, cc = np.repeat(rows, 2, axis=0).ravel(), np.tile(cols, (2, 1)).ravel()
-    r_min, c_min = rr.min(), cc.min()
-    span = int(cc.max() - c_min) + 1
-    key = np.unique((rr - r_min) * span + (cc - c_min))  # one int per cell: unique on rows is 10x slower
+    cells = _touched(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+    r_min, c_min = cells[:, 0].min(), cells[:, 1].min()
+    span = int(cells[:, 1].max() - c_min) + 1
+    key = np.unique((cells[:, 0] - r_min) * span + (cells[:, 1] - c_min))  # one int per cell: unique on rows is slow
     return np.stack([key // span + r_min, key % span + c_min], axis=1)
 
 
 def segment_clear(cost: np.ndarray, a: tuple[float, float], b: tuple[float, float], lethal: float = LETHAL) -> bool:
     """True when every cell the segment ``a``-``b`` touches is on the grid and passable (cost < ``lethal``)."""
-    cells = segment_cells(a, b)
-    h, w = np.shape(cost)
-    r, c = cells[:, 0], cells[:, 1]
-    if r.min() < 0 or c.min() < 0 or r.max() >= h or c.max() >= w:
-        return False
-    return bool(np.all(np.asarray(cost)[r, c] < lethal))
+    return bool(_clear(np.asarray(cost), float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(lethal)))
+
+
+@njit(cache=True)
+def _touched(r0: float, c0: float, r1: float, c1: float) -> np.ndarray:
+    """The cells of :func:`segment_cells`, with repeats (compiled: a route checks hundreds of segments)."""
+    nr = int(math.floor(max(r0, r1)) - math.ceil(min(r0, r1)) + 1) if r0 != r1 else 0
+    nc = int(math.floor(max(c0, c1)) - math.ceil(min(c0, c1)) + 1) if c0 != c1 else 0
+    t = np.empty(2 + max(nr, 0) + max(nc, 0))
+    t[0], t[1] = 0.0, 1.0
+    n = 2
+    for k in range(max(nr, 0)):  # where the segment crosses a row line, then a column line
+        t[n] = (math.ceil(min(r0, r1)) + k - r0) / (r1 - r0)
+        n += 1
+    for k in range(max(nc, 0)):
+        t[n] = (math.ceil(min(c0, c1)) + k - c0) / (c1 - c0)
+        n += 1
+    t = np.sort(np.minimum(np.maximum(t[:n], 0.0), 1.0))
+    out = np.empty((4 * (2 * n - 1), 2), dtype=np.int64)
+    m = 0
+    for i in range(2 * n - 1):
+        tt = t[i // 2] if i % 2 == 0 else 0.5 * (t[i // 2] + t[i // 2 + 1])  # cut points and piece midpoints
+        r, c = r0 + tt * (r1 - r0), c0 + tt * (c1 - c0)
+        for rr in (math.floor(r - TOUCH_EPS), math.floor(r + TOUCH_EPS)):
+            for cc in (math.floor(c - TOUCH_EPS), math.floor(c + TOUCH_EPS)):
+                out[m, 0], out[m, 1] = rr, cc
+                m += 1
+    return out[:m]
+
+
+@njit(cache=True)
+def _clear(cost: np.ndarray, r0: float, c0: float, r1: float, c1: float, lethal: float) -> bool:
+    cells = _touched(r0, c0, r1, c1)
+    h, w = cost.shape
+    for i in range(cells.shape[0]):
+        r, c = cells[i, 0], cells[i, 1]
+        if r < 0 or c < 0 or r >= h or c >= w or not cost[r, c] < lethal:  # NaN (unknown) fails the test too
+            return False
+    return True
 
 
 def clear_stations(
