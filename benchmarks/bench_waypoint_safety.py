@@ -21,6 +21,12 @@ cells are OSM water, as on the robot), ``truth`` (the world's hidden cost, the b
 oracle: unconstrained). The learned model is left out (it needs a trained checkpoint); its
 lethal cells are the same constraint masks.
 
+Measured (2026-12-20, the demo world: synth seed 0, 6 scenes, all 444 trajectories' goal-directed
+queries, K = 4, 10 m): routes with a crossing segment before/after: height 445/0 of 542, uniform
+422/0 of 547, truth 23/0 of 178 (held-out test scene: 36/0 of 51, 43/0 of 55, 2/0 of 19);
+crossing segments 1860/0, 1235/0, 24/0; waypoints per route 32.6 -> 40.9 (height); ~3 ms per
+route either way. The grid paths themselves touch no blocked cell.
+
     python benchmarks/bench_waypoint_safety.py --scenes DIR/scenes [--spacing 10] [--k 4]
     python benchmarks/bench_waypoint_safety.py --make 6 --work /tmp/wp_world   # synth + prepare first
 """
