@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from lightning_trav_deploy.obstacles import disk_mask
 from lightning_trav_deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from rasterio.crs import CRS
 
@@ -50,22 +51,46 @@ class Route:
                 "cost_per_m": round(self.cost_per_m, 5), "n_waypoints": len(self.waypoints)}
 
 
+def positions_to_cells(grid: SceneGrid, utm_crs: CRS, x: np.ndarray, y: np.ndarray, *,
+                       lonlat: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, inside) of UTM (x=easting, y=northing in ``utm_crs``) or WGS84 (x=lon, y=lat) positions.
+
+    One transform for all of them; ``inside`` is False off the grid and at non-finite coordinates.
+    """
+    x, y = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64))
+    rows, cols = np.full(x.shape, -1, np.int64), np.full(x.shape, -1, np.int64)
+    finite = np.isfinite(x) & np.isfinite(y)
+    gx, gy = transformer(4326 if lonlat else utm_crs, grid.crs).transform(x[finite], y[finite])
+    with np.errstate(invalid="ignore"):  # a point the transform cannot map (inf) is off the grid
+        ok = np.isfinite(gx) & np.isfinite(gy)
+        r, c = grid.world_to_cell(np.where(ok, gx, np.nan), np.where(ok, gy, np.nan))
+    rows[finite], cols[finite] = np.where(ok, r, -1), np.where(ok, c, -1)
+    return rows, cols, finite & grid.contains_cell(rows, cols)
+
+
 def position_to_cell(grid: SceneGrid, utm_crs: CRS, x: float, y: float, *, lonlat: bool = False,
                      what: str = "point") -> tuple[int, int]:
     """Cell of a UTM (x=easting, y=northing in ``utm_crs``) or WGS84 (x=lon, y=lat) position; InputError off it."""
     if not (math.isfinite(x) and math.isfinite(y)):
         raise InputError(f"{what}: non-finite coordinates ({x}, {y})")
-    gx, gy = transformer(4326 if lonlat else utm_crs, grid.crs).transform(x, y)
-    r, c = grid.world_to_cell(gx, gy)
-    r, c = int(r), int(c)
-    if not grid.contains_cell(r, c):
+    rows, cols, inside = positions_to_cells(grid, utm_crs, np.array([x]), np.array([y]), lonlat=lonlat)
+    if not inside[0]:
         unit = "lon/lat" if lonlat else f"UTM EPSG:{utm_crs.to_epsg()}"
         left, bottom, right, top = grid.bounds
         raise InputError(
             f"{what}: ({x:.6f}, {y:.6f}) {unit} is outside the costmap "
             f"(bounds {left:.1f}, {bottom:.1f}, {right:.1f}, {top:.1f} in the map CRS)"
         )
-    return r, c
+    return int(rows[0]), int(cols[0])
+
+
+@dataclass(frozen=True)
+class Burn:
+    """What one burn-in did: points burnt, points skipped (off the map or a bad radius), cells changed."""
+
+    burnt: int
+    skipped: int
+    changed: int
 
 
 class Replanner:
@@ -104,7 +129,7 @@ class Replanner:
         self.utm_crs = utm_crs or utm_crs_of(grid)
         self.pose: tuple[int, int] | None = None
         self.goal: tuple[int, int] | None = None
-        self.obstacles: list[dict] = []
+        self.obstacles: list[dict] = []  # one record per burn-in: points, cells hit, cost
         self.snapped: dict[str, tuple[int, int] | None] = {"pose": None, "goal": None}  # cells of the last plan
         self.cache = PlanCache()  # the goal's cost-to-go field across replans (same routes, faster)
 
@@ -153,25 +178,54 @@ class Replanner:
     def add_obstacle(
         self, x: float, y: float, radius: float, *, lonlat: bool = False, cost: float | None = None
     ) -> int:
-        """Burn a disk of ``radius`` metres (cost ``cost``, default lethal) into the costmap; cells changed."""
+        """Burn a disk of ``radius`` metres (cost ``cost``, default lethal) into the costmap; cells changed.
+
+        InputError for a bad radius or a position off the map (:meth:`add_obstacles` skips those).
+        """
         if not (radius > 0 and math.isfinite(radius)):
             raise InputError(f"obstacle: radius must be a positive number of metres, got {radius}")
-        r0, c0 = self.to_cell(x, y, lonlat=lonlat, what="obstacle")
+        self.to_cell(x, y, lonlat=lonlat, what="obstacle")  # off the map: the error names the bounds
+        return self.add_obstacles(np.array([x]), np.array([y]), radius, lonlat=lonlat, cost=cost).changed
+
+    def add_obstacles(
+        self, x: np.ndarray, y: np.ndarray, radius: np.ndarray | float, *, lonlat: bool = False,
+        cost: float | None = None,
+    ) -> Burn:
+        """Burn disks of ``radius`` metres (one or one per point) at UTM or WGS84 positions into the costmap.
+
+        Vectorised: one transform for all points, one disk per grid cell (the widest on it), one
+        write. A point off the map, non-finite or with a radius that is not a positive number is
+        skipped, not fatal; the cells are those :meth:`add_obstacle` would burn point by point.
+
+        Args:
+            x: easting (or longitude with ``lonlat``) of each point.
+            y: northing (or latitude) of each point.
+            radius: disk radius in metres, a scalar or one per point.
+            lonlat: positions are WGS84 longitude/latitude.
+            cost: cost burnt in (cells keep a higher cost); default lethal.
+
+        Returns:
+            The :class:`Burn` counts. InputError for a negative cost.
+        """
         value = self.lethal if cost is None else float(cost)
         if not 0 <= value:
             raise InputError(f"obstacle: cost must be >= 0, got {value}")
-        rc = radius / self.res_m
-        k = math.ceil(rc)
-        h, w = self.grid.shape
-        ra, rb, ca, cb = max(0, r0 - k), min(h, r0 + k + 1), max(0, c0 - k), min(w, c0 + k + 1)
-        rr, cc = np.mgrid[ra:rb, ca:cb]
-        # A cell is hit when any part of it is within the radius (centre distance - half a diagonal).
-        disk = np.hypot(rr - r0, cc - c0) <= rc + 0.5 * math.sqrt(2.0)
-        win = self.cost[ra:rb, ca:cb]
-        before = win.copy()
-        np.copyto(win, np.maximum(np.nan_to_num(win, nan=value), value), where=disk)
-        self.obstacles.append({"row": r0, "col": c0, "radius_m": radius, "cost": value})
-        return int((win != before).sum())
+        x, y, radius = np.broadcast_arrays(
+            np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel(),
+            np.asarray(radius, np.float64).ravel(),
+        )
+        rows, cols, ok = positions_to_cells(self.grid, self.utm_crs, x, y, lonlat=lonlat)
+        with np.errstate(invalid="ignore"):
+            ok &= np.isfinite(radius) & (radius > 0)
+        hit = np.nonzero(disk_mask(self.grid.shape, rows[ok], cols[ok], radius[ok] / self.res_m))
+        before = self.cost[hit]
+        after = np.maximum(np.nan_to_num(before, nan=value), value)  # an obstacle never lowers a cost
+        self.cost[hit] = after
+        burn = Burn(burnt=int(ok.sum()), skipped=int((~ok).sum()), changed=int((after != before).sum()))
+        if burn.burnt:
+            # One record per burn-in, not per point: a million-point cloud must not cost a million dicts.
+            self.obstacles.append({"points": burn.burnt, "cells": int(hit[0].size), "cost": value})
+        return burn
 
     def clear_obstacles(self) -> None:
         """Back to the network's costmap."""

@@ -1,7 +1,10 @@
 """ROS 2 node: the learned costmap as an OccupancyGrid and K routes as nav_msgs/Path.
 
-Routes are replanned on every goal, pose and obstacle message (no torch; needs the ``ros``
-extra: rclpy, ROS 2 Jazzy).
+Routes are replanned on goals, poses and obstacle messages (no torch; needs the ``ros`` extra:
+rclpy, ROS 2 Jazzy). Callbacks only record the newest state (``deploy.plan_inbox``); one planner
+thread burns obstacles in and plans on the newest pose, goal and obstacles, so a long plan or a
+million-point cloud never stalls the intake, a burst of goals is planned once (for the newest),
+and no Path planned for a superseded goal is published.
 
 ``lightning-trav ros2 --model model.onnx --scene SCENES/<id> [--ros-args -p k:=4 ...]`` runs the
 network once over the scene (as ``deploy.onboard``); ``--costmap OUT/costmap.tif`` starts from a
@@ -18,6 +21,7 @@ import array
 import functools
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +30,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import Point, PoseStamped
 from lightning_trav_deploy.nav2_map import MapFrame, cost_to_occupancy, map_frame_for, nav2_origin
+from lightning_trav_deploy.plan_inbox import PlanInbox, Snapshot
 from lightning_trav_deploy.replanner import DEFAULT_SPACING_M, Replanner, Route
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
@@ -46,6 +51,7 @@ from lightning_trav.runtime.constraints import add_constraint_args
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+SHUTDOWN_WAIT_S = 60.0  # destroy_node waits this long for a plan in progress (a 4096^2 plan takes ~30 s CPU)
 PARAMETERS: dict[str, Any] = {  # name -> default; read once at start-up
     "frame_id": "map",
     "k": DEFAULTS.k,
@@ -144,8 +150,9 @@ class PlannerNode(Node):
         self.obstacle_cost = None if math.isnan(p["obstacle_cost"]) else float(p["obstacle_cost"])
         self.obstacle_radius = float(p["obstacle_radius"])
         self.replan_distance = float(p["replan_distance"])
-        self._pose_xy: tuple[float, float] | None = None
-        self._planned_from: tuple[float, float] | None = None
+        self.inbox = PlanInbox(self.replan_distance)
+        # Only this thread touches self.planner once the node is up; callbacks go through the inbox.
+        self._planner_thread = threading.Thread(target=self._plan_loop, name=f"{name}_planner", daemon=True)
 
         self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
         self.path_pub = self.create_publisher(Path, "~/path", LATCHED)
@@ -160,6 +167,7 @@ class PlannerNode(Node):
         self.create_subscription(PointCloud2, "~/obstacles", self.on_obstacles, COMMANDS)
         self.create_subscription(Empty, "~/clear_obstacles", self.on_clear, COMMANDS)
         self.publish_map()
+        self._planner_thread.start()
         h, w = grid.shape
         self.get_logger().info(
             f"costmap {w}x{h} cells at {self.planner.res_m:.2f} m in frame '{self.frame_id}' = "
@@ -188,13 +196,18 @@ class PlannerNode(Node):
         e, n = self.frame.to_utm(x, y)
         return float(e), float(n)
 
-    # -- callbacks -------------------------------------------------------------------------
+    @property
+    def latest_goal(self) -> tuple[int, int] | None:
+        """Cell of the newest goal received (planned or not yet)."""
+        return self.inbox.goal
+
+    # -- callbacks: record and return; the planner thread does the work ------------------------
     @dropping_bad_messages("goal")
     def on_goal(self, msg: PoseStamped) -> None:
         """A goal in the map frame."""
         self._check_frame(msg.header.frame_id, "goal")
-        self.planner.set_goal(*self._utm(msg.pose.position.x, msg.pose.position.y, "goal"))
-        self.replan("goal")
+        cell = self.planner.to_cell(*self._utm(msg.pose.position.x, msg.pose.position.y, "goal"), what="goal")
+        self.inbox.put_goal(cell, "goal")
 
     @dropping_bad_messages("goal_fix")
     def on_goal_fix(self, msg: NavSatFix) -> None:
@@ -203,8 +216,7 @@ class PlannerNode(Node):
             raise InputError("goal_fix: status says no fix")
         if not (math.isfinite(msg.latitude) and math.isfinite(msg.longitude)) or abs(msg.latitude) > 90:
             raise InputError(f"goal_fix: invalid latitude/longitude ({msg.latitude}, {msg.longitude})")
-        self.planner.set_goal(msg.longitude, msg.latitude, lonlat=True)
-        self.replan("goal_fix")
+        self.inbox.put_goal(self.planner.to_cell(msg.longitude, msg.latitude, lonlat=True, what="goal"), "goal_fix")
 
     @dropping_bad_messages("odom")
     def on_odom(self, msg: Odometry) -> None:
@@ -219,41 +231,59 @@ class PlannerNode(Node):
         self._set_pose(msg.pose.position.x, msg.pose.position.y, "pose")
 
     def _set_pose(self, x: float, y: float, what: str) -> None:
-        self.planner.set_pose(*self._utm(x, y, what))
-        self._pose_xy = (float(x), float(y))
-        moved = math.inf if self._planned_from is None else math.dist(self._pose_xy, self._planned_from)
-        if moved >= self.replan_distance:
-            self.replan(what)
+        cell = self.planner.to_cell(*self._utm(x, y, what), what="pose")
+        self.inbox.put_pose(cell, (x, y), what)
 
     @dropping_bad_messages("obstacles")
     def on_obstacles(self, msg: PointCloud2) -> None:
-        """Obstacle points (``radius`` field, else the ``obstacle_radius`` parameter) burnt into the costmap."""
+        """Obstacle points (``radius`` field, else the ``obstacle_radius`` parameter), burnt in before the next plan."""
         self._check_frame(msg.header.frame_id, "obstacles")
         xy, radius = cloud_points(msg)
-        r = np.full(len(xy), self.obstacle_radius) if radius is None else radius
-        burnt, skipped = 0, 0
-        for (x, y), rad in zip(xy, r):
-            try:
-                self.planner.add_obstacle(*self._utm(x, y, "obstacle"), float(rad), cost=self.obstacle_cost)
-                burnt += 1
-            except InputError:
-                skipped += 1  # one point off the map or with a bad radius must not drop the rest
-        if skipped:
-            self.get_logger().warning(f"obstacles: skipped {skipped} of {len(xy)} points (off the map or bad radius)")
-        if burnt:
-            self.replan("obstacles")
-            self.publish_map()
+        e, n = self.frame.to_utm(xy[:, 0], xy[:, 1])
+        self.inbox.put_cloud(e, n, np.full(len(xy), self.obstacle_radius) if radius is None else radius)
 
     @dropping_bad_messages("clear_obstacles")
     def on_clear(self, _msg: Empty) -> None:
         """Back to the network's costmap."""
-        self.planner.clear_obstacles()
-        self.replan("clear_obstacles")
-        self.publish_map()
+        self.inbox.put_clear()
 
-    # -- planning and publishing -----------------------------------------------------------
-    def replan(self, reason: str) -> list[Route] | None:
-        """Plan once pose and goal are known and publish every route; None before that or when unreachable."""
+    # -- the planner thread -----------------------------------------------------------------
+    def _plan_loop(self) -> None:
+        """Plan on the newest state until the node is destroyed; a failing pass is logged, never fatal."""
+        while (snap := self.inbox.take()) is not None:
+            try:
+                self._plan_pass(snap)
+            except Exception as exc:  # noqa: BLE001 - the planner must outlive one bad pass
+                self.get_logger().error(f"{'+'.join(snap.reasons)}: planning failed: {type(exc).__name__}: {exc}")
+
+    def _plan_pass(self, snap: Snapshot) -> None:
+        """Apply a snapshot to the planner (clear, burn in, pose, goal), publish the map if it changed, replan."""
+        reason = "+".join(snap.reasons)
+        changed = snap.cleared
+        if snap.cleared:
+            self.planner.clear_obstacles()
+        if snap.clouds:
+            e, n, r = (np.concatenate(a) for a in zip(*snap.clouds))
+            burn = self.planner.add_obstacles(e, n, r, cost=self.obstacle_cost)
+            if burn.skipped:
+                self.get_logger().warning(
+                    f"obstacles: skipped {burn.skipped} of {len(e)} points (off the map or bad radius)")
+            changed |= burn.burnt > 0
+            if not changed and snap.reasons == ("obstacles",):
+                return  # nothing burnt and nothing else new: the current routes stand
+        if changed:
+            self.publish_map()
+        if snap.pose is not None:
+            self.planner.set_pose_cell(snap.pose)
+        if snap.goal is not None:
+            self.planner.set_goal_cell(snap.goal)
+        self.replan(reason, snap)
+
+    def replan(self, reason: str, snap: Snapshot) -> list[Route] | None:
+        """Plan once pose and goal are known and publish every route unless a newer goal came meanwhile.
+
+        None before pose and goal are known, when unreachable, or when the plan was dropped as stale.
+        """
         if self.planner.pose is None or self.planner.goal is None:
             self.get_logger().info(f"{reason}: waiting for a {'pose' if self.planner.pose is None else 'goal'}")
             return None
@@ -261,12 +291,13 @@ class PlannerNode(Node):
         try:
             routes = self.planner.plan()
         except InputError as exc:
-            self.get_logger().warning(f"{reason}: no route ({exc}); publishing an empty path")
-            self.publish_routes([])
+            if self.inbox.publish_if_current(snap, lambda: self.publish_routes([]), planned=False):
+                self.get_logger().warning(f"{reason}: no route ({exc}); publishing an empty path")
             return None
         dt = time.perf_counter() - t0
-        self._planned_from = self._pose_xy
-        self.publish_routes(routes)
+        if not self.inbox.publish_if_current(snap, lambda: self.publish_routes(routes), planned=True):
+            self.get_logger().info(f"{reason}: dropped a plan of {dt:.3f} s for a superseded goal")
+            return None
         best = routes[0]
         self.get_logger().info(f"{reason}: {len(routes)} routes in {dt:.3f} s; best {best.length_m:.1f} m, "
                                f"mean cost {best.mean_cost:.3f}, {len(best.waypoints)} poses")
@@ -328,6 +359,15 @@ class PlannerNode(Node):
     def publish_map(self) -> None:
         """Publish the OccupancyGrid (transient local, like map_server)."""
         self.map_pub.publish(self.occupancy_grid())
+
+    def destroy_node(self) -> None:
+        """Stop the planner thread (after the pass it is in, if any), then the node."""
+        inbox = getattr(self, "inbox", None)  # absent when __init__ failed on a parameter
+        if inbox is not None:
+            inbox.close()
+            if self._planner_thread.is_alive():
+                self._planner_thread.join(timeout=SHUTDOWN_WAIT_S)
+        super().destroy_node()
 
 
 def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None]:

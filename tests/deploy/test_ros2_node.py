@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -81,17 +82,16 @@ def pose_msg(x: float, y: float, frame: str = "map") -> PoseStamped:
     return m
 
 
-def cloud_msg(points: list[tuple[float, float, float]]) -> PointCloud2:
-    """x, y, radius as FLOAT32 fields."""
+def cloud_msg(points: list[tuple[float, float, float]] | np.ndarray) -> PointCloud2:
+    """x, y, radius as FLOAT32 fields (x, y only for an (N, 2) array)."""
+    pts = np.asarray(points, np.float32)
+    names = ("x", "y", "radius")[:pts.shape[1]]
     m = PointCloud2()
     m.header.frame_id = "map"
-    m.height, m.width = 1, len(points)
-    m.fields = [
-        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
-        for i, n in enumerate(("x", "y", "radius"))
-    ]
-    m.point_step, m.row_step, m.is_dense = 12, 12 * len(points), True
-    m.data = np.asarray(points, np.float32).tobytes()
+    m.height, m.width = 1, len(pts)
+    m.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(names)]
+    m.point_step, m.row_step, m.is_dense = 4 * len(names), 4 * len(names) * len(pts), True
+    m.data = pts.tobytes()
     return m
 
 
@@ -170,6 +170,64 @@ def test_goal_in_path_out_and_an_obstacle_moves_it(wire) -> None:
     assert occ[59, 60] == 100 and occ[59, 10] == cost_to_occupancy(np.array([0.3]))[0]
 
 
+def test_a_burst_of_goals_is_planned_once_for_the_newest(wire) -> None:
+    node, probe, spin_until = wire
+    published: list[PathMsg] = []  # every Path the node publishes (the wire keeps only the newest)
+    publish = node.path_pub.publish
+    node.path_pub.publish = lambda m: (published.append(m), publish(m))
+    planned_for: list[tuple[int, int]] = []
+    gate, plan = threading.Event(), node.planner.plan
+
+    def held_plan():
+        planned_for.append(node.planner.goal)
+        if len(planned_for) == 1:
+            gate.wait(TIMEOUT_S)  # the first plan runs long: the burst arrives meanwhile
+        return plan()
+
+    node.planner.plan = held_plan
+    probe.pose.publish(pose_msg(10.5, 60.5))
+    spin_until(lambda: node.planner.pose is not None, "the pose")
+    goals = [(20.5 + 5 * i, 60.5) for i in range(20)]
+    cells = [node.planner.to_cell(*node.frame.to_utm(x, y)) for x, y in goals]
+    probe.goal.publish(pose_msg(*goals[0]))
+    spin_until(lambda: len(planned_for) == 1, "the first goal's plan to start")
+    for g in goals[1:]:
+        probe.goal.publish(pose_msg(*g))
+    # the node takes in every goal while its planner is busy
+    spin_until(lambda: getattr(node, "latest_goal", None) == cells[-1], "the node to receive the whole burst")
+    gate.set()
+    spin_until(lambda: bool(probe.paths) and np.allclose(xy_of(probe.paths[-1])[-1], goals[-1]), "the newest Path")
+    assert planned_for == [cells[0], cells[-1]]  # the 18 goals between were never planned
+    # the first goal's plan finished after the newer goals came: dropped, never published
+    assert len(published) == 1 and np.allclose(xy_of(published[0])[-1], goals[-1])
+
+
+def test_a_million_point_cloud_is_burnt_in_and_the_next_goal_answered(wire) -> None:
+    node, probe, spin_until = wire
+    rng = np.random.default_rng(0)
+    block = np.column_stack([rng.uniform(55.0, 65.0, 1_000_000), rng.uniform(45.0, 75.0, 1_000_000)])
+    probe.pose.publish(pose_msg(10.5, 60.5))
+    spin_until(lambda: node.planner.pose is not None, "the pose")
+    probe.obstacles.publish(cloud_msg(block))  # x, y only: the obstacle_radius parameter (1 m) each
+    probe.goal.publish(pose_msg(110.5, 60.5))  # right behind it, across the block
+
+    def around(path: PathMsg) -> bool:
+        xy = xy_of(path)
+        inside = (xy[:, 0] > 54.0) & (xy[:, 0] < 66.0) & (xy[:, 1] > 44.0) & (xy[:, 1] < 76.0)  # burnt cells
+        return len(xy) > 0 and np.allclose(xy[-1], [110.5, 60.5]) and not inside.any()
+
+    spin_until(lambda: bool(probe.paths) and around(probe.paths[-1]), "a Path to the goal around the cloud")
+    # every point's cell and its 8 neighbours (a 1 m disk on 1 m cells reaches the diagonal ones), nothing else
+    e, n = node.frame.to_utm(block[:, 0].astype(np.float32), block[:, 1].astype(np.float32))
+    hit = np.zeros(GRID.shape, bool)
+    hit[GRID.world_to_cell(e, n)] = True
+    hit = np.pad(hit, 1)
+    hit = np.any([np.roll(hit, (dr, dc), (0, 1)) for dr in (-1, 0, 1) for dc in (-1, 0, 1)], axis=0)[1:-1, 1:-1]
+    assert np.array_equal(node.planner.cost, np.where(hit, 1.0, route_cost()))
+    assert node.planner.obstacles == [{"points": 1_000_000, "cells": node.planner.obstacles[0]["cells"],
+                                       "cost": 1.0}]
+
+
 def test_navsatfix_goal_gives_the_same_route_as_the_map_goal(wire) -> None:
     node, probe, spin_until = wire
     odom = Odometry()  # the robot's pose from odometry in the map frame
@@ -209,8 +267,9 @@ def test_cli_node_publishes_map_and_routes(context, tmp_path) -> None:
     cost = route_cost()
     cost[0:5, 0:5] = np.nan
     f, _ = write_costmaps(tmp_path, cost.astype(np.float32), GRID)
+    # this checkout first, then the caller's path (where lightning_trav_deploy may be linked to this deploy/)
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "PYTHONPATH": str(ROOT)}
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     cmd = [sys.executable, "-m", "lightning_trav_deploy.ros2",
             "--costmap", str(f), "--ros-args", "-p", "k:=2", "-p", "spacing:=5",
            "-p", "map_origin_easting:=500010.0", "-p", "map_origin_northing:=4200000.0"]
