@@ -8,6 +8,10 @@ current best route) to the arrival of the next ``~/path``. Pose and goal sit in 
 (the longest search). The first goal (numba cache load) is reported apart.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python benchmarks/bench_ros2.py [--sizes 1024 4096] [--repeat 3]
+
+``--burn-in 50000 1000000`` times the node's obstacle burn-in instead (no ROS): a PointCloud2's
+points burnt in at once (``Replanner.add_obstacles``) beside the per-point way the node burnt them
+before (one ``add_obstacle`` call each, timed on at most ``--per-point-max`` points and scaled).
 """
 
 from __future__ import annotations
@@ -97,7 +101,9 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
     def xy(cell: tuple[int, int]) -> tuple[float, float]:  # map frame: origin at the lower-left corner
         return cell[1] + 0.5, n - cell[0] - 0.5
 
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "PYTHONPATH": str(ROOT)}
+    # this checkout first, then the caller's path (where lightning_trav_deploy may be linked to this deploy/)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "lightning_trav_deploy.ros2",
             "--costmap", str(f), "--ros-args", "-p", "k:=4"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -165,12 +171,42 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
     return out
 
 
+def bench_burn_in(sizes: list[int], counts: list[int], per_point_max: int) -> None:
+    """Print the burn-in time of clouds of ``counts`` points (r = 1 m, on a 200 m square) per costmap size."""
+    print("obstacle burn-in (no ROS): a cloud at once (Replanner.add_obstacles) vs one add_obstacle call a point")
+    print(f"{'cells':>10} {'points':>9} {'at once s':>10} {'per point s':>12} {'speed-up':>9}")
+    rng = np.random.default_rng(0)
+    for n in sizes:
+        cost = terrain(n)
+        grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0 + n, 1.0, n, n)
+        for count in counts:
+            e = grid.x0 + n / 2 + rng.uniform(-100, 100, count)
+            nn = grid.y0 - n / 2 + rng.uniform(-100, 100, count)
+            rp = Replanner(cost, grid)
+            t = time.perf_counter()
+            rp.add_obstacles(e, nn, 1.0)
+            fast = time.perf_counter() - t
+            m = min(count, per_point_max)
+            rp = Replanner(cost, grid)
+            t = time.perf_counter()
+            for x, y in zip(e[:m].tolist(), nn[:m].tolist()):
+                rp.add_obstacle(x, y, 1.0)
+            slow = (time.perf_counter() - t) * count / m
+            est = "" if m == count else f" (est. from {m})"
+            print(f"{f'{n}^2':>10} {count:>9} {fast:>10.3f} {slow:>12.2f} {slow / fast:>8.0f}x{est}")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run every size and print latency beside the budget."""
+    """Run every size and print latency beside the budget (or the burn-in times)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--burn-in", type=int, nargs="+", metavar="POINTS", help="time the burn-in of clouds this big")
+    ap.add_argument("--per-point-max", type=int, default=20_000, help="points burnt one by one for the reference")
     args = ap.parse_args(argv)
+    if args.burn_in:
+        bench_burn_in(args.sizes, args.burn_in, args.per_point_max)
+        return 0
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
     print(f"ROS 2 node replanning latency (message published -> ~/path received), K = 4 distinct, "

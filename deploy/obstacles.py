@@ -3,7 +3,7 @@
 A cell is hit by a disk of ``r`` cells centred on cell ``(r0, c0)`` when any part of it lies
 within the radius: centre distance ``hypot(row - r0, col - c0) <= r + half a cell diagonal``.
 :class:`deploy.replanner.Replanner` burns every obstacle (one or a million) through
-:func:`disk_mask`, so a single obstacle and a whole PointCloud2 give the same cells.
+:func:`disk_cells`, so a single obstacle and a whole PointCloud2 give the same cells.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ HALF_DIAGONAL = 0.5 * math.sqrt(2.0)  # a cell is hit when its nearest corner is
 # metres) are drawn one by one in a window clipped to the grid, so memory stays bounded.
 TABLE_REACH = 32
 BATCH_CELLS = 1 << 22  # (centre, offset) pairs expanded at once: bounds the temporary index arrays
+DENSE = 16  # centres covering over 1/DENSE of the window: shifting the whole window beats listing cells
 
 
 def _offsets(reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -29,8 +30,10 @@ def _offsets(reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return dr[order], dc[order], dist[order]
 
 
-def disk_mask(shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, radius_cells: np.ndarray) -> np.ndarray:
-    """Boolean mask of the cells that disks of ``radius_cells`` centred on in-grid cells ``(rows, cols)`` hit.
+def disk_cells(
+    shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, radius_cells: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the cells that disks of ``radius_cells`` centred on in-grid cells ``(rows, cols)`` hit.
 
     Args:
         shape: (height, width) of the grid.
@@ -39,14 +42,26 @@ def disk_mask(shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, radius
         radius_cells: radius of each disk in cells (> 0).
 
     Returns:
-        A ``shape`` bool array, True on every cell within some disk.
+        Row and column indices of every cell within some disk, each cell once.
     """
-    h, w = shape
-    mask = np.zeros(shape, bool)
     rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
     reach = np.asarray(radius_cells, np.float64) + HALF_DIAGONAL
     if rows.size == 0:
-        return mask
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # Work in the window the disks can reach, not the whole grid: one obstacle costs its own disk.
+    k = math.ceil(float(reach.max()))
+    h, w = shape
+    r_lo, c_lo = max(0, int(rows.min()) - k), max(0, int(cols.min()) - k)
+    r_hi, c_hi = min(h, int(rows.max()) + k + 1), min(w, int(cols.max()) + k + 1)
+    mask = _disk_mask((r_hi - r_lo, c_hi - c_lo), rows - r_lo, cols - c_lo, reach)
+    hit_r, hit_c = np.nonzero(mask)
+    return hit_r + r_lo, hit_c + c_lo
+
+
+def _disk_mask(shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Boolean ``shape`` mask of the cells within ``reach`` (radius + half a diagonal) of a centre cell."""
+    h, w = shape
+    mask = np.zeros(shape, bool)
     wide = reach > TABLE_REACH
     for r0, c0, rc in zip(rows[wide].tolist(), cols[wide].tolist(), reach[wide].tolist()):
         k = math.ceil(rc)
@@ -61,15 +76,21 @@ def disk_mask(shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, radius
     n = np.searchsorted(dist, reach, side="right")
     # Down to one disk per centre cell, its widest (a narrower one on the same cell adds nothing):
     # a dense cloud of a million points becomes at most one disk per grid cell.
-    flat = rows * w + cols
-    order = np.lexsort((n, flat))
-    flat, n = flat[order], n[order]
-    last = np.append(flat[1:] != flat[:-1], True)
-    flat, n = flat[last], n[last]
+    widest = np.zeros(h * w, np.int64)
+    np.maximum.at(widest, rows * w + cols, n)
+    flat = np.flatnonzero(widest)
+    n = widest[flat]
     r0, c0 = np.divmod(flat, w)
     for m in np.unique(n).tolist():
         rs, cs = r0[n == m], c0[n == m]
-        step = max(1, BATCH_CELLS // m)
+        if len(rs) * DENSE > h * w:  # dense: OR the centres shifted by each offset, a grid pass each
+            centres = np.zeros(shape, bool)
+            centres[rs, cs] = True
+            for a, b in zip(dr[:m].tolist(), dc[:m].tolist()):  # mask[r + a, c + b] |= centres[r, c]
+                mask[max(a, 0):h + min(a, 0), max(b, 0):w + min(b, 0)] |= (
+                    centres[max(-a, 0):h - max(a, 0), max(-b, 0):w - max(b, 0)])
+            continue
+        step = max(1, BATCH_CELLS // m)  # sparse: the (centre, offset) cells, in bounded batches
         for i in range(0, len(rs), step):
             rr = rs[i:i + step, None] + dr[None, :m]
             cc = cs[i:i + step, None] + dc[None, :m]

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from lightning_trav_deploy.obstacles import disk_mask
+from lightning_trav_deploy.obstacles import disk_cells
 from lightning_trav_deploy.waypoints import Waypoints, route_waypoints, utm_crs_of
 from rasterio.crs import CRS
 
@@ -217,7 +217,7 @@ class Replanner:
         rows, cols, ok = positions_to_cells(self.grid, self.utm_crs, x, y, lonlat=lonlat)
         with np.errstate(invalid="ignore"):
             ok &= np.isfinite(radius) & (radius > 0)
-        hit = np.nonzero(disk_mask(self.grid.shape, rows[ok], cols[ok], radius[ok] / self.res_m))
+        hit = disk_cells(self.grid.shape, rows[ok], cols[ok], radius[ok] / self.res_m)
         before = self.cost[hit]
         after = np.maximum(np.nan_to_num(before, nan=value), value)  # an obstacle never lowers a cost
         self.cost[hit] = after

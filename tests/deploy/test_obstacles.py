@@ -72,6 +72,18 @@ def test_vectorised_burn_in_equals_the_per_point_burn_in(seed: int) -> None:
     assert rp.obstacles == [{"points": burn.burnt, "cells": rp.obstacles[0]["cells"], "cost": rp.obstacles[0]["cost"]}]
 
 
+def test_a_dense_cloud_matches_too() -> None:
+    """Thousands of points on a few radii: the disks are drawn by shifting the window, not cell by cell."""
+    rng = np.random.default_rng(11)
+    rp = Replanner(rng.uniform(0.0, 0.9, GRID.shape), GRID)
+    left, bottom, right, top = GRID.bounds
+    x, y = rng.uniform(left - 3, right + 3, 6000), rng.uniform(bottom - 3, top + 3, 6000)
+    radius = rng.choice([0.3, 1.0, 2.6], 6000)
+    want = per_point_burn(rp.cost, rp, x, y, radius, rp.lethal)
+    rp.add_obstacles(x, y, radius)
+    assert np.array_equal(rp.cost, want)
+
+
 def test_wide_disks_and_lonlat_points_match_too() -> None:
     rng = np.random.default_rng(7)
     rp = Replanner(np.full(GRID.shape, 0.2), GRID)
