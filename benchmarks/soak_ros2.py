@@ -1,16 +1,17 @@
 """Soak of the ROS 2 node under mixed traffic: memory over time, goal-to-Path latency, stale or dropped Paths.
 
 The node (``lightning-trav ros2 --costmap ...``, K = 4) runs in its own process on the synthetic
-costmap of ``bench_ros2`` (``bench_deploy.terrain``, ``--size`` one-metre cells). First a probe:
-a cloud of ``--cloud-points`` points on the route, half a second later a goal; the goal-to-Path latency
-of that goal is printed (before the responsive node, the burn-in alone blocked it: 50,000 points
-took ~10 s). Then for ``--minutes``: poses at 10 Hz (the robot creeping 0.2 m a pose, so it asks
-for a replan every 5 poses), a goal every ``--goal-every`` s, now and then a burst of 10 goals,
-obstacle clouds of 20,000 points, one of 1,000,000 points a quarter in, and clears. Printed: the
-node's RSS over time; for each goal still the newest when its Path came, the goal-to-Path latency
-(median / p95 / max); goals superseded before an answer (coalesced, by design); goals left
-unanswered (dropped); and stale Paths (a Path for an older goal received after one for a newer).
-Everything over loopback with a domain id of its own.
+costmap of ``bench_ros2`` (``bench_deploy.terrain``, ``--size`` one-metre cells). First a probe: a
+goal alone (the reference), then a cloud of ``--cloud-points`` points on the route and half a
+second later a goal; the goal-to-Path latency of each is printed (before the responsive node the
+burn-in blocked the goal: 50,000 points took ~10 s). Then for ``--minutes``: poses at 10 Hz (the
+robot creeping 0.2 m a pose, so it asks for a replan every 5 poses), a goal every ``--goal-every``
+s, a burst of 10 goals every minute, clouds of 20,000 points every 15 s, one of 1,000,000 points
+30 % in (with a goal, then no goal for 30 s), and clears. Printed: the node's RSS over time; for
+each goal still the newest when its Path came, the goal-to-Path latency (median / p95 / max);
+goals superseded before an answer (coalesced, by design); the newest goal left unanswered
+(dropped); stale Paths (a Path for an older goal received after one for a newer). Exit status 1
+on a stale or dropped Path. Everything over loopback with a domain id of its own.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python benchmarks/soak_ros2.py [--minutes 10] [--size 1024]
 """
@@ -225,9 +226,14 @@ def run(args: argparse.Namespace, context: rclpy.context.Context, tmp: Path) -> 
         # -- probe: a cloud, then at once a goal ------------------------------------------------
         client.pose.publish(pose_msg(*start))
         i = client.send_goal(goals[0])
-        spin_until(lambda: client.tally.goals[i].answered is not None, "the first goal", 300.0)
+        if not spin_until(lambda: client.tally.goals[i].answered is not None, "the first goal", 300.0):
+            raise RuntimeError(f"no Path for the first goal in 300 s: see {log_path}")
         g = client.tally.goals[i]
         print(f"first goal (numba cache load) -> Path {g.answered - g.sent:.2f} s")
+        i = client.send_goal(goals[2])  # the reference: a goal with no cloud before it
+        if spin_until(lambda: client.tally.goals[i].answered is not None, "the reference goal", FINAL_WAIT_S):
+            g = client.tally.goals[i]
+            print(f"probe: a goal, no cloud before it: goal -> Path {g.answered - g.sent:.2f} s (reference)")
         cloud = scatter(rng, route_point(client, start, 0.5), 40.0, args.cloud_points, n)
         t = time.perf_counter()
         client.obstacles.publish(cloud_msg(cloud))
@@ -245,7 +251,7 @@ def run(args: argparse.Namespace, context: rclpy.context.Context, tmp: Path) -> 
         # -- soak ---------------------------------------------------------------------------------
         t_start = time.perf_counter()
         t_end = t_start + 60.0 * args.minutes
-        big_at = t_start + 0.25 * (t_end - t_start)
+        big_at = t_start + 0.3 * (t_end - t_start)
         next_pose, next_goal, next_cloud, next_clear = t_start, t_start + 1.0, t_start + 7.0, t_start + 45.0
         next_burst, next_print = t_start + 30.0, t_start
         n_pose, n_goal, n_cloud, n_clear, big_goal = 0, 0, 0, 0, None
@@ -284,6 +290,8 @@ def run(args: argparse.Namespace, context: rclpy.context.Context, tmp: Path) -> 
                 if big:
                     big_goal = client.send_goal(goals[n_goal % len(goals)])
                     n_goal += 1
+                    # no newer goal for a while, so this one's latency is measured, not superseded
+                    next_goal, next_burst = max(next_goal, now + 30.0), max(next_burst, now + 30.0)
                 else:
                     next_cloud += 15.0
             if now >= next_clear:
@@ -297,10 +305,10 @@ def run(args: argparse.Namespace, context: rclpy.context.Context, tmp: Path) -> 
         print(f"{time.perf_counter() - t_start:>7.0f} {rss_mb():>8.0f} {c.user + c.system:>10.1f} {n_pose:>6} "
               f"{n_goal:>6} {n_cloud:>6} {n_clear:>6} {client.tally.paths:>6} {client.maps:>5}   (traffic stopped)")
         t = client.tally
-        lat = [g.answered - g.sent for g in t.goals[2:] if g.answered is not None]
-        dropped = sum(1 for g in t.goals[2:] if g.answered is None and not g.superseded)
-        print(f"goals {len(t.goals) - 2}: answered while newest {len(lat)}, superseded before an answer "
-              f"(coalesced) {sum(g.superseded for g in t.goals[2:])}, dropped (newest, never answered) {dropped}")
+        lat = [g.answered - g.sent for g in t.goals[3:] if g.answered is not None]
+        dropped = sum(1 for g in t.goals[3:] if g.answered is None and not g.superseded)
+        print(f"goals {len(t.goals) - 3}: answered while newest {len(lat)}, superseded before an answer "
+              f"(coalesced) {sum(g.superseded for g in t.goals[3:])}, dropped (newest, never answered) {dropped}")
         print(f"newest goal -> Path s: median {percentile(lat, 50):.2f}, p95 {percentile(lat, 95):.2f}, "
               f"max {max(lat, default=float('nan')):.2f}")
         if big_goal is not None:
