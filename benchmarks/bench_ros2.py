@@ -10,13 +10,15 @@ current best route) to the arrival of the next ``~/path``. Pose and goal sit in 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python benchmarks/bench_ros2.py [--sizes 1024 4096] [--repeat 3]
 
 ``--burn-in 50000 1000000`` times the node's obstacle burn-in instead (no ROS): a PointCloud2's
-points burnt in at once (``Replanner.add_obstacles``) beside the per-point way the node burnt them
-before (one ``add_obstacle`` call each, timed on at most ``--per-point-max`` points and scaled).
+points burnt in at once (``Replanner.add_obstacles``) beside the per-point burn-in the node did
+before (a cell lookup and a windowed disk a point, as ``per_point_burn``; timed on at most
+``--per-point-max`` points and scaled).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -171,9 +173,23 @@ def bench_size(n: int, repeat: int, context: rclpy.context.Context, tmp: Path) -
     return out
 
 
+def per_point_burn(rp: Replanner, e: np.ndarray, n: np.ndarray, radius: float) -> None:
+    """The burn-in as the node did it before add_obstacles: one cell lookup and one windowed disk a point."""
+    h, w = rp.grid.shape
+    for x, y in zip(e.tolist(), n.tolist()):
+        r0, c0 = rp.to_cell(x, y, what="obstacle")
+        rc = radius / rp.res_m
+        k = math.ceil(rc)
+        ra, rb, ca, cb = max(0, r0 - k), min(h, r0 + k + 1), max(0, c0 - k), min(w, c0 + k + 1)
+        rr, cc = np.mgrid[ra:rb, ca:cb]
+        disk = np.hypot(rr - r0, cc - c0) <= rc + 0.5 * math.sqrt(2.0)
+        win = rp.cost[ra:rb, ca:cb]
+        np.copyto(win, np.maximum(np.nan_to_num(win, nan=rp.lethal), rp.lethal), where=disk)
+
+
 def bench_burn_in(sizes: list[int], counts: list[int], per_point_max: int) -> None:
     """Print the burn-in time of clouds of ``counts`` points (r = 1 m, on a 200 m square) per costmap size."""
-    print("obstacle burn-in (no ROS): a cloud at once (Replanner.add_obstacles) vs one add_obstacle call a point")
+    print("obstacle burn-in (no ROS): a cloud at once (Replanner.add_obstacles) vs point by point (as before)")
     print(f"{'cells':>10} {'points':>9} {'at once s':>10} {'per point s':>12} {'speed-up':>9}")
     rng = np.random.default_rng(0)
     for n in sizes:
@@ -189,8 +205,7 @@ def bench_burn_in(sizes: list[int], counts: list[int], per_point_max: int) -> No
             m = min(count, per_point_max)
             rp = Replanner(cost, grid)
             t = time.perf_counter()
-            for x, y in zip(e[:m].tolist(), nn[:m].tolist()):
-                rp.add_obstacle(x, y, 1.0)
+            per_point_burn(rp, e[:m], nn[:m], 1.0)
             slow = (time.perf_counter() - t) * count / m
             est = "" if m == count else f" (est. from {m})"
             print(f"{f'{n}^2':>10} {count:>9} {fast:>10.3f} {slow:>12.2f} {slow / fast:>8.0f}x{est}")

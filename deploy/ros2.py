@@ -135,6 +135,9 @@ class PlannerNode(Node):
             if p["k"] < 1 or not p["spacing"] > 0 or not p["lethal"] > 0 or p["mode"] not in MODES:
                 raise InputError(f"parameters: need k >= 1, spacing > 0, lethal > 0, mode in {MODES} "
                                  f"(got {p['k']}, {p['spacing']}, {p['lethal']}, {p['mode']!r})")
+            if p["obstacle_cost"] < 0 or not p["obstacle_radius"] > 0:  # checked once, not per cloud
+                raise InputError(f"parameters: need obstacle_cost >= 0 (or NaN) and obstacle_radius > 0 "
+                                 f"(got {p['obstacle_cost']}, {p['obstacle_radius']})")
             origin = None
             if math.isfinite(p["map_origin_easting"]) or math.isfinite(p["map_origin_northing"]):
                 origin = (p["map_origin_easting"], p["map_origin_northing"])

@@ -321,13 +321,15 @@ NO_TORCH = (
 
 
 def test_cli_bad_input_is_an_error_without_torch(tmp_path) -> None:
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "ROS_DOMAIN_ID": str(DOMAIN_ID)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+           "ROS_DOMAIN_ID": str(DOMAIN_ID)}
     r = subprocess.run([sys.executable, "-c", NO_TORCH, "--costmap", str(tmp_path / "none.tif")],
                        capture_output=True, text=True, timeout=180, check=False, env=env)
     assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "none.tif" in r.stderr, r.stderr[-2000:]
 
 
 def test_bad_parameters_are_an_input_error(context) -> None:
-    for name, value in (("spacing", "far"), ("k", 0), ("lethal", -1.0), ("mode", "fast")):
+    for name, value in (("spacing", "far"), ("k", 0), ("lethal", -1.0), ("mode", "fast"), ("obstacle_cost", -0.5),
+                        ("obstacle_radius", 0.0)):
         with pytest.raises(InputError, match="parameters"):
             PlannerNode(route_cost(), GRID, context=context, parameter_overrides=[Parameter(name, value=value)])
