@@ -74,7 +74,7 @@ def _distinct_from(kept: list[GridPath], cells: np.ndarray, buffer: float, max_o
     )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stamp_penalty(bump, rows, cols, radius):
     """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
     height, width = bump.shape
@@ -96,7 +96,7 @@ def _stamp_penalty(bump, rows, cols, radius):
                     bump[r, q] = max(bump[r, q], v)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clear_around(buf, rows, cols, radius):
     """Zero ``buf`` wherever :func:`_stamp_penalty` with the same cells and radius may have written."""
     height, width = buf.shape

@@ -207,7 +207,7 @@ def _search(
     return expanded, nt
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reset(g, parent, pos, touched, nt):
     for i in range(nt):
         v = touched[i]
@@ -216,7 +216,7 @@ def _reset(g, parent, pos, touched, nt):
         pos[v] = -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _trace(parent, source, goal):
     """Node ids from source to goal following ``parent`` back from goal."""
     n = 1

@@ -52,7 +52,7 @@ def segment_clear(cost: np.ndarray, a: tuple[float, float], b: tuple[float, floa
     return bool(_clear(np.asarray(cost), float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(lethal)))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _touched(r0: float, c0: float, r1: float, c1: float) -> np.ndarray:
     """The cells of :func:`segment_cells`, with repeats (compiled: a route checks hundreds of segments)."""
     nr = int(math.floor(max(r0, r1)) - math.ceil(min(r0, r1)) + 1) if r0 != r1 else 0
@@ -79,7 +79,7 @@ def _touched(r0: float, c0: float, r1: float, c1: float) -> np.ndarray:
     return out[:m]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clear(cost: np.ndarray, r0: float, c0: float, r1: float, c1: float, lethal: float) -> bool:
     cells = _touched(r0, c0, r1, c1)
     h, w = cost.shape

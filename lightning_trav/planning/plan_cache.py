@@ -26,7 +26,7 @@ from numba import njit
 from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _subtrees(field, tree, changed, height, width):
     """Cells (finite in ``field``) whose tree path to the root passes a ``changed`` cell, and a mask of them."""
     mark = np.zeros(field.shape[0], dtype=np.uint8)
@@ -55,7 +55,7 @@ def _subtrees(field, tree, changed, height, width):
     return out[:n], mark
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _seed(field, w, cells, mark, height, width, length_weight):
     """Clear ``cells``; give each its best cost over unmarked neighbours (as the search sums it); the seeded ones."""
     for v in cells:
@@ -83,7 +83,7 @@ def _seed(field, w, cells, mark, height, width, length_weight):
     return seeds[:n]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _canonical_parents(field, w, tree, cells, height, width, length_weight):
     """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
     for v in cells:
