@@ -148,7 +148,20 @@ def warp_imagery(path: str | Path, grid: SceneGrid, extent: tuple[float, float, 
 
     With ``check``, ``extent`` (default the grid's bounds) is the area the imagery must cover;
     pixels beyond the source are 0 (callers that crop themselves, like ``prepare``, pass
-    ``check=False`` and mark those cells from :func:`coverage_mask`).
+    ``check=False`` and mark those cells from :func:`coverage_mask` and :func:`warp_imagery_with_mask`).
+    """
+    return warp_imagery_with_mask(path, grid, extent, check)[0]
+
+
+_U8_NODATA = 256  # uint8 imagery is warped into uint16 so that "no data" cannot be a colour
+
+
+def warp_imagery_with_mask(path: str | Path, grid: SceneGrid, extent: tuple[float, float, float, float] | None = None,
+                           check: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`warp_imagery`'s RGB and a bool (H, W) mask of the pixels that hold data in every band.
+
+    No data: beyond the source, the file's nodata value, and NaN in float imagery (even when the
+    file declares no nodata). Those pixels are 0 in the RGB; the mask tells them from black.
     """
     path = Path(path)
     info = imagery_info(path)
@@ -157,10 +170,11 @@ def warp_imagery(path: str | Path, grid: SceneGrid, extent: tuple[float, float, 
     resampling = Resampling.average if grid.res > 1.5 * info.res_m else Resampling.bilinear
     with _open(path) as src:
         bands = _rgb_bands(src)
-        dtype = np.uint8 if src.dtypes[0] == "uint8" else np.float32
+        is_u8 = src.dtypes[0] == "uint8"
+        dtype = np.uint16 if is_u8 else np.float32
         # float imagery: NaN pixels are nodata even when the file declares none (else one NaN
         # poisons the bilinear neighbours and the percentile stretch, and the RGB comes out 0)
-        fill = 0 if dtype is np.uint8 else np.nan
+        fill = _U8_NODATA if is_u8 else np.nan
         src_float = np.dtype(src.dtypes[0]).kind == "f"
         src_nodata = np.nan if src.nodata is None and src_float else src.nodata
         dst = np.full((3, grid.height, grid.width), fill, dtype)
@@ -170,7 +184,15 @@ def warp_imagery(path: str | Path, grid: SceneGrid, extent: tuple[float, float, 
                           resampling=resampling, src_nodata=src_nodata, dst_nodata=fill)
         except Exception as exc:  # noqa: BLE001 - GDAL raises RasterioIOError or CPLE_* on damaged data
             raise InputError(f"{path}: truncated or corrupt raster data ({str(exc).splitlines()[0]})") from None
-    if dtype is np.uint8:
-        return dst
-    valid = np.isfinite(dst).all(axis=0) & np.any(dst != 0, axis=0)
-    return _to_uint8(np.nan_to_num(dst, nan=0.0, posinf=0.0, neginf=0.0), valid)
+    if is_u8:
+        has_data = (dst != _U8_NODATA).all(axis=0)
+        return np.where(dst == _U8_NODATA, 0, dst).astype(np.uint8), has_data
+    has_data = np.isfinite(dst).all(axis=0)
+    valid = has_data & np.any(dst != 0, axis=0)
+    return _to_uint8(np.nan_to_num(dst, nan=0.0, posinf=0.0, neginf=0.0), valid), has_data
+
+
+def cells_with_data(has_data: np.ndarray, factor: int) -> np.ndarray:
+    """Bool (H, W) of LiDAR cells whose ``factor`` x ``factor`` imagery pixels all hold data."""
+    h, w = has_data.shape[0] // factor, has_data.shape[1] // factor
+    return has_data[: h * factor, : w * factor].reshape(h, factor, w, factor).all(axis=(1, 3))

@@ -36,11 +36,13 @@ def build_scene(scene_id: str, sources: Sources, out_dir: Path, cfg: PrepareConf
     lidar = lidar_grid(pts, lidar_path, cfg.img_res or (info.res_m if info is not None else None), cfg)
     del pts
     share = None
+    # warped before the crop: the pixels without data (NaN, nodata) crop the scene like its edges
+    rgb, has_data = scene_rgb(img_path, lidar.grid, lidar.factor)
     if info is not None:
-        lidar, share = crop_to_imagery(scene_id, lidar, info, img_path, lidar_path, cfg, warn)
+        lidar, share, rgb = crop_to_imagery(scene_id, lidar, info, img_path, lidar_path, cfg, warn, rgb, has_data)
+    del has_data
     if not lidar.rasters["valid"].astype(bool).any():
         raise InputError(f"{lidar_path}: no cell holds {cfg.min_cell_points} points at G_res {lidar.g_res:.3f} m")
-    rgb = scene_rgb(img_path, lidar.grid, lidar.factor)
     osm_path = one_file(sources["osm"], "osm", scene_id) if "osm" in sources else None
     features, masks = scene_osm(scene_id, osm_path, lidar.crs, lidar.grid, warn)
     trace_paths = sources.get("traces", [])

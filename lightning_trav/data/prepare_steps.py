@@ -16,7 +16,7 @@ import numpy as np
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
-from lightning_trav.data.imagery import ImageryInfo, coverage_mask, warp_imagery
+from lightning_trav.data.imagery import ImageryInfo, cells_with_data, coverage_mask, warp_imagery_with_mask
 from lightning_trav.data.lidar import DENSITY_TILE_M, LidarPoints, choose_g_res, point_density
 from lightning_trav.data.lidar_raster import rasterize_points
 from lightning_trav.data.prepare_config import PrepareConfig
@@ -69,27 +69,32 @@ def lidar_grid(pts: LidarPoints, lidar_path: Path, img_res: float | None, cfg: P
 
 
 def crop_to_imagery(scene_id: str, lidar: LidarGrid, info: ImageryInfo, img_path: Path, lidar_path: Path,
-                    cfg: PrepareConfig, warn: list[str]) -> tuple[LidarGrid, float]:
-    """The LiDAR grid cropped to the cells the imagery covers, and the covered share of occupied cells.
+                    cfg: PrepareConfig, warn: list[str], rgb: np.ndarray,
+                    has_data: np.ndarray) -> tuple[LidarGrid, float, np.ndarray]:
+    """The LiDAR grid and ``rgb`` cropped to the cells the imagery covers, and the covered share of occupied cells.
 
-    InputError when the imagery covers less than ``--min-imagery-cover`` of the occupied cells;
-    cells of the crop without imagery are marked invalid.
+    A cell is covered when the raster's footprint holds it and every imagery pixel of it holds
+    data (``has_data``: not NaN, not nodata). InputError when the imagery covers less than
+    ``--min-imagery-cover`` of the occupied cells; cells of the crop without imagery are marked invalid.
     """
-    r = lidar.rasters
-    covered = coverage_mask(info, lidar.grid)
+    r, f = lidar.rasters, lidar.factor
+    inside = coverage_mask(info, lidar.grid)
+    covered = inside & cells_with_data(has_data, f)
     occupied = r["count"] > 0
     share = float((covered & occupied).sum() / max(occupied.sum(), 1))
     if share < cfg.min_imagery_cover:
+        nodata = " with data (NaN and nodata pixels count as uncovered)" if (inside & ~covered).any() else ""
         raise InputError(f"{img_path}: imagery does not cover the LiDAR extent of {lidar_path.name} "
-                         f"(covers {100 * share:.1f} % of its cells < {100 * cfg.min_imagery_cover:.0f} %)")
+                         f"(covers {100 * share:.1f} % of its cells{nodata} < {100 * cfg.min_imagery_cover:.0f} %)")
     if share >= 1.0:
-        return lidar, share
+        return lidar, share, rgb
     # crop to the covered cells' bounding box; the rest of the LiDAR is outside the scene
     rows = np.flatnonzero(covered.any(axis=1))
     cols = np.flatnonzero(covered.any(axis=0))
     r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     grid = lidar.grid.window(r0, c0, r1 - r0, c1 - c0)
     r = {k: np.ascontiguousarray(v[r0:r1, c0:c1]) for k, v in r.items()}
+    rgb = np.ascontiguousarray(rgb[:, r0 * f:r1 * f, c0 * f:c1 * f])
     covered = covered[r0:r1, c0:c1]
     for name in LIDAR_RASTERS:
         r[name][~covered] = np.nan
@@ -97,14 +102,15 @@ def crop_to_imagery(scene_id: str, lidar: LidarGrid, info: ImageryInfo, img_path
     if share < 0.99:  # an edge sliver (scan edges past the orthophoto) is not worth a warning
         warn.append(f"{scene_id}: imagery covers {100 * share:.1f} % of the LiDAR cells; scene cropped to "
                     f"it, {int((~covered).sum())} cells without imagery marked invalid")
-    return replace(lidar, grid=grid, rasters=r), share
+    return replace(lidar, grid=grid, rasters=r), share, rgb
 
 
-def scene_rgb(img_path: Path | None, grid: SceneGrid, factor: int) -> np.ndarray:
-    """(3, H * factor, W * factor) uint8 imagery warped onto the scene, zeros without imagery."""
+def scene_rgb(img_path: Path | None, grid: SceneGrid, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """(3, H * factor, W * factor) uint8 imagery warped onto the scene (zeros without imagery), and its data mask."""
     if img_path is not None:
-        return warp_imagery(img_path, grid.scaled(factor), check=False)
-    return np.zeros((3, grid.height * factor, grid.width * factor), np.uint8)
+        return warp_imagery_with_mask(img_path, grid.scaled(factor), check=False)
+    shape = (grid.height * factor, grid.width * factor)
+    return np.zeros((3, *shape), np.uint8), np.zeros(shape, bool)
 
 
 def scene_osm(scene_id: str, osm_path: Path | None, crs: Any, grid: SceneGrid,
