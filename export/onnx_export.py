@@ -195,6 +195,20 @@ def set_metadata(model: onnx.ModelProto, meta: ModelMeta) -> None:
     )
 
 
+def graph_opset(model: onnx.ModelProto) -> int | None:
+    """The default-domain (``ai.onnx``) opset the model's ``opset_import`` declares."""
+    return next((int(o.version) for o in model.opset_import if o.domain in ("", "ai.onnx")), None)
+
+
+def check_opset(model: onnx.ModelProto, opset: int, exporter: str, out: Path) -> None:
+    """InputError unless the exporter wrote the requested opset (the dynamo exporter falls back to its lowest)."""
+    actual = graph_opset(model)
+    if actual != int(opset):
+        hint = " or --exporter torchscript" if exporter == "dynamo" else ""
+        raise InputError(f"{out}: the {exporter} exporter cannot write opset {opset} for this network (it wrote "
+                         f"opset {actual}); use --opset {actual}{hint}")
+
+
 def export_network(
     net: nn.Module,
     out: str | Path,
@@ -230,6 +244,7 @@ def export_network(
     with atomic_path(out) as tmp:
         torch_to_onnx(net, tmp, tile=ex_tile, dynamic=dynamic, opset=opset, exporter=exporter)
         model = onnx.load(str(tmp))
+        check_opset(model, opset, exporter, out)
         set_metadata(model, meta)
         try:
             onnx.checker.check_model(model, full_check=True)

@@ -159,6 +159,26 @@ def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
     assert not (tmp_path / "bad.onnx").exists()
 
 
+def _file_opset(path) -> int:
+    return next(o.version for o in onnx.load(str(path)).opset_import if o.domain in ("", "ai.onnx"))
+
+
+def test_recorded_opset_is_the_files(small_ckpt, small_onnx, tmp_path, capsys) -> None:
+    assert ModelSession(small_onnx).meta.opset == _file_opset(small_onnx) == 18
+    # the dynamo exporter cannot go below 18 here: refused (before: opset 18 written, 13 recorded)
+    out = tmp_path / "m13.onnx"
+    capsys.readouterr()
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1", "--opset", "13"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (f"error: {out}: the dynamo exporter cannot write opset 13 for this network (it wrote opset "
+                       f"18); use --opset 18 or --exporter torchscript"), err
+    assert not out.exists() and not list(tmp_path.glob(".m13.onnx*"))
+    # the TorchScript exporter writes opset 13 itself
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1", "--opset", "13",
+                "--exporter", "torchscript"]) == 0
+    assert ModelSession(out).meta.opset == _file_opset(out) == 13
+
+
 def test_bad_checkpoints_exit_2_without_output(tmp_path, capsys) -> None:
     out = tmp_path / "m.onnx"
     assert cli(["--ckpt", str(tmp_path / "missing.ckpt"), "--out", str(out)]) == 2
