@@ -33,7 +33,11 @@ def read_sites_file(path: str | Path) -> dict[str, str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: sites file not found")
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8-sig")  # whatever the locale; a BOM from spreadsheets is fine
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+                         f"save the sites file as UTF-8") from None
     if path.suffix.lower() == ".json":
         try:
             raw = json.loads(text)

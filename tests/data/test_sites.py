@@ -71,3 +71,17 @@ def test_prepare_records_sites(tmp_path, capsys):
     assert cli(["--raw", str(raw), "--out", str(out3), "--require", "lidar", "--no-progress", "--sites", str(f)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "no site for scene(s) far, n2" in err and not out3.exists()
+
+
+@pytest.mark.parametrize("name", ["sites.csv", "sites.json"])
+def test_sites_file_not_utf8_is_one_line(tmp_path, capsys, name):
+    # before: UnicodeDecodeError traceback, exit 1
+    f = tmp_path / name
+    f.write_bytes(b"a1,K\xf6ln\n" if name.endswith(".csv") else b'{"a1": "K\xf6ln"}')
+    (tmp_path / "raw").mkdir()
+    out = tmp_path / "scenes"
+    assert cli(["--raw", str(tmp_path / "raw"), "--out", str(out), "--no-progress", "--sites", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {f}: not UTF-8 text (byte 0xf6 at offset {4 if name.endswith('.csv') else 9}); "
+                   f"save the sites file as UTF-8"], err
+    assert not out.exists()
