@@ -8,6 +8,7 @@ stdout (``cmd | head``) ends the command quietly.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from collections.abc import Callable
@@ -49,6 +50,8 @@ def user_error(exc: BaseException) -> str | None:
             return None
         if isinstance(e, OSError) and not _is_raster_error(e):
             problem = e.strerror or _first_line(e)
+            if e.errno == errno.ENOSPC:
+                problem += " (the disk is full)"
             if e.filename is not None:
                 extra = f" -> {e.filename2}" if e.filename2 is not None else ""
                 return f"{e.filename}{extra}: {problem}"

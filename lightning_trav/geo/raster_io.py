@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -31,9 +32,42 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             # mkstemp creates 0600 files; give the result the usual umask-derived mode
             os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
+    except Exception as exc:
+        named = full_disk_error(exc, path)  # before the partial file goes: it holds the disk's last bytes
+        if named is None:
+            raise
+        raise named from exc
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+FULL_DISK_FREE_BYTES = 1 << 20  # a write that failed with less than this free failed for want of space
+
+
+def free_bytes(folder: Path) -> int | None:
+    """Bytes an unprivileged process may still write in ``folder``'s file system (None if unknown)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def full_disk_error(exc: BaseException, path: Path) -> OSError | None:
+    """An ``OSError(ENOSPC)`` naming ``path`` for a write that failed on a full disk, else None (as it is).
+
+    Python's own writes raise ENOSPC without a file name; GDAL's say only "Write failed. See
+    previous exception" (libtiff prints the errno to stderr), so a raster write error with the
+    disk (almost) full is taken for one.
+    """
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return None if exc.filename is not None else OSError(exc.errno, exc.strerror, str(path))
+    if type(exc).__module__.split(".")[0] == "rasterio":
+        free = free_bytes(path.parent)
+        if free is not None and free < FULL_DISK_FREE_BYTES:
+            return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    return None
 
 
 def write_geotiff(

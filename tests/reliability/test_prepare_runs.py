@@ -116,8 +116,54 @@ def test_a_full_disk_is_one_error_line_per_scene(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(prepare_steps, "write_geotiff", full)
     assert cli(prepare_args(raw, out)) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
-    assert len(err) == 1 and err[0].endswith("/height.tif: No space left on device")
+    assert len(err) == 1 and err[0].endswith("/height.tif: No space left on device (the disk is full)")
     assert not [p for p in out.iterdir() if ".partial-" in p.name] and _index(out) == []
+
+
+def test_a_full_disk_under_gdal_names_the_file_and_the_full_disk(tmp_path, capsys, monkeypatch):
+    """GDAL's own failure on a full disk, as rasterio raises it (measured on a 100 kB tmpfs)."""
+    import rasterio
+    from rasterio._err import CPLE_AppDefinedError
+    from rasterio.errors import RasterioIOError
+
+    from lightning_trav.geo import raster_io
+
+    raw, out = tmp_path / "raw", tmp_path / "scenes"
+    write_raw_scene(raw, "a", 0)
+    real_open = rasterio.open
+
+    class FullDisk:
+        def __init__(self, ds) -> None:
+            self.ds = ds
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc) -> None:
+            self.ds.close()
+
+        def write(self, arr) -> None:
+            try:
+                raise CPLE_AppDefinedError(3, 1, "TIFFAppendToStrip:Write error at scanline 256")
+            except CPLE_AppDefinedError as exc:
+                raise RasterioIOError("Write failed. See previous exception for details.") from exc
+
+    def opener(fp, mode="r", *a, **kw):
+        ds = real_open(fp, mode, *a, **kw)
+        return FullDisk(ds) if mode == "w" else ds
+
+    monkeypatch.setattr(rasterio, "open", opener)
+    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 4096)
+    assert cli(prepare_args(raw, out)) == 2
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
+    # before: "error: Write failed. See previous exception for details."
+    assert len(err) == 1 and err[0].endswith("/height.tif: No space left on device (the disk is full)"), err
+    assert not [p for p in out.iterdir() if ".partial-" in p.name] and _index(out) == []
+    # with room on the disk, a GDAL write error stays GDAL's own message
+    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 1 << 30)
+    assert cli(prepare_args(raw, out)) == 2
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
+    assert err == ["error: Write failed. See previous exception for details."]
 
 
 def _work(key: str) -> str:
