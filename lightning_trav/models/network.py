@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import pickle
 import re
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -224,21 +225,53 @@ def network_from_options(opts: NetworkOptions) -> TravNet:
     )
 
 
+_CODE_OPCODES = ("INST", "OBJ", "REDUCE", "NEWOBJ", "NEWOBJ_EX", "BUILD")
+
+
+def _pickled_code(path: Path) -> str | None:
+    """What a plain pickle file would import or call (its first global), None if it is not one.
+
+    ``torch.load`` names the refused global only inside a torch (zip) file; a bare pickle fails
+    as an "unsupported operand", like any garbage. Reading the opcodes runs none of them.
+    """
+    import pickletools
+
+    strings: list[str] = []
+    try:
+        with path.open("rb") as f:
+            for op, arg, _ in pickletools.genops(f):
+                if op.name == "GLOBAL":
+                    return str(arg).replace(" ", ".")
+                if op.name == "STACK_GLOBAL":
+                    return ".".join(strings[-2:])
+                if op.name in _CODE_OPCODES:
+                    return op.name
+                if isinstance(arg, str):
+                    strings.append(arg)
+    except Exception:  # noqa: BLE001 - not a pickle stream: the caller reports an unreadable file
+        return None
+    return None
+
+
 def _load_checkpoint(path: Path, trusted: bool) -> dict:
     """torch.load with weights_only (no code execution) unless the caller trusts the file."""
     if not path.is_file():
         raise InputError(f"{path}: checkpoint not found")
     try:
-        return torch.load(path, map_location="cpu", weights_only=not trusted)
+        with warnings.catch_warnings():
+            # a bare pickle of another protocol: the refusal below says what it holds
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            return torch.load(path, map_location="cpu", weights_only=not trusted)
     except pickle.UnpicklingError as e:
-        m = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e))
-        if m is None:
+        m = re.search(r"(?:Unsupported global: GLOBAL|unsupported GLOBAL) ([\w.]+)", str(e))
+        name = m.group(1) if m is not None else _pickled_code(path)
+        if name is None:
             raise InputError(
                 f"{path}: cannot read checkpoint (not a torch file or truncated)"
             ) from None
         raise InputError(
             f"{path}: checkpoint holds pickled objects that weights_only loading refuses "
-            f"({m.group(1)}); load it with trusted=True only if you trust its origin"
+            f"({name}); load it with trusted=True only if you trust its origin"
         ) from None
     except Exception as e:  # noqa: BLE001 - truncated / not a torch file
         first = str(e).splitlines()[0][:160] if str(e) else ""

@@ -73,6 +73,39 @@ def test_fit_with_a_bad_ckpt_path(tmp_path, scenes, capsys):
     assert _error_line(err).startswith(want)
 
 
+class RunsCode:
+    """Unpickling it runs a shell command (what a hostile checkpoint does)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+@pytest.mark.parametrize("form", ["torch.save", "bare pickle"])
+def test_a_checkpoint_that_would_run_code_is_refused_as_such(tmp_path, capsys, form):
+    # before (bare pickle): "cannot read checkpoint (not a torch file or truncated)"
+    import pickle
+
+    import torch
+    from lightning_trav_export.__main__ import cli
+
+    marker, ckpt, out = tmp_path / "ran", tmp_path / "hostile.ckpt", tmp_path / "m.onnx"
+    payload = {"state_dict": {}, "x": RunsCode(marker)}
+    if form == "torch.save":
+        torch.save(payload, ckpt)
+    else:
+        ckpt.write_bytes(pickle.dumps(payload, protocol=4))
+    assert cli(["--ckpt", str(ckpt), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {ckpt}: checkpoint holds pickled objects that weights_only loading refuses "
+                   f"(posix.system); load it with trusted=True only if you trust its origin"], err
+    assert not marker.exists() and not out.exists()
+
+
 def test_ckpt_path_checks(tmp_path):
     import torch
 

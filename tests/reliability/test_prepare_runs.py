@@ -153,14 +153,14 @@ def test_a_full_disk_under_gdal_names_the_file_and_the_full_disk(tmp_path, capsy
         return FullDisk(ds) if mode == "w" else ds
 
     monkeypatch.setattr(rasterio, "open", opener)
-    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 4096)
+    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 4096, raising=False)
     assert cli(prepare_args(raw, out)) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
     # before: "error: Write failed. See previous exception for details."
     assert len(err) == 1 and err[0].endswith("/height.tif: No space left on device (the disk is full)"), err
     assert not [p for p in out.iterdir() if ".partial-" in p.name] and _index(out) == []
     # with room on the disk, a GDAL write error stays GDAL's own message
-    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 1 << 30)
+    monkeypatch.setattr(raster_io, "free_bytes", lambda folder: 1 << 30, raising=False)
     assert cli(prepare_args(raw, out)) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if x.startswith("error:")]
     assert err == ["error: Write failed. See previous exception for details."]
