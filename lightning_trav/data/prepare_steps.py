@@ -48,6 +48,11 @@ class LidarGrid:
 
 def lidar_grid(pts: LidarPoints, lidar_path: Path, img_res: float | None, cfg: PrepareConfig) -> LidarGrid:
     """Cell size (``--g-res`` or from the point density and the imagery's resolution), grid and LiDAR rasters."""
+    # fewer points than one cell of the G_res rule needs: no grid (nor imagery cover) can mean anything
+    need = max(cfg.min_points, cfg.min_cell_points)
+    if pts.x.size < need:
+        raise InputError(f"{lidar_path}: the point cloud has too few points ({pts.x.size} after dropping noise; "
+                         f"a scene needs at least {need}, the points of one cell: --min-points)")
     ext = pts.bounds
     # before any grid-sized allocation (the density tiles are the first)
     check_size(lidar_path, (ext[2] - ext[0]) / DENSITY_TILE_M + 1, (ext[3] - ext[1]) / DENSITY_TILE_M + 1,

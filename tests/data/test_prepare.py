@@ -144,6 +144,18 @@ def test_bad_inputs_fail_cleanly(tmp_path, capsys):
     assert rc == 2 and "raw data folder not found" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("n", [1, 14])
+def test_too_few_points_are_blamed_on_the_point_cloud(tmp_path, capsys, n):
+    # before (1 point at the scene's corner): "imagery does not cover the LiDAR extent (covers 0.0 % ...)"
+    raw = tmp_path / "raw"
+    write_scene(raw, "bad", 0, osm=False, traces=None)
+    x0, y0 = scene_origin(0, SPACING_M)
+    laz = raw / "pointcloud" / "bad.laz"
+    write_las(laz, x0 + np.linspace(0, 1, n), y0 + np.linspace(0, 1, n), np.full(n, 100.0))
+    _assert_failed(raw, tmp_path / "scenes", capsys, f"error: {laz}: the point cloud has too few points ({n} after "
+                   f"dropping noise; a scene needs at least 15, the points of one cell: --min-points)")
+
+
 def test_trace_prefix_matching(tmp_path):
     raw = tmp_path / "raw"
     for sid in ("a1", "a10"):
