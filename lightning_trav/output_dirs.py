@@ -2,7 +2,7 @@
 
 * :func:`folder_lock`: an exclusive ``flock`` on a lock file; a second run into the same folder
   gets a one-line ``InputError`` (exit 2). The kernel drops the lock when its owner dies, so a
-  killed run never leaves a lock behind.
+  killed run never leaves a lock held; a run that ends removes the file.
 * :func:`staged_dir`: a hidden ``.<name>.partial-<pid>-<rand>`` folder beside the target, renamed
   into place as a whole on success. Its owner holds a ``flock`` on ``<partial>.lock`` while it
   writes, so :func:`remove_stale_partials` removes only folders whose owner is gone (a folder
@@ -54,26 +54,51 @@ def _try_flock(fd: int) -> bool:
     return True
 
 
+def _is_file_of(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the file open as ``fd`` (a lock file a finished run removed does not)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False
+    mine = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino)
+
+
 @contextlib.contextmanager
 def folder_lock(lock_path: str | Path, folder: str | Path, what: str, wait_s: float = 0.0) -> Iterator[None]:
-    """Hold an exclusive lock for writing ``folder``; InputError if another run holds it after ``wait_s``."""
+    """Hold an exclusive lock for writing ``folder``; InputError if another run holds it after ``wait_s``.
+
+    The lock file is removed when the run ends (the holder unlinks it while still locked; a
+    waiter that then gets the lock of the unlinked file sees that its path is gone and opens
+    it afresh). A killed run leaves the file, but the kernel has dropped its lock.
+    """
     lock_path = Path(lock_path)
     lock_path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    deadline = time.monotonic() + wait_s
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        if _try_flock(fd):
+            if _is_file_of(fd, lock_path):
+                break
+            os.close(fd)  # locked a file its holder removed meanwhile: take the current one
+            continue
+        if time.monotonic() >= deadline:
+            owner = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            os.close(fd)
+            who = f" (pid {owner})" if owner.isdigit() else ""
+            raise InputError(f"{folder}: another {what} run{who} is writing into this folder; wait for it "
+                             f"to finish or choose another output folder")
+        os.close(fd)
+        time.sleep(0.1)
     try:
-        deadline = time.monotonic() + wait_s
-        while not _try_flock(fd):
-            if time.monotonic() >= deadline:
-                owner = os.pread(fd, 64, 0).decode(errors="replace").strip()
-                who = f" (pid {owner})" if owner.isdigit() else ""
-                raise InputError(f"{folder}: another {what} run{who} is writing into this folder; wait for it "
-                                 f"to finish or choose another output folder")
-            time.sleep(0.1)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
-        os.close(fd)  # releases the lock; the file stays (unlinking a lock file races other openers)
+        if _is_file_of(fd, lock_path):
+            with contextlib.suppress(OSError):
+                os.unlink(lock_path)  # still locked: whoever opens the name next creates a new file
+        os.close(fd)
 
 
 def _owned_lock(path: Path) -> int:

@@ -37,7 +37,7 @@ def test_failed_run_leaves_the_previous_results_untouched(tmp_path, capsys):
     assert cli(_args(scenes, out, "--costmap", f"ext={tmp_path}/ext_{{scene}}.tif")) == 2
     assert "ext_s01.tif" in capsys.readouterr().err
     assert _tree(out) == before  # before the fix: new routes/s00.geojson beside the old table.json
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".res.lightning_trav.lock", "ext_s00.tif", "res", "scenes"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ext_s00.tif", "res", "scenes"]  # no lock file left
 
 
 def test_first_failed_run_leaves_no_folder(tmp_path, capsys):

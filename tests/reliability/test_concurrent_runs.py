@@ -120,3 +120,38 @@ def test_fit_into_a_busy_run_folder_exits_2(tmp_path, prepared_scenes, capsys):
     assert rc == 2
     assert f"error: {run}: another fit run (pid {os.getpid()}) is writing into this folder" in err
     assert not (run / "ckpt").exists()
+
+
+def test_finished_runs_remove_their_lock_files(tmp_path, prepared_scenes, capsys):
+    # before: every benchmark left .<out>.lightning_trav.lock beside --out, every prepare SCENES/.lightning_trav.lock
+    from lightning_trav.benchmark.cli import cli as benchmark
+    from lightning_trav.data.prepare_cli import cli as prepare
+
+    out = tmp_path / "results"
+    assert benchmark(["--scenes", str(prepared_scenes), "--split", "all", "--methods", "uniform", "--out", str(out),
+                      "--no-figures", "--no-progress"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+    raw, scenes = tmp_path / "raw", tmp_path / "scenes"
+    write_raw_scene(raw, "a", 0)
+    assert prepare(prepare_args(raw, scenes)) == 0
+    assert not (scenes / LOCK_NAME).exists()
+
+
+def test_a_waiter_never_holds_a_lock_file_its_holder_removed(tmp_path, monkeypatch):
+    from lightning_trav import output_dirs
+
+    lock = tmp_path / ".x.lock"
+    holder = folder_lock(lock, tmp_path, "x")
+    holder.__enter__()
+    real, raced = output_dirs._try_flock, []
+
+    def racing(fd: int) -> bool:
+        if not raced:  # the holder ends (removing the file) between the waiter's open and its flock
+            raced.append(fd)
+            holder.__exit__(None, None, None)
+        return real(fd)
+
+    monkeypatch.setattr(output_dirs, "_try_flock", racing)
+    with folder_lock(lock, tmp_path, "x", wait_s=30):
+        assert raced and lock.exists() and _lock_busy(lock)  # the path names the file this run holds
+    assert not lock.exists()
