@@ -31,9 +31,7 @@ import argparse
 import contextlib
 import json
 import os
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -55,10 +53,12 @@ import lightning_trav
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
+from lightning_trav.data.prepare_workers import terminate_on_sigterm
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import tiled_predict
+from lightning_trav.output_dirs import remove_stale_partials, scratch_dir
 from lightning_trav.planning import DEFAULTS, MODES
 from lightning_trav.runtime.constraints import (
     Constraints,
@@ -69,6 +69,8 @@ from lightning_trav.runtime.constraints import (
 from lightning_trav.runtime.costmap_io import write_costmaps
 from lightning_trav.runtime.session import ModelSession
 from lightning_trav.runtime.tiling import tile_and_overlap
+
+STAGING = "staging"  # staging folders are OUT/.staging.partial-<pid>-<random>
 
 
 def parse_pair(text: str, what: str) -> tuple[float, float]:
@@ -201,18 +203,17 @@ def staged_outputs(out: Path) -> Iterator[Path]:
     """A hidden folder inside ``out`` to write into, moved into ``out`` only on success.
 
     Its files move into ``out`` only if the block succeeds (so a failure never leaves a partial
-    set), readable per the umask.
+    set), readable per the umask. The folder (``.staging.partial-<pid>-...``) is removed on any
+    exit, SIGTERM included (``cli``); one a SIGKILL left behind, by the next run into ``out``.
     """
-    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
-    try:
+    remove_stale_partials(out, STAGING)  # left by killed runs (SIGKILL); a live run's are kept
+    with scratch_dir(out, STAGING) as stage:
         yield stage
         umask = os.umask(0)
         os.umask(umask)
         for f in sorted(stage.iterdir()):
             os.chmod(f, 0o666 & ~umask)  # mkstemp made them 0600
             os.replace(f, out / f.name)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
 
 
 def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: ModelSession, cost: np.ndarray,
@@ -369,7 +370,8 @@ def run(args: argparse.Namespace) -> int:
 def cli(argv: list[str] | None = None) -> int:
     """Plan K routes on a prepared scene with an ONNX model: waypoints, costmaps, a Nav2 map (no torch)."""
     args = build_parser().parse_args(argv)
-    return run_cli(lambda: run(args))
+    with terminate_on_sigterm():  # SIGTERM unwinds like an error: the staging folder is removed
+        return run_cli(lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -154,6 +154,27 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
         os.close(fd)
 
 
+@contextlib.contextmanager
+def scratch_dir(parent: str | Path, name: str) -> Iterator[Path]:
+    """A fresh private ``.<name>.partial-<pid>-<rand>`` folder in ``parent``, removed with its contents after.
+
+    Locked like a staging folder while in use, so ``remove_stale_partials(parent, name)`` removes
+    the ones whose owner was killed (SIGKILL runs no cleanup) and keeps those of live runs.
+    """
+    parent = Path(parent)
+    base = parent / f".{name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
+    lock = base.with_name(base.name + ".lock")
+    fd = _owned_lock(lock)
+    try:
+        base.mkdir(mode=0o700)
+        yield base
+    finally:
+        _rmtree(base)
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
+        os.close(fd)
+
+
 def check_replaceable(folder: str | Path, marker: str) -> None:
     """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``).
 
@@ -188,6 +209,8 @@ def remove_stale_partials(root: str | Path, name: str | None = None) -> list[Pat
             fd = os.open(lock, os.O_RDWR)
         except FileNotFoundError:
             fd = None  # an owner creates its lock before its folder: no lock, no owner
+        except PermissionError:
+            continue  # another user's (a shared temp folder): not ours to judge
         try:
             if fd is not None and not _try_flock(fd):
                 continue  # a live process is writing it

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -225,3 +228,40 @@ def test_default_mission_is_the_longest_trajectory(tiny_model, prepared_scenes, 
     assert cli(["--model", str(tiny_model), "--scene", str(sc), "--out", str(out), "--k", "1", "--no-png"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert [summary["start_cell"], summary["goal_cell"]] == want
+
+
+def _onboard_proc(tiny_model: Path, sc: Path, out: Path) -> subprocess.Popen:
+    root = Path(__file__).resolve().parents[2]
+    return subprocess.Popen([sys.executable, "-m", "lightning_trav_deploy.onboard", "--model", str(tiny_model),
+                             "--scene", str(sc), "--goal-utm", utm_of(sc, 8, 50), "--out", str(out), "--k", "2"],
+                            cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _staging(out: Path) -> list[str]:
+    return sorted(p.name for p in out.iterdir() if p.name.startswith(".staging")) if out.is_dir() else []
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_run_leaves_no_staging_folder(tiny_model, prepared_scenes, tmp_path, sig) -> None:
+    # before: OUT/.staging-* stayed forever after SIGTERM or SIGKILL
+    sc, out = scene_dir(prepared_scenes), tmp_path / "out"
+    run = _onboard_proc(tiny_model, sc, out)
+    end = time.monotonic() + 120
+    while not _staging(out):  # stop it while it writes its outputs
+        assert run.poll() is None, f"run ended before it was killed: {run.communicate()}"
+        if time.monotonic() >= end:  # a bounded wait, not a timing target
+            pytest.fail("the run never staged its outputs")
+        time.sleep(0.001)
+    os.kill(run.pid, signal.SIGSTOP)
+    os.kill(run.pid, sig)
+    os.kill(run.pid, signal.SIGCONT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), err
+    assert "Traceback" not in err
+    if sig == signal.SIGKILL:  # nothing runs in a killed process: the next run into OUT removes it
+        assert _staging(out)
+        again = _onboard_proc(tiny_model, sc, out)
+        _, err = again.communicate(timeout=120)
+        assert again.returncode == 0, err
+    assert _staging(out) == []
