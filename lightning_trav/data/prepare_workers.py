@@ -16,15 +16,18 @@ import multiprocessing
 import os
 import signal
 import sys
+import tempfile
 import threading
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import wait
+from pathlib import Path
 from typing import Any
 
 from lightning_trav import InputError
 from lightning_trav.cli_errors import user_error
+from lightning_trav.output_dirs import remove_stale_partials, scratch_dir
 
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
@@ -110,36 +113,69 @@ def run_jobs(jobs: list[tuple[str, tuple]], fn: Callable, workers: int, ctx, *, 
     """Run ``fn(*args)`` for each ``(key, args)`` in its own process, ``workers`` at a time; yields outcomes."""
     pending = list(reversed(jobs))
     running: dict[Any, tuple[str, Any]] = {}  # read end of the result pipe -> (key, process)
-    try:
-        while pending or running:
-            while pending and len(running) < max(1, workers):
-                key, args = pending.pop()
-                r, w = ctx.Pipe(duplex=False)
-                p = ctx.Process(target=_child, args=(w, fn, args, init, initargs), daemon=True,
-                                name=f"prepare-{key}")
-                p.start()
-                w.close()
-                running[r] = (key, p)
-            for conn in wait(list(running)):
-                key, p = running.pop(conn)
-                try:
-                    status, payload = conn.recv()
-                except (EOFError, OSError):
-                    status, payload = "died", None
+    with run_temp_dir():  # the fork server's socket: in a folder a killed run's successor removes
+        try:
+            while pending or running:
+                while pending and len(running) < max(1, workers):
+                    key, args = pending.pop()
+                    r, w = ctx.Pipe(duplex=False)
+                    p = ctx.Process(target=_child, args=(w, fn, args, init, initargs), daemon=True,
+                                    name=f"prepare-{key}")
+                    p.start()
+                    w.close()
+                    running[r] = (key, p)
+                for conn in wait(list(running)):
+                    key, p = running.pop(conn)
+                    try:
+                        status, payload = conn.recv()
+                    except (EOFError, OSError):
+                        status, payload = "died", None
+                    conn.close()
+                    p.join()
+                    if status == "ok":
+                        yield Outcome(key, value=payload)
+                    elif status == "error":
+                        yield Outcome(key, error=payload)
+                    elif status == "bug":
+                        yield Outcome(key, bug=payload)
+                    else:
+                        yield Outcome(key, error=f"{key}: {_death(p.exitcode)}; rerun to retry this scene")
+        finally:
+            _stop([p for _, p in running.values()])
+            for conn in running:
                 conn.close()
-                p.join()
-                if status == "ok":
-                    yield Outcome(key, value=payload)
-                elif status == "error":
-                    yield Outcome(key, error=payload)
-                elif status == "bug":
-                    yield Outcome(key, bug=payload)
-                else:
-                    yield Outcome(key, error=f"{key}: {_death(p.exitcode)}; rerun to retry this scene")
-    finally:
-        _stop([p for _, p in running.values()])
-        for conn in running:
-            conn.close()
+
+
+MP_TEMP = "lt-mp"  # a run's multiprocessing temp folder: TMP/.lt-mp.partial-<pid>-<rand> (short: a socket lives there)
+_MAX_SOCKET_DIR = 107 - len("/listener-12345678") - len(f".{MP_TEMP}.partial-4194304-12345678") - 1  # AF_UNIX: 108
+
+
+@contextlib.contextmanager
+def run_temp_dir() -> Iterator[Path]:
+    """Point multiprocessing's temp folder (the fork server's socket) at one the run owns, removed after.
+
+    multiprocessing's own ``pymp-*`` folder goes only at a normal exit, so every killed run would
+    leave one in the system temp folder; this one is locked while the run lives
+    (``output_dirs.scratch_dir``) and the next run removes those of dead runs.
+    """
+    from multiprocessing import forkserver, process
+
+    root = Path(tempfile.gettempdir())
+    remove_stale_partials(root, MP_TEMP)
+    config = process.current_process()._config
+    if config.get("tempdir") is not None or len(str(root)) > _MAX_SOCKET_DIR:
+        # this process made one already (in-process callers), or the socket path would be too long
+        yield Path(config.get("tempdir") or root)
+        return
+    with scratch_dir(root, MP_TEMP) as tmp:
+        config["tempdir"] = str(tmp)
+        try:
+            yield tmp
+        finally:
+            server = forkserver._forkserver
+            if str(getattr(server, "_forkserver_address", None) or "").startswith(str(tmp)):
+                server._stop()  # its socket is in tmp: a later run in this process starts its own
+            config.pop("tempdir", None)
 
 
 @contextlib.contextmanager

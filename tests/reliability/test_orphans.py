@@ -1,10 +1,13 @@
-"""Case 4: killing `prepare --workers N` leaves no process behind; the next run finishes the job."""
+"""Case 4: killing `prepare --workers N` leaves no process (nor temp folder) behind; the next run finishes the job."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import tempfile
 import time
+from pathlib import Path
 
 import psutil
 import pytest
@@ -17,8 +20,18 @@ pytestmark = pytest.mark.timeout(150)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_killed_parallel_prepare_leaves_no_orphans(tmp_path, sig):
+def test_killed_parallel_prepare_leaves_no_orphans(tmp_path, sig, monkeypatch):
     raw, out = tmp_path / "raw", tmp_path / "scenes"
+    # the runs' system temp folder, where multiprocessing puts its own (short: it holds a socket)
+    temp = Path(tempfile.mkdtemp(prefix="lt-orphans-", dir="/tmp" if os.path.isdir("/tmp") else None))
+    monkeypatch.setenv("TMPDIR", str(temp))
+    try:
+        _kill_and_rerun(raw, out, temp, sig)
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def _kill_and_rerun(raw: Path, out: Path, temp: Path, sig: int) -> None:
     for k in range(4):
         write_raw_scene(raw, f"s{k}", k, size=160.0)
     run = start_cli(["prepare", *prepare_args(raw, out, "--workers", "2")])
@@ -42,12 +55,13 @@ def test_killed_parallel_prepare_leaves_no_orphans(tmp_path, sig):
     run.communicate(timeout=30)
     assert run.returncode == (-sig if sig == signal.SIGKILL else 128 + sig)
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == finished  # none wrote on
-    # the next run removes what the killed one was staging and prepares every scene
-    again = start_cli(["prepare", *prepare_args(raw, out)])
+    # the next run removes what the killed one was staging (and its temp folder) and prepares every scene
+    again = start_cli(["prepare", *prepare_args(raw, out, "--workers", "2")])
     _, err = again.communicate(timeout=90)
     assert again.returncode == 0, err
     assert [p.name for p in list_scenes(out)] == ["s0", "s1", "s2", "s3"]
     assert not [p for p in out.iterdir() if ".partial-" in p.name]
+    assert sorted(p.name for p in temp.iterdir()) == []  # before: a pymp-* folder per SIGKILLed run, forever
 
 
 def _running(p: psutil.Process) -> bool:
