@@ -209,6 +209,8 @@ def cli(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     def run() -> int:
+        if sys.stdout is None:  # started with its stdout closed (`>&-`): no reply could be sent
+            raise InputError("stdout: closed; replan writes its replies there (redirect it, e.g. > replies.jsonl)")
         cost, grid = read_costmap(args.costmap)
         check_projected(grid, args.costmap)
         planner = Replanner(

@@ -3,7 +3,7 @@
 Errors a user can cause (``InputError``; OS errors such as a missing file, a read-only or full
 disk; unreadable rasters; memory exhausted by an input) print ``error: <file>: <problem>`` and
 exit 2. Anything else is a bug: its traceback is printed and the exit status is 1. A closed
-stdout (``cmd | head``) ends the command quietly.
+stdout (``cmd | head``) ends the command quietly; Ctrl-C (SIGINT) exits 130 quietly.
 """
 
 from __future__ import annotations
@@ -79,6 +79,8 @@ def run_cli(fn: Callable[[], int | None]) -> int:
     except BrokenPipeError:
         _quiet_stdout()
         return 1
+    except KeyboardInterrupt:  # Ctrl-C: the user's choice, not a bug (the commands' cleanup has run)
+        return 130
     except Exception as exc:
         msg = user_error(exc)
         if msg is None:

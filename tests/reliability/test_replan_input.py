@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -19,6 +20,7 @@ from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.runtime.costmap_io import write_costmaps
 from tests.deploy.test_replan import GRID, corridor_costmap, world
+from tests.reliability.cli_process import start_cli
 
 pytestmark = pytest.mark.timeout(120)
 ROOT = Path(__file__).resolve().parents[2]
@@ -100,6 +102,28 @@ def test_real_process_strict_locale_and_a_closed_stdout(tmp_path):
     p.stdout.close()
     _, err = p.communicate(b"\n".join([pose, goal] * 50) + b"\n", timeout=60)
     assert p.returncode == 0 and b"Traceback" not in err and b"stdout closed" in err
+
+
+def test_stdout_closed_from_the_start_is_one_line(tmp_path):
+    # before: AttributeError traceback ('NoneType' object has no attribute 'write'), exit 1
+    cm = _costmap(tmp_path)
+    p = start_cli(["replan", "--costmap", str(cm)], stdin=subprocess.PIPE, preexec_fn=lambda: os.close(1))
+    _, err = p.communicate("\n".join(x.decode() for x in _pose_goal()) + "\n", timeout=60)
+    assert p.returncode == 2
+    assert err.strip().splitlines() == [
+        "error: stdout: closed; replan writes its replies there (redirect it, e.g. > replies.jsonl)"]
+
+
+def test_ctrl_c_exits_130_quietly(tmp_path):
+    # before: a KeyboardInterrupt traceback (and death by SIGINT)
+    cm = _costmap(tmp_path)
+    p = start_cli(["replan", "--costmap", str(cm)], stdin=subprocess.PIPE)
+    p.stdin.write(_pose_goal()[0].decode() + "\n")
+    p.stdin.flush()
+    assert json.loads(p.stdout.readline())["type"] == "ack"  # serving: waiting for the next message
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
 
 
 def test_geographic_costmap_is_rejected(tmp_path, capsys):
