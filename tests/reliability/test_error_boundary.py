@@ -146,7 +146,8 @@ def test_onboard_out_naming_a_file(tmp_path, capsys):
 
 def test_user_errors_and_bugs():
     assert user_error(PermissionError(13, "Permission denied", "/ro/x.tif")) == "/ro/x.tif: Permission denied"
-    assert user_error(OSError(28, "No space left on device", "/full/y.tif")) == "/full/y.tif: No space left on device"
+    assert (user_error(OSError(28, "No space left on device", "/full/y.tif"))
+            == "/full/y.tif: No space left on device (the disk is full)")
     wrapped = ValueError("jsonargparse wrapper")
     wrapped.__cause__ = InputError("a.tif: bad")
     assert user_error(wrapped) == "a.tif: bad"
