@@ -3,11 +3,12 @@
 Errors a user can cause (``InputError``; OS errors such as a missing file, a read-only or full
 disk; unreadable rasters; memory exhausted by an input) print ``error: <file>: <problem>`` and
 exit 2. Anything else is a bug: its traceback is printed and the exit status is 1. A closed
-stdout (``cmd | head``) ends the command quietly.
+stdout (``cmd | head``) ends the command quietly; Ctrl-C (SIGINT) exits 130 quietly.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from collections.abc import Callable
@@ -49,6 +50,8 @@ def user_error(exc: BaseException) -> str | None:
             return None
         if isinstance(e, OSError) and not _is_raster_error(e):
             problem = e.strerror or _first_line(e)
+            if e.errno == errno.ENOSPC:
+                problem += " (the disk is full)"
             if e.filename is not None:
                 extra = f" -> {e.filename2}" if e.filename2 is not None else ""
                 return f"{e.filename}{extra}: {problem}"
@@ -76,6 +79,8 @@ def run_cli(fn: Callable[[], int | None]) -> int:
     except BrokenPipeError:
         _quiet_stdout()
         return 1
+    except KeyboardInterrupt:  # Ctrl-C: the user's choice, not a bug (the commands' cleanup has run)
+        return 130
     except Exception as exc:
         msg = user_error(exc)
         if msg is None:

@@ -2,7 +2,7 @@
 
 * :func:`folder_lock`: an exclusive ``flock`` on a lock file; a second run into the same folder
   gets a one-line ``InputError`` (exit 2). The kernel drops the lock when its owner dies, so a
-  killed run never leaves a lock behind.
+  killed run never leaves a lock held; a run that ends removes the file.
 * :func:`staged_dir`: a hidden ``.<name>.partial-<pid>-<rand>`` folder beside the target, renamed
   into place as a whole on success. Its owner holds a ``flock`` on ``<partial>.lock`` while it
   writes, so :func:`remove_stale_partials` removes only folders whose owner is gone (a folder
@@ -54,26 +54,51 @@ def _try_flock(fd: int) -> bool:
     return True
 
 
+def _is_file_of(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the file open as ``fd`` (a lock file a finished run removed does not)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False
+    mine = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino)
+
+
 @contextlib.contextmanager
 def folder_lock(lock_path: str | Path, folder: str | Path, what: str, wait_s: float = 0.0) -> Iterator[None]:
-    """Hold an exclusive lock for writing ``folder``; InputError if another run holds it after ``wait_s``."""
+    """Hold an exclusive lock for writing ``folder``; InputError if another run holds it after ``wait_s``.
+
+    The lock file is removed when the run ends (the holder unlinks it while still locked; a
+    waiter that then gets the lock of the unlinked file sees that its path is gone and opens
+    it afresh). A killed run leaves the file, but the kernel has dropped its lock.
+    """
     lock_path = Path(lock_path)
     lock_path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    deadline = time.monotonic() + wait_s
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        if _try_flock(fd):
+            if _is_file_of(fd, lock_path):
+                break
+            os.close(fd)  # locked a file its holder removed meanwhile: take the current one
+            continue
+        if time.monotonic() >= deadline:
+            owner = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            os.close(fd)
+            who = f" (pid {owner})" if owner.isdigit() else ""
+            raise InputError(f"{folder}: another {what} run{who} is writing into this folder; wait for it "
+                             f"to finish or choose another output folder")
+        os.close(fd)
+        time.sleep(0.1)
     try:
-        deadline = time.monotonic() + wait_s
-        while not _try_flock(fd):
-            if time.monotonic() >= deadline:
-                owner = os.pread(fd, 64, 0).decode(errors="replace").strip()
-                who = f" (pid {owner})" if owner.isdigit() else ""
-                raise InputError(f"{folder}: another {what} run{who} is writing into this folder; wait for it "
-                                 f"to finish or choose another output folder")
-            time.sleep(0.1)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
-        os.close(fd)  # releases the lock; the file stays (unlinking a lock file races other openers)
+        if _is_file_of(fd, lock_path):
+            with contextlib.suppress(OSError):
+                os.unlink(lock_path)  # still locked: whoever opens the name next creates a new file
+        os.close(fd)
 
 
 def _owned_lock(path: Path) -> int:
@@ -129,6 +154,27 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
         os.close(fd)
 
 
+@contextlib.contextmanager
+def scratch_dir(parent: str | Path, name: str) -> Iterator[Path]:
+    """A fresh private ``.<name>.partial-<pid>-<rand>`` folder in ``parent``, removed with its contents after.
+
+    Locked like a staging folder while in use, so ``remove_stale_partials(parent, name)`` removes
+    the ones whose owner was killed (SIGKILL runs no cleanup) and keeps those of live runs.
+    """
+    parent = Path(parent)
+    base = parent / f".{name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
+    lock = base.with_name(base.name + ".lock")
+    fd = _owned_lock(lock)
+    try:
+        base.mkdir(mode=0o700)
+        yield base
+    finally:
+        _rmtree(base)
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
+        os.close(fd)
+
+
 def check_replaceable(folder: str | Path, marker: str) -> None:
     """InputError unless ``folder`` is absent, empty, or a former result (holds ``marker``).
 
@@ -163,6 +209,8 @@ def remove_stale_partials(root: str | Path, name: str | None = None) -> list[Pat
             fd = os.open(lock, os.O_RDWR)
         except FileNotFoundError:
             fd = None  # an owner creates its lock before its folder: no lock, no owner
+        except PermissionError:
+            continue  # another user's (a shared temp folder): not ours to judge
         try:
             if fd is not None and not _try_flock(fd):
                 continue  # a live process is writing it
