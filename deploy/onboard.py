@@ -53,6 +53,7 @@ from lightning_trav_deploy.waypoints import (
 
 import lightning_trav
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
 from lightning_trav.data.scene import Scene, load_scene
@@ -257,8 +258,8 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the onboard CLI."""
-    ap = argparse.ArgumentParser(
-        prog="lightning-trav onboard", description="Plan routes onboard with an exported ONNX model."
+    ap = command_parser(
+        "onboard", description="Plan routes onboard with an exported ONNX model."
     )
     ap.add_argument("--model", required=True, help="ONNX file written by `lightning-trav export`")
     ap.add_argument("--scene", required=True, help="prepared scene folder (output of `prepare`)")

@@ -44,6 +44,7 @@ from lightning_trav_deploy.replanner import (  # noqa: F401
 )
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.crs import transformer
 from lightning_trav.planning import DEFAULTS, MODES
@@ -198,8 +199,8 @@ def cli(argv: list[str] | None = None) -> int:
     """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
     from lightning_trav.runtime.costmap_io import read_costmap
 
-    ap = argparse.ArgumentParser(prog="lightning-trav replan", description=cli.__doc__)
-    ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by deploy.onboard")
+    ap = command_parser("replan", description=cli.__doc__)
+    ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by `lightning-trav onboard`")
     ap.add_argument("--k", type=arg_type(int, 1, "at least 1 route"), default=DEFAULTS.k)
     ap.add_argument("--mode", choices=MODES, default=DEFAULTS.mode)
     ap.add_argument("--spacing", type=arg_type(float, 0, "> 0 m", strict=True), default=DEFAULT_SPACING_M,

@@ -39,6 +39,7 @@ from std_msgs.msg import ColorRGBA, Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import DEFAULTS, MODES
@@ -356,11 +357,11 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
 
 def build_parser() -> argparse.ArgumentParser:
     """Arguments before ``--ros-args`` (ROS parameters follow it: ``-p k:=4``)."""
-    ap = argparse.ArgumentParser(
-        prog="lightning-trav ros2", description="ROS 2 route planner on the learned costmap."
+    ap = command_parser(
+        "ros2", description="ROS 2 route planner on the learned costmap."
     )
     src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--costmap", help="costmap.tif written by deploy.onboard")
+    src.add_argument("--costmap", help="costmap.tif written by `lightning-trav onboard`")
     src.add_argument("--model", help="ONNX model (with --scene): run the network once over the scene")
     ap.add_argument("--scene", help="prepared scene folder (with --model)")
     ap.add_argument("--tile", type=int, default=None, help="inference tile in cells (default: model's)")

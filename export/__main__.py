@@ -11,12 +11,13 @@ import sys
 from pathlib import Path
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the export CLI."""
-    ap = argparse.ArgumentParser(prog="lightning-trav export", description="Export a TravTask checkpoint to ONNX.")
+    ap = command_parser("export", description="Export a TravTask checkpoint to ONNX.")
     ap.add_argument("--ckpt", required=True, help="Lightning checkpoint of a TravTask")
     ap.add_argument("--out", required=True, help="output .onnx file (written atomically)")
     ap.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")

@@ -9,6 +9,7 @@ from pathlib import Path
 from lightning_trav import InputError
 from lightning_trav.benchmark.external import parse_costmap_spec
 from lightning_trav.benchmark.runner import BUILTIN_METHODS, RunConfig, run_benchmark
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.output_dirs import (
     LOCK_NAME,
@@ -23,8 +24,8 @@ from lightning_trav.runtime.constraints import Constraints, add_constraint_args,
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the benchmark subcommand."""
-    p = argparse.ArgumentParser(
-        prog="lightning_trav benchmark",
+    p = command_parser(
+        "benchmark",
         description="Plan K candidate routes per held-out human trajectory on each costmap and report per "
         "method d_F@1 (the cheapest route, what the robot drives) and d_F@K (the closest of K), r_c, r_d.",
     )

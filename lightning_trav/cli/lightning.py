@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import PROG
 
 # Rank variables of the launchers (Lightning's DDP subprocess launcher, torchrun, SLURM).
 _RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
@@ -81,6 +82,8 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
             subclass_mode_data=True,
             seed_everything_default=0,
             save_config_kwargs={"overwrite": True},
+            # usage: lightning-trav [options] <command> (not sys.argv[0]); LightningCLI shows the defaults itself
+            parser_kwargs={"prog": PROG},
             args=[subcommand, *argv],
         )
     return 0

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.data.lidar import MIN_POINTS_PER_CELL
 from lightning_trav.data.lidar_raster import MIN_CELL_POINTS
 from lightning_trav.data.prepare import __doc__ as PREPARE_DOC
@@ -37,7 +38,7 @@ def _parse_kv(items: list[str]) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     """Argparse for `prepare`."""
-    p = argparse.ArgumentParser(prog="prepare", description=PREPARE_DOC.splitlines()[0])
+    p = command_parser("prepare", description=PREPARE_DOC.splitlines()[0])
     p.add_argument("--raw", required=True, type=Path, help="raw folder: pointcloud/ geotiff/ OSM/ trajectories/")
     p.add_argument("--out", required=True, type=Path, help="scenes root (one folder per scene + index.json)")
     p.add_argument("--workers", type=int, default=1, help="scenes prepared in parallel (processes)")

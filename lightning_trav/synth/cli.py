@@ -6,14 +6,15 @@ import argparse
 import os
 
 from lightning_trav import InputError
+from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.synth.config import SynthConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The synth argument parser."""
-    p = argparse.ArgumentParser(
-        prog="lightning_trav synth",
+    p = command_parser(
+        "synth",
         description="Generate procedural scenes as raw files (geotiff/, pointcloud/, OSM/, trajectories/) "
         "plus their hidden truth (truth/, never an input).",
     )
