@@ -1,7 +1,8 @@
 # Default: trains on the embedded synthetic world on a CPU in a few minutes.
 #   python -m lightning_trav fit --config configs/default.yaml [--data.init_args.scenes_root DIR]
 #   python -m lightning_trav predict --config configs/default.yaml --ckpt_path runs/.../last.ckpt
-# Checkpoints: <default_root_dir>/checkpoints/last.ckpt (resume: fit --ckpt_path it).
+# Checkpoints: <default_root_dir>/checkpoints/last.ckpt (resume: fit --ckpt_path it); best.txt there names
+# the selected one (by val_dfrechet_m), beside learning_curves.png/.csv (written whatever the logger).
 # Logging: wandb, offline by default (no account needed; runs land in <default_root_dir>/wandb,
 # upload later with `wandb sync DIR`). Online: --trainer.logger.init_args.offline false with
 # WANDB_API_KEY set (or `wandb login`). CSV instead: --trainer.logger configs/logger_csv.yaml.

@@ -19,9 +19,12 @@ echo "== 3/6 fit: default config, $EPOCHS epochs on CPU -> $OUT/train"
 $PY -m lightning_trav fit --config configs/default.yaml \
   --data.scenes_root "$OUT/scenes" --trainer.max_epochs "$EPOCHS" \
   --trainer.default_root_dir "$OUT/train"
-CKPT="$OUT/train/checkpoints/last.ckpt"
-[ -f "$CKPT" ] || { echo "error: no checkpoint at $CKPT" >&2; exit 1; }
-echo "checkpoint: $CKPT"
+# fit writes the file name of the checkpoint it selected (by val_dfrechet_m) to best.txt
+BEST="$OUT/train/checkpoints/best.txt"
+[ -f "$BEST" ] || { echo "error: $BEST: fit recorded no selected checkpoint" >&2; exit 1; }
+CKPT="$OUT/train/checkpoints/$(head -n 1 "$BEST")"
+[ -f "$CKPT" ] || { echo "error: $BEST: names $CKPT, which does not exist" >&2; exit 1; }
+echo "selected checkpoint: $CKPT (learning curves: $OUT/train/checkpoints/learning_curves.png)"
 
 # The fair defaults: the geometric baseline is tuned on the site's training drives (never the
 # test drives), every method plans exactly K candidates, d_F@1 (the route the robot drives) and

@@ -3,7 +3,9 @@
 Every constructor argument of TravTask, TravDataModule and the Trainer is a config key
 (``--print_config`` shows them). Unset checkpoint and log folders follow
 ``trainer.default_root_dir``; ``fit`` holds an exclusive lock on that folder while it runs;
-``--ckpt_path`` is checked before Lightning reads it. Torch is imported only when a command runs.
+``--ckpt_path`` is checked before Lightning reads it. ``fit`` also prints its split and the selected
+checkpoint, writes ``<checkpoints>/best.txt`` and learning curves (fit_summary.py, learning_curves.py).
+Torch is imported only when a command runs.
 """
 
 from __future__ import annotations
@@ -50,6 +52,8 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
     from lightning.pytorch.cli import LightningCLI
 
     from lightning_trav.data.datamodule import TravDataModule
+    from lightning_trav.fit_summary import FitSummary
+    from lightning_trav.learning_curves import LearningCurves
     from lightning_trav.module import TravTask
     from lightning_trav.output_dirs import LOCK_NAME, folder_lock
 
@@ -84,6 +88,8 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
             save_config_kwargs={"overwrite": True},
             # usage: lightning-trav [options] <command> (not sys.argv[0]); LightningCLI shows the defaults itself
             parser_kwargs={"prog": PROG},
+            # whatever the config and logger: fit prints its split and selection, keeps best.txt and the curves
+            trainer_defaults={"callbacks": [FitSummary(), LearningCurves()]} if subcommand == "fit" else None,
             args=[subcommand, *argv],
         )
     return 0
