@@ -12,8 +12,9 @@ Layout of ``RESULTS/``::
     oracle_agreement.csv              with --oracle-costmap: MAE / Spearman vs the true cost per scene
     routes/<scene>.geojson            driven paths and every candidate route, lon/lat (RFC 7946);
                                       routes/<scene>_utm.geojson the same in the scene CRS
-    figures/<scene>.png               costmap per method with driven path and chosen routes
-    figures/d_frechet.png             d_F distribution per method
+    figures/<scene>.png               costmap per method with the driven path, the d_F@1 route
+                                      (candidate 0) and the d_F@K route (closest of K)
+    figures/d_frechet.png             d_F@1 and d_F@K distributions per method (one panel each)
 
 Every file is written atomically; table.json is written last and marks a finished run.
 """
@@ -34,6 +35,7 @@ from lightning_trav.geo.geojson import write_geojson_lonlat
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.planning import cells_to_world
+from lightning_trav.plotting import pyplot, save_png
 
 FIGURE_MAX_CELLS = 1024  # costmaps are decimated to this many cells per side in figures
 
@@ -99,17 +101,45 @@ def constraints_line(constraints: dict | None) -> str:
     return f"Hard constraints ({constraints.get('applied_to', 'every method')}): {kv}."
 
 
+# What every column of the summary table means; printed below it in table.md and on the console.
+TABLE_LEGEND = (
+    "Columns (one query = one held-out driven trajectory, its start and goal):",
+    "- **method**, **kind**: the costmap scored. learned: a trained model (`--model`); baseline: built in; "
+    "external: a `--costmap`; oracle: a known true cost (`--oracle-costmap`); sanity: a uniform cost; ablation: "
+    "the loss's priors as a costmap; optimistic: tuned on the evaluated drives. Only baseline and external "
+    "rows can be the reference.",
+    "- **n ok / n**: queries planned / queries scored (the others: unreachable, snap failed or degenerate; "
+    "`rows.csv` has each status).",
+    "- **K (distinct)**: mean candidate routes per query (K unless fewer loopless routes exist) and, in "
+    "brackets, how many of them the distinct planner found (the rest: next-cheapest routes filled in).",
+    "- **d_F@1 (m)**: discrete Frechet distance between the driven path and candidate 0, the cheapest route "
+    "(the one the robot drives).",
+    "- **d_F@K (m)**: the smallest d_F over the K candidates (the paper's protocol).",
+    "- **±**: the standard deviation over the queries (population, ddof 0), not a standard error of the mean.",
+    "- **win@1**, **win@K**: pairwise win rate against the reference of that figure (named above; `ref` on "
+    "its own row): the share of the queries both planned where this method's route is closer to the drive, "
+    "ties counted half (0.5: as close as the reference). It depends on this row and the reference only, so "
+    "adding a row leaves the others unchanged.",
+    "- **p@1**, **p@K**: two-sided paired Wilcoxon signed-rank p-value of d_F against the reference over the "
+    "same queries.",
+    "- **r_c**: mean cost along the d_F@K route / mean cost along the driven path, on the method's own "
+    "costmap (< 1: the planner finds a route cheaper than the drive).",
+    "- **r_d**: length of the d_F@K route / driven length (an 8-connected grid copy of the drive scores up "
+    "to ~1.08).",
+)
+
+
 def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchmark", best_1: str | None = None,
                      constraints: dict | None = None) -> str:
-    """The table as Markdown: d_F@1 and d_F@K (mean +- std), candidates per query, r_c and r_d.
+    """The table as Markdown: d_F@1 and d_F@K (mean +- std), candidates per query, r_c and r_d, and its legend.
 
-    Each d_F column comes with its win rate and Wilcoxon p against its best baseline.
+    Each d_F column comes with its pairwise win rate and Wilcoxon p against its reference (best baseline).
     """
     lines = [
         f"# {title}",
         "",
         (f"d_F@1: the cheapest candidate (the route the robot drives); d_F@K: the closest of the K candidates. "
-        f"Reference baseline (Wilcoxon): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
+        f"Reference (win rates and Wilcoxon, the best baseline): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
         *([constraints_line(constraints)] if constraints else []),
         "",
         "| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | d_F@K (m) | win@K | p@K | r_c | r_d |",
@@ -120,16 +150,19 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
               for m in ("d_frechet_1_m", "d_frechet_m", "r_cost", "r_dist")}
         p1 = "ref" if s["method"] == best_1 else _fmt(s["wilcoxon_p_1_vs_best_baseline"], 3)
         pk = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
+        w1 = "ref" if s["method"] == best_1 else _fmt(s["win_rate_1"])
+        wk = "ref" if s["method"] == best else _fmt(s["win_rate"])
         name = f"{s['method']} (optimistic)" if s["kind"] == "optimistic" else s["method"]
         lines.append(
             f"| {name} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | "
             f"{_fmt(s['n_candidates_mean'], 2)} ({_fmt(s['n_distinct_mean'], 2)}) | {pm['d_frechet_1_m']} | "
-            f"{_fmt(s['win_rate_1'])} | {p1} | {pm['d_frechet_m']} | {_fmt(s['win_rate'])} | {pk} | "
+            f"{w1} | {p1} | {pm['d_frechet_m']} | {wk} | {pk} | "
             f"{pm['r_cost']} | {pm['r_dist']} |"
         )
     if any(s["kind"] == "optimistic" for s in summary):
         lines += ["", ("optimistic: geometric weights tuned on the evaluated trajectories themselves (in-sample); "
                       "it fits the test drives and is never the reference.")]
+    lines += ["", *TABLE_LEGEND]
     return "\n".join(lines) + "\n"
 
 
@@ -221,21 +254,16 @@ def write_routes_geojson(
     return write_geojson_lonlat(path, routes_geojson(scene_id, grid, trajectories, rows), grid.crs)[0]
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_scene(
     path: Path, scene_id: str, grid: SceneGrid, costmaps: dict[str, np.ndarray],
     trajectories: list[dict], rows: list[TrajectoryResult],
 ) -> Path:
-    """One panel per method: the costmap (inferno), driven paths (cyan), chosen routes (lime)."""
-    plt = _plt()
+    """One panel per method: the costmap (inferno), driven paths (cyan), the d_F@1 and d_F@K routes.
+
+    The d_F@1 route is candidate 0, the cheapest (what the robot drives; white); the d_F@K route is
+    the candidate closest to the drive (lime, dashed). Where they are the same route both are drawn.
+    """
+    plt = pyplot()
     n = len(costmaps)
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
@@ -252,37 +280,45 @@ def plot_scene(
             ax.plot(xy[:, 0], xy[:, 1], color="cyan", lw=1.6, alpha=0.9)
         for r in rows:
             if r.method == method and r.ok:
+                xy = cells_to_world(grid, r.candidates[0])
+                ax.plot(xy[:, 0], xy[:, 1], color="white", lw=1.0)
                 xy = cells_to_world(grid, r.candidates[r.chosen_index])
                 ax.plot(xy[:, 0], xy[:, 1], color="lime", lw=1.2, ls="--")
         ax.set_title(method, fontsize=10)
         ax.set_xticks([])
         ax.set_yticks([])
         fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02, label="cost")
-    fig.suptitle(f"{scene_id}: driven (cyan) vs chosen route (lime, dashed)", fontsize=11)
+    fig.suptitle(f"{scene_id}: driven (cyan); d_F@1 route = the planner's best, cheapest (white); "
+                 "d_F@K route = the closest of K candidates (lime, dashed)", fontsize=10)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
+
+
+# The two route figures of the benchmark, as the d_F figure's panels say them.
+D_FRECHET_PANELS = (
+    ("d_frechet_1_m", "d_F@1: the planner's best (cheapest) route"),
+    ("d_frechet_m", "d_F@K: the closest of K candidates"),
+)
 
 
 def plot_d_frechet(path: Path, rows: list[TrajectoryResult], methods: list[str]) -> Path:
-    """Box plot of d_F (m) per method over planned trajectories, with the points overlaid."""
-    plt = _plt()
-    data = [[r.d_frechet_m for r in rows if r.method == m and r.ok and math.isfinite(r.d_frechet_m)] for m in methods]
-    fig, ax = plt.subplots(figsize=(1.4 * len(methods) + 2.5, 4.0))
+    """Box plots of d_F@1 and d_F@K (m) per method over planned trajectories, with the points overlaid."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(2 * (1.4 * len(methods) + 2.5), 4.0), sharey=True, squeeze=False)
     pos = np.arange(1, len(methods) + 1)
-    keep = [i for i, d in enumerate(data) if d]
-    if keep:
-        ax.boxplot([data[i] for i in keep], positions=pos[keep], widths=0.5, showfliers=False)
-        rng = np.random.default_rng(0)
-        for i in keep:
-            ax.scatter(pos[i] + rng.uniform(-0.12, 0.12, len(data[i])), data[i], s=9, alpha=0.6, color="tab:blue")
-    ax.set_xticks(pos, methods, rotation=20)
-    ax.set_ylabel("d_F to the driven path (m)")
-    ax.set_title("Frechet distance of the chosen route per method")
+    for ax, (metric, title) in zip(axes.flat, D_FRECHET_PANELS):
+        data = [[getattr(r, metric) for r in rows if r.method == m and r.ok and math.isfinite(getattr(r, metric))]
+                for m in methods]
+        keep = [i for i, d in enumerate(data) if d]
+        if keep:
+            ax.boxplot([data[i] for i in keep], positions=pos[keep], widths=0.5, showfliers=False)
+            rng = np.random.default_rng(0)
+            for i in keep:
+                ax.scatter(pos[i] + rng.uniform(-0.12, 0.12, len(data[i])), data[i], s=9, alpha=0.6,
+                           color="tab:blue")
+        ax.set_xticks(pos, methods, rotation=20)
+        ax.set_title(title, fontsize=10)
+    axes[0, 0].set_ylabel("d_F to the driven path (m)")
+    fig.suptitle("Frechet distance to the driven path per method", fontsize=11)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path)

@@ -1,15 +1,17 @@
-"""Summary statistics of benchmark rows: mean +- std, win rate, paired Wilcoxon vs the best baseline.
+"""Summary statistics of benchmark rows: mean +- std, win rate and paired Wilcoxon vs the best baseline.
 
 Two route figures per method: d_F@K (``d_frechet_m``, the closest of the K candidates: the
 paper's protocol) and d_F@1 (``d_frechet_1_m``, the cheapest candidate: the route the robot
 drives). For each of the two:
 
-* mean and population std (ddof=0) over trajectories, NaN values ignored;
-* win rate: over trajectories every method planned (status ok for all), the share where the
-  method's d_F is the smallest (ties split evenly between the tied methods);
-* Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of paired d_F against the best
-  baseline of that figure = the baseline or external method with the smallest mean, over
-  trajectories both methods planned.
+* mean and population std (ddof=0) over trajectories, NaN values ignored (the table's ``±`` is
+  this std: the spread of the queries, not a standard error of the mean);
+* the reference of that figure: the baseline or external method with the smallest mean;
+* win rate against the reference, pairwise: over the trajectories both the method and the
+  reference planned, the share where the method's d_F is smaller (ties count half). A method's
+  figures depend on its own rows and the reference's only, so adding a row changes no other
+  row's (unless the added row is a baseline that becomes the reference);
+* Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of the same paired d_F.
 """
 
 from __future__ import annotations
@@ -69,20 +71,13 @@ def d_frechet_table(
     return out
 
 
-def win_rates(rows: list[TrajectoryResult], methods: list[str], metric: str = "d_frechet_m") -> dict[str, float]:
-    """Share of trajectories (planned by every method) where each method has the smallest d_F."""
-    table = d_frechet_table(rows, metric)
-    wins = dict.fromkeys(methods, 0.0)
-    n = 0
-    for per in table.values():
-        if not all(m in per for m in methods):
-            continue
-        n += 1
-        best = min(per[m] for m in methods)
-        tied = [m for m in methods if per[m] <= best + 1e-9]
-        for m in tied:
-            wins[m] += 1.0 / len(tied)
-    return {m: (wins[m] / n if n else math.nan) for m in methods}
+def win_rate(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> float:
+    """Share of pairs where ``a`` is smaller than ``b`` (closer to the drive), ties (within ``tol``) half."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.size == 0:
+        return math.nan
+    wins = (a < b - tol).sum() + 0.5 * (np.abs(a - b) <= tol).sum()
+    return float(wins / a.size)
 
 
 def best_baseline(rows: list[TrajectoryResult], kinds: dict[str, str], metric: str = "d_frechet_m") -> str | None:
@@ -96,12 +91,17 @@ def best_baseline(rows: list[TrajectoryResult], kinds: dict[str, str], metric: s
     return min(means, key=means.get) if means else None
 
 
-def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
-    """(n paired, Wilcoxon p) of method ``m`` against ``ref`` over trajectories both planned."""
+def paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float, float]:
+    """(n paired, win rate, Wilcoxon p) of method ``m`` against ``ref`` over trajectories both planned.
+
+    NaN figures (and n 0) for the reference itself or when there is none.
+    """
     if ref is None or m == ref:
-        return 0, math.nan
-    pairs = [(per[m], per[ref]) for per in table.values() if m in per and ref in per]
-    return len(pairs), paired_wilcoxon(np.asarray([p[0] for p in pairs]), np.asarray([p[1] for p in pairs]))
+        return 0, math.nan, math.nan
+    pairs = np.asarray([(per[m], per[ref]) for per in table.values() if m in per and ref in per], np.float64)
+    if pairs.size == 0:
+        return 0, math.nan, math.nan
+    return len(pairs), win_rate(pairs[:, 0], pairs[:, 1]), paired_wilcoxon(pairs[:, 0], pairs[:, 1])
 
 
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
@@ -112,7 +112,6 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
     methods = list(kinds)
     refs = {m: best_baseline(rows, kinds, m) for m in ("d_frechet_m", "d_frechet_1_m")}
     tables = {m: d_frechet_table(rows, m) for m in refs}
-    wins = {m: win_rates(rows, methods, m) for m in refs}
     out = []
     for m in methods:
         mine = [r for r in rows if r.method == m]
@@ -133,10 +132,9 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
             d = [getattr(r, metric) for r in ok if math.isfinite(getattr(r, metric))]
             row[f"{metric}_median"] = float(np.median(d)) if d else math.nan
         row["planning_time_s_mean"], _ = _mean_std([r.planning_time_s for r in ok])
-        row["win_rate"] = wins["d_frechet_m"][m]
-        row["n_paired"], row["wilcoxon_p_vs_best_baseline"] = _paired_vs(tables["d_frechet_m"], m, refs["d_frechet_m"])
-        row["win_rate_1"] = wins["d_frechet_1_m"][m]
-        row["n_paired_1"], row["wilcoxon_p_1_vs_best_baseline"] = _paired_vs(
+        row["n_paired"], row["win_rate"], row["wilcoxon_p_vs_best_baseline"] = paired_vs(
+            tables["d_frechet_m"], m, refs["d_frechet_m"])
+        row["n_paired_1"], row["win_rate_1"], row["wilcoxon_p_1_vs_best_baseline"] = paired_vs(
             tables["d_frechet_1_m"], m, refs["d_frechet_1_m"])
         out.append(row)
     return out, refs["d_frechet_m"]

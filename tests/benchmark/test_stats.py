@@ -1,4 +1,4 @@
-"""Summary statistics: mean +- std, win rate with ties, Wilcoxon vs the best baseline."""
+"""Summary statistics: mean +- std, pairwise win rate (ties half) and Wilcoxon vs the best baseline."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import wilcoxon
 
 from lightning_trav.benchmark.protocol import TrajectoryResult
-from lightning_trav.benchmark.stats import best_baseline, paired_wilcoxon, summarize, win_rates
+from lightning_trav.benchmark.stats import best_baseline, paired_wilcoxon, summarize, win_rate
 
 
 def _rows(d: dict[str, list[float]], status: dict[tuple[str, int], str] | None = None) -> list[TrajectoryResult]:
@@ -41,14 +41,40 @@ def test_summary_numbers():
     assert by["learned"]["wilcoxon_p_vs_best_baseline"] == pytest.approx(wilcoxon(learned, geo).pvalue)
     assert by["learned"]["n_paired"] == 12 and by["height"]["n_paired"] == 11
     assert math.isnan(by["geometric"]["wilcoxon_p_vs_best_baseline"])
-    # win rate over the 11 trajectories every method planned: uniform always smallest
-    assert by["uniform"]["win_rate"] == pytest.approx(1.0) and by["learned"]["win_rate"] == 0.0
+    # win rate against the reference (geometric), pairwise: learned is closer on all 12 queries,
+    # height on none of the 11 it planned; the reference has none of its own
+    assert by["uniform"]["win_rate"] == pytest.approx(1.0) and by["learned"]["win_rate"] == 1.0
+    assert by["height"]["win_rate"] == 0.0 and math.isnan(by["geometric"]["win_rate"])
 
 
-def test_win_rate_splits_ties():
-    rows = _rows({"a": [1.0, 2.0, 3.0, 1.0], "b": [1.0, 3.0, 2.0, 2.0]})
-    wr = win_rates(rows, ["a", "b"])
-    assert wr["a"] == pytest.approx((0.5 + 1 + 0 + 1) / 4) and wr["b"] == pytest.approx((0.5 + 0 + 1 + 0) / 4)
+def test_win_rate_counts_ties_half():
+    assert win_rate(np.array([1.0, 2.0, 3.0, 1.0]), np.array([1.0, 3.0, 2.0, 2.0])) == pytest.approx(2.5 / 4)
+    assert math.isnan(win_rate(np.array([]), np.array([])))
+
+
+def test_win_rates_are_pairwise_against_the_reference():
+    rows = _rows({"geo": [2.0, 2.0, 2.0, 2.0], "learned": [1.0, 2.0, 3.0, 1.0], "height": [3.0, 3.0, 1.0, 2.0]},
+                 status={("height", 0): "unreachable"})
+    kinds = {"geo": "baseline", "learned": "learned", "height": "baseline"}
+    by = {s["method"]: s for s in summarize(rows, kinds)[0]}
+    assert by["learned"]["win_rate"] == pytest.approx((1 + 0.5 + 0 + 1) / 4) and by["learned"]["n_paired"] == 4
+    assert by["height"]["win_rate"] == pytest.approx((0 + 1 + 0.5) / 3) and by["height"]["n_paired"] == 3
+
+
+def test_adding_a_method_leaves_the_other_rows_unchanged():
+    rng = np.random.default_rng(1)
+    base = {"geo": list(rng.uniform(2, 4, 10)), "learned": list(rng.uniform(1, 4, 10)),
+            "height": list(rng.uniform(3, 5, 10))}
+    kinds = {"geo": "baseline", "learned": "learned", "height": "baseline"}
+    before = {s["method"]: s for s in summarize(_rows(base), kinds)[0]}
+    # a row that beats every method on every query, and one that plans only some of them
+    more = {**base, "truth": [0.1] * 10, "partial": list(rng.uniform(0, 5, 10))}
+    status = {("partial", i): "unreachable" for i in range(0, 10, 3)}
+    after = {s["method"]: s for s in summarize(_rows(more, status), {**kinds, "truth": "oracle",
+                                                                     "partial": "learned"})[0]}
+    for m, s in before.items():
+        assert after[m] == pytest.approx(s, nan_ok=True), m
+    assert after["truth"]["win_rate"] == 1.0
 
 
 def test_wilcoxon_edge_cases():
