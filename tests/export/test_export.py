@@ -205,3 +205,19 @@ def test_a_checkpoint_without_records_gets_the_flag_and_default_constraints(smal
     del props["constraints"], props["img_res"]  # a model exported before these keys existed
     old = ModelMeta.from_props(props)
     assert old.constraints == {} and old.img_res is None
+
+
+def test_export_reports_its_stages_on_stderr(small_ckpt, tmp_path, capsys) -> None:
+    """The CLI names each stage as it starts (export, checker, parity, variant): no silent 40 s."""
+    from lightning_trav_export import onnx_export
+
+    real = onnx_export.torch_to_onnx
+    out = tmp_path / "m.onnx"
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--fp16"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("export: ")]
+    stages = ["tracing and exporting the graph (dynamo, opset 18, dynamic H/W)", "checking the graph (onnx.checker",
+              "parity vs torch on the CPU at", "writing the fp16 variant", "done"]
+    assert len(lines) == len(stages) and all(ln.startswith(f"export: {s}") for ln, s in zip(lines, stages)), lines
+    times = [float(ln.rsplit("[", 1)[1].split()[0]) for ln in lines]
+    assert times == sorted(times)
+    assert onnx_export.torch_to_onnx is real  # the stage marks are gone after the run
