@@ -93,6 +93,12 @@ def _fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
+def _percent(share) -> str:
+    """A share in [0, 1] as a whole percentage (``62 %``); ``-`` when undefined."""
+    v = _clean(share)
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
 def constraints_line(constraints: dict | None) -> str:
     """One Markdown line naming the hard-constraint thresholds the planner's costs were built with."""
     if not constraints:
@@ -117,9 +123,9 @@ TABLE_LEGEND = (
     "- **d_F@K (m)**: the smallest d_F over the K candidates (the paper's protocol).",
     "- **±**: the standard deviation over the queries (population, ddof 0), not a standard error of the mean.",
     "- **win@1**, **win@K**: pairwise win rate against the reference of that figure (named above; `ref` on "
-    "its own row): the share of the queries both planned where this method's route is closer to the drive, "
-    "ties counted half (0.5: as close as the reference). It depends on this row and the reference only, so "
-    "adding a row leaves the others unchanged.",
+    "its own row): the percentage of the queries both planned where this method's route is closer to the "
+    "drive, ties counted half (50 %: as close as the reference; table.csv holds it as a share, `win_rate`). "
+    "It depends on this row and the reference only, so adding a row leaves the others unchanged.",
     "- **p@1**, **p@K**: two-sided paired Wilcoxon signed-rank p-value of d_F against the reference over the "
     "same queries.",
     "- **r_c**: mean cost along the d_F@K route / mean cost along the driven path, on the method's own "
@@ -150,8 +156,8 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
               for m in ("d_frechet_1_m", "d_frechet_m", "r_cost", "r_dist")}
         p1 = "ref" if s["method"] == best_1 else _fmt(s["wilcoxon_p_1_vs_best_baseline"], 3)
         pk = "ref" if s["method"] == best else _fmt(s["wilcoxon_p_vs_best_baseline"], 3)
-        w1 = "ref" if s["method"] == best_1 else _fmt(s["win_rate_1"])
-        wk = "ref" if s["method"] == best else _fmt(s["win_rate"])
+        w1 = "ref" if s["method"] == best_1 else _percent(s["win_rate_1"])
+        wk = "ref" if s["method"] == best else _percent(s["win_rate"])
         name = f"{s['method']} (optimistic)" if s["kind"] == "optimistic" else s["method"]
         lines.append(
             f"| {name} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | "
