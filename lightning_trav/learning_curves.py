@@ -22,6 +22,7 @@ from lightning_trav.plotting import pyplot, save_png
 CSV_NAME = "learning_curves.csv"
 PNG_NAME = "learning_curves.png"
 STAGES = ("train_", "val_")
+COLORS = {"train": "tab:blue", "val": "tab:orange"}  # the same in every panel, val-only ones too
 
 
 def run_folder(trainer: Trainer) -> Path:
@@ -93,9 +94,11 @@ def plot(path: Path, rows: list[dict[str, float]]) -> Path:
         for col in cols:
             pts = [(r["epoch"], r[col]) for r in rows if col in r]
             if pts:
-                ax.plot(*zip(*pts), marker="o", ms=3, label=col.split("_", 1)[0])
+                stage = col.split("_", 1)[0]
+                ax.plot(*zip(*pts), marker="o", ms=3, label=stage, color=COLORS.get(stage))
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("epoch", fontsize=8)
+        ax.xaxis.get_major_locator().set_params(integer=True)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=7)
     fig.suptitle("learning curves (train: mean over the epoch's steps; val: per validation)", fontsize=10)
@@ -108,7 +111,7 @@ class LearningCurves(Callback):
 
     def __init__(self) -> None:
         self.rows: list[dict[str, float]] = []
-        self._sums: dict[str, float] = {}
+        self._sums: dict = {}  # name -> sum of the logged values (tensors stay on their device)
         self._counts: dict[str, int] = {}
 
     def on_train_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
@@ -119,11 +122,11 @@ class LearningCurves(Callback):
             self.rows = [r for r in read_rows(run_folder(trainer) / CSV_NAME) if r.get("step", 0) <= done]
 
     def on_train_batch_end(self, trainer: Trainer, pl_module: LightningModule, outputs, batch, batch_idx) -> None:
-        """Add this step's logged train values to the running means."""
+        """Add this step's logged train values to the running means (on the device: no sync per step)."""
         for k, v in trainer.callback_metrics.items():
-            x = _scalar(v) if k.startswith("train_") else None
-            if x is not None:
-                self._sums[k] = self._sums.get(k, 0.0) + x
+            if k.startswith("train_") and getattr(v, "numel", lambda: 1)() == 1:
+                v = v.detach().float() if hasattr(v, "detach") else float(v)
+                self._sums[k] = self._sums[k] + v if k in self._sums else v
                 self._counts[k] = self._counts.get(k, 0) + 1
 
     def on_validation_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
@@ -146,7 +149,10 @@ class LearningCurves(Callback):
 
     def _take_train_means(self, trainer: Trainer) -> dict[str, float]:
         row = {"epoch": float(trainer.current_epoch), "step": float(trainer.global_step)}
-        row.update({k: self._sums[k] / self._counts[k] for k in self._sums})
+        for k, total in self._sums.items():
+            x = _scalar(total)
+            if x is not None:
+                row[k] = x / self._counts[k]
         self._sums, self._counts = {}, {}
         return row
 
