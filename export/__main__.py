@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import functools
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 @contextlib.contextmanager
-def stage_lines(module: ModuleType, stream=None) -> Iterator[None]:
+def stage_lines(module: ModuleType, stream=None, heartbeat_s: float = 15.0) -> Iterator[None]:
     """Print ``export: <stage> ... [t s]`` on stderr as the export reaches each stage.
 
     ``export_network`` reports only once parity is done (about 40 s for the default model, most
@@ -53,13 +54,24 @@ def stage_lines(module: ModuleType, stream=None) -> Iterator[None]:
     calls: the graph export (tracing + conversion), onnx.checker (what runs between the export
     and the parity check), the parity check, the reduced-precision variant. The first line comes
     when the checkpoint has been read and checked, so a bad input still gets one line of error.
-    A stage function the module no longer has is not marked.
+    A stage function the module no longer has is not marked. A stage that runs longer than
+    ``heartbeat_s`` gets a ``still ...`` line every ``heartbeat_s`` seconds.
     """
     stream = stream or sys.stderr
     t0 = time.perf_counter()
+    current = {"stage": "", "said": t0}
+    stop = threading.Event()
 
-    def say(text: str) -> None:
-        print(f"export: {text} [{time.perf_counter() - t0:.1f} s]", file=stream, flush=True)
+    def say(text: str, still: bool = False) -> None:
+        if not still:
+            current["stage"] = text.removesuffix(" ...")
+        current["said"] = time.perf_counter()
+        print(f"export: {text} [{current['said'] - t0:.1f} s]", file=stream, flush=True)
+
+    def heartbeat() -> None:  # the graph export alone can take a minute on a busy CPU
+        while not stop.wait(1.0):
+            if current["stage"] and time.perf_counter() - current["said"] >= heartbeat_s:
+                say(f"still {current['stage']} ...", still=True)
 
     def label(text, name: str, a: tuple, kw: dict) -> str:
         try:
@@ -89,12 +101,18 @@ def stage_lines(module: ModuleType, stream=None) -> Iterator[None]:
                                     "variant and its error vs fp32 ...", None),
     }
     saved = {name: getattr(module, name) for name in stages if hasattr(module, name)}
+    beat = threading.Thread(target=heartbeat, name="export-heartbeat", daemon=True)
     try:
         for name in saved:
             setattr(module, name, marked(name, *stages[name]))
+        beat.start()
         yield
+        stop.set()
+        current["stage"] = ""
         say("done")
     finally:
+        stop.set()
+        beat.join()
         for name, fn in saved.items():
             setattr(module, name, fn)
 

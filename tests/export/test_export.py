@@ -214,10 +214,34 @@ def test_export_reports_its_stages_on_stderr(small_ckpt, tmp_path, capsys) -> No
     real = onnx_export.torch_to_onnx
     out = tmp_path / "m.onnx"
     assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--fp16"]) == 0
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("export: ")]
+    lines = [ln for ln in capsys.readouterr().err.splitlines()
+             if ln.startswith("export: ") and not ln.startswith("export: still ")]  # heartbeats on a slow CPU
     stages = ["tracing and exporting the graph (dynamo, opset 18, dynamic H/W)", "checking the graph (onnx.checker",
               "parity vs torch on the CPU at", "writing the fp16 variant", "done"]
     assert len(lines) == len(stages) and all(ln.startswith(f"export: {s}") for ln, s in zip(lines, stages)), lines
     times = [float(ln.rsplit("[", 1)[1].split()[0]) for ln in lines]
     assert times == sorted(times)
     assert onnx_export.torch_to_onnx is real  # the stage marks are gone after the run
+
+
+def test_a_long_stage_gets_heartbeat_lines() -> None:
+    import io
+    import threading
+    import types
+
+    from lightning_trav_export.__main__ import stage_lines
+
+    release = threading.Event()
+    module = types.SimpleNamespace(torch_to_onnx=lambda net, path, **kw: release.wait(30))
+    err = io.StringIO()
+    with stage_lines(module, err, heartbeat_s=0.0):
+        waiter = threading.Thread(target=lambda: module.torch_to_onnx(None, None, exporter="dynamo", opset=18))
+        waiter.start()
+        while "still tracing" not in err.getvalue():  # ends once a heartbeat is printed
+            release.wait(0.05)
+        release.set()
+        waiter.join()
+    lines = err.getvalue().splitlines()
+    assert lines[0].startswith("export: tracing and exporting the graph (dynamo, opset 18")
+    assert any(ln.startswith("export: still tracing and exporting the graph") for ln in lines)
+    assert lines[-1].startswith("export: done")
