@@ -116,18 +116,20 @@ def test_slope_step_and_no_lidar_policies():
     slope = np.zeros((6, 6))
     slope[2, 1] = np.radians(40.0)
     r = {"height": h, "slope": slope, "valid": valid}
-    m = constraint_masks(r, Constraints(max_slope_deg=30.0, max_step_m=0.5, no_lidar="unknown"))
+    m = constraint_masks(r, Constraints(max_slope_deg=30.0, max_step_m=0.5, no_lidar="unknown", terrain="returns"))
     step = np.zeros((6, 6), bool)
     step[3:6, 3:6] = True
     expected = step.copy()
     expected[2, 1] = True
     np.testing.assert_array_equal(m.lethal, expected)
     np.testing.assert_array_equal(m.unknown, valid == 0)
-    cost = constrained_cost(np.full((6, 6), 0.3), r, Constraints(max_slope_deg=30.0, no_lidar="unknown"))
+    c = Constraints(max_slope_deg=30.0, no_lidar="unknown", terrain="returns")
+    cost = constrained_cost(np.full((6, 6), 0.3), r, c)
     assert np.isnan(cost[0, 0]) and cost[2, 1] == 1.0 and cost.dtype == np.float64
     lethal_holes = constraint_masks(r, Constraints(no_lidar="lethal"))
     assert lethal_holes.lethal[0, 0] and not lethal_holes.unknown.any()
-    dil = constraint_masks(r, Constraints(max_slope_deg=30.0, dilate_cells=1)).lethal
+    c = Constraints(max_slope_deg=30.0, max_step_m=None, dilate_cells=1, terrain="returns")
+    dil = constraint_masks(r, c).lethal
     assert dil[1, 1] and dil[3, 1] and dil[2, 0] and dil[2, 2] and not dil[1, 0] and int(dil.sum()) == 5
 
 

@@ -19,6 +19,7 @@ from lightning_trav.geo.raster_io import write_geotiff
 
 TEST_CRS = CRS.from_epsg(26910)  # NAD83 / UTM 10N
 SCENE_SPACING_M = 10_000.0
+CANOPY_M = 2.0  # canopy_cover counts first returns this far above the ground
 
 
 def _smooth(rng: np.random.Generator, shape: tuple[int, int], sigma: float) -> np.ndarray:
@@ -39,11 +40,46 @@ def _polyline_through(rng: np.random.Generator, grid: SceneGrid, road_row: np.nd
     return np.stack([x, y], axis=1)
 
 
+def ground_model_rasters(
+    dtm: np.ndarray, chm: np.ndarray, res: float, water: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """The ground model's rasters (``channels.GROUND_RASTERS`` + ``dtm_filled``) from a DTM and a CHM.
+
+    What ``prepare`` writes, made here the simple way: slope by Horn's 3x3 differences, step the
+    largest difference to an 8-neighbour, roughness the ruggedness index, canopy cover 1 where the
+    vegetation is over CANOPY_M, ``water`` the water evidence (default none). NaN in ``dtm``
+    (no LiDAR) stays NaN in every float raster.
+    """
+    from lightning_trav.benchmark.baselines import fill_nearest, horn_slope, step_height, terrain_ruggedness
+
+    dtm = np.asarray(dtm, np.float32)
+    hole = ~np.isfinite(dtm)
+    z = fill_nearest(dtm)
+    out = {
+        "dtm": dtm,
+        "dtm_filled": np.zeros(dtm.shape, np.uint8),
+        "chm": np.asarray(chm, np.float32),
+        "canopy_cover": (np.asarray(chm) > CANOPY_M).astype(np.float32),
+        "ground_slope": horn_slope(z, res).astype(np.float32),
+        "ground_step": step_height(z).astype(np.float32),
+        "ground_roughness": (terrain_ruggedness(z) / 8.0).astype(np.float32),
+        "water_evidence": (np.zeros(dtm.shape) if water is None else np.asarray(water)).astype(np.float32),
+    }
+    for name, a in out.items():
+        if a.dtype == np.float32:
+            a[hole] = np.nan
+    return out
+
+
 def make_prepared_scene(
     root: Path, scene_id: str, index: int, size: int = 64, seed: int = 0, img_factor: int = 2,
-    res: float = 1.0, n_traj: int = 3,
+    res: float = 1.0, n_traj: int = 3, ground: bool = False,
 ) -> Path:
-    """Write one complete prepared scene (rasters, imagery, trajectories, meta.json)."""
+    """Write one complete prepared scene (rasters, imagery, trajectories, meta.json).
+
+    ``ground`` also writes the ground model (:func:`ground_model_rasters`): the DTM is ``height``
+    less the vegetation (the mean of all returns sits above the ground where plants grow).
+    """
     from lightning_trav.data.rasterize import trajectory_count
 
     rng = np.random.default_rng(seed * 1000 + index)
@@ -91,6 +127,11 @@ def make_prepared_scene(
                       "osm_path": osm_path, "osm_water": osm_water}.items():
         write_geotiff(d / f"{name}.tif", arr, grid)
     write_geotiff(d / "traj_count.tif", count.astype(np.uint16), grid)
+    if ground:
+        chm = np.where(veg, 6.0, 0.0).astype(np.float32)
+        chm[valid == 0] = np.nan
+        for name, arr in ground_model_rasters(height - 0.3 * np.nan_to_num(chm), chm, res).items():
+            write_geotiff(d / f"{name}.tif", arr, grid, nodata=None if arr.dtype == np.uint8 else np.nan)
     write_geotiff(d / "rgb.tif", rgb, grid.scaled(img_factor))
     feats = [
         {
@@ -114,11 +155,12 @@ def make_prepared_scene(
 
 
 def make_prepared_scenes(
-    root: Path, n_scenes: int = 3, size: int = 64, seed: int = 0, img_factor: int = 2
+    root: Path, n_scenes: int = 3, size: int = 64, seed: int = 0, img_factor: int = 2, ground: bool = False
 ) -> list[Path]:
-    """Write ``n_scenes`` disjoint prepared scenes and the index under ``root``."""
+    """Write ``n_scenes`` disjoint prepared scenes and the index under ``root`` (``ground``: with the ground model)."""
     root = Path(root)
-    dirs = [make_prepared_scene(root, f"s{i:02d}", i, size, seed, img_factor) for i in range(n_scenes)]
+    dirs = [make_prepared_scene(root, f"s{i:02d}", i, size, seed, img_factor, ground=ground)
+            for i in range(n_scenes)]
     entries = []
     for d in dirs:
         meta = json.loads((d / "meta.json").read_text())
