@@ -54,7 +54,7 @@ from lightning_trav_deploy.waypoints import (
 import lightning_trav
 from lightning_trav import InputError
 from lightning_trav.cli_errors import run_cli
-from lightning_trav.data.channels import LIDAR_CHANNELS, build_lidar_stack
+from lightning_trav.data.channels import build_lidar_stack, check_lidar_channels, missing_channels
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path
@@ -93,10 +93,11 @@ def check_scene_matches(scene: Scene, session: ModelSession, allow_res_mismatch:
     scale it was not trained for.
     """
     m = session.meta
-    if list(m.lidar_channels) != list(LIDAR_CHANNELS):
-        raise InputError(
-            f"{session.path}: model channel order {m.lidar_channels} differs from this build's {list(LIDAR_CHANNELS)}"
-        )
+    try:
+        check_lidar_channels(m.lidar_channels, f"{session.path}: model LiDAR channels")
+    except InputError as exc:
+        raise InputError(f"{exc} (this build reads no others)") from None
+    missing_channels(list(scene.rasters), m.lidar_channels, str(scene.path))
     g_res_m = scene.grid.res * linear_unit_to_metres(scene.grid.crs)
     lo, hi = m.g_res_range if m.g_res_range else (m.g_res, m.g_res)
     if lo is not None and not (lo * (1 - RES_TOLERANCE) <= g_res_m <= hi * (1 + RES_TOLERANCE)):
@@ -129,7 +130,7 @@ def predict_scene(session: ModelSession, scene: Scene, tile: int | None, overlap
     m = session.meta
     check_scene_matches(scene, session, allow_res_mismatch)
     image = imagery_at_scale(scene.rgb, scene.meta.img_factor, m.image_scale, str(scene.path))
-    lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
+    lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset, m.lidar_channels, str(scene.path))
     t, ov = tile_and_overlap(m.tile, m.fixed_tile, tile, overlap, str(session.path))
     return tiled_predict(session.traversability, image, lidar, m.image_scale, tile=t, overlap=ov,
                          fixed_tile=m.fixed_tile, multiple=m.multiple, progress=progress)

@@ -32,7 +32,6 @@ from torch import nn
 
 import lightning_trav
 from lightning_trav import InputError
-from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import round_up
 from lightning_trav.runtime.constraints import Constraints
@@ -94,7 +93,7 @@ def torch_to_onnx(net: nn.Module, path: Path, *, tile: int, dynamic: bool, opset
     """Run the chosen exporter on ``net`` (eval mode) at a ``tile`` x ``tile`` example into ``path``."""
     graph = InferenceGraph(net).eval()
     s = int(net.image_scale)
-    args = example_inputs(tile, tile, s)
+    args = example_inputs(tile, tile, s, channels=len(net.lidar_channels))
     kw = {"input_names": list(INPUT_NAMES), "output_names": list(OUTPUT_NAMES), "opset_version": opset}
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # exporter deprecation / constant-folding chatter
@@ -163,7 +162,7 @@ def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset
     cfg = _jsonable(hparams)
     constraints = Constraints.from_dict(hparams.get("constraints") or None, "checkpoint hparams constraints")
     return ModelMeta(
-        lidar_channels=list(LIDAR_CHANNELS),
+        lidar_channels=list(net.lidar_channels),
         image_mean=[float(v) for v in net.image_mean.flatten()],
         image_std=[float(v) for v in net.image_std.flatten()],
         image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),

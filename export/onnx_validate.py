@@ -13,16 +13,18 @@ import onnx
 import torch
 from torch import nn
 
-from lightning_trav.data.channels import N_LIDAR_CHANNELS
+from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
 from lightning_trav.runtime.session import ModelSession
 
 
-def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True) -> tuple[torch.Tensor, ...]:
-    """Random image/LiDAR batch of one tile; Gaussian start/goal heatmaps when ``heatmaps``."""
+def example_inputs(
+    h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True, channels: int = N_LIDAR_CHANNELS
+) -> tuple[torch.Tensor, ...]:
+    """Random image/LiDAR batch of one tile (``channels`` LiDAR channels); start/goal Gaussians if ``heatmaps``."""
     g = torch.Generator().manual_seed(seed)
     image = torch.rand(1, 3, h * s, w * s, generator=g)
-    lidar = torch.rand(1, N_LIDAR_CHANNELS, h, w, generator=g)
-    lidar[:, -1] = 1.0  # valid channel
+    lidar = torch.rand(1, channels, h, w, generator=g)
+    lidar[:, LIDAR_CHANNELS.index("valid")] = 1.0  # valid channel (ground channels come after it)
     hm = []
     for frac in ((0.25, 0.3), (0.7, 0.8)):
         yy, xx = torch.meshgrid(
@@ -35,7 +37,8 @@ def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True)
 
 def parity_check(net: nn.Module, onnx_path: str | Path, h: int, w: int, seed: int = 1) -> tuple[float, float]:
     """Max |onnxruntime - torch| on (traversability, path_logits) for one random h x w batch, on CPU."""
-    image, lidar, start, goal = example_inputs(h, w, int(net.image_scale), seed=seed)
+    image, lidar, start, goal = example_inputs(h, w, int(net.image_scale), seed=seed,
+                                               channels=len(net.lidar_channels))
     with torch.no_grad():
         ref = net.eval().cpu()(image, lidar, start, goal)
     sess = ModelSession(onnx_path, graph_opt="all")  # the options deploy runs with
@@ -91,8 +94,10 @@ def reduced_precision_error(
     fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2
 ) -> float:
     """Max |variant - fp32| on traversability for one random h x w batch under onnxruntime."""
-    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed))
-    ref = ModelSession(fp32_path).run(image, lidar, start, goal)["traversability"]
+    fp32 = ModelSession(fp32_path)
+    n = len(fp32.meta.lidar_channels)
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed, channels=n))
+    ref = fp32.run(image, lidar, start, goal)["traversability"]
     # The variant's metadata is written after this measurement: check it as a raw session.
     import onnxruntime as ort
 

@@ -305,7 +305,8 @@ class TravTask(LightningModule):
         from lightning_trav.data.channels import build_lidar_stack
 
         image = model_imagery(scene, int(self.net.image_scale))
-        return self.predict_scene(image, build_lidar_stack(scene.rasters, scene.meta.height_offset))
+        lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset, self.net.lidar_channels, str(scene.path))
+        return self.predict_scene(image, lidar)
 
     def on_validation_epoch_end(self) -> None:
         """``val_dfrechet_m``: mean d_F@1 (m) of routes planned on the constrained cost; T maps as images."""

@@ -76,7 +76,8 @@ class LearnedCostmap:
             m = sess.meta
             self._run = sess.traversability
             self._info = {"image_scale": int(m.image_scale), "tile": int(m.tile),
-                          "fixed_tile": bool(m.fixed_tile), "multiple": int(m.multiple)}
+                          "fixed_tile": bool(m.fixed_tile), "multiple": int(m.multiple),
+                          "lidar_channels": tuple(m.lidar_channels)}
             if m.constraints:
                 self._constraints = Constraints.from_dict(m.constraints, f"{self.path}: metadata constraints")
             return
@@ -100,7 +101,8 @@ class LearnedCostmap:
         fixed = getattr(net, "fixed_tile", None)
         self._run = run
         self._info = {"image_scale": int(getattr(net, "image_scale", 1)), "tile": int(fixed or DEFAULT_TILE),
-                      "fixed_tile": fixed is not None, "multiple": int(getattr(net, "size_multiple", 32))}
+                      "fixed_tile": fixed is not None, "multiple": int(getattr(net, "size_multiple", 32)),
+                      "lidar_channels": tuple(net.lidar_channels)}
 
     @property
     def constraints(self) -> Constraints | None:
@@ -113,7 +115,7 @@ class LearnedCostmap:
         self._load()
         info = self._info
         image = model_imagery(scene, info["image_scale"])
-        lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset)
+        lidar = build_lidar_stack(scene.rasters, scene.meta.height_offset, info["lidar_channels"], str(scene.path))
         asked = None if info["fixed_tile"] else self.tile  # --tile applies to dynamic models only
         tile, overlap = tile_and_overlap(info["tile"] or DEFAULT_TILE, info["fixed_tile"], asked, self.overlap,
                                          str(self.path))

@@ -82,6 +82,13 @@ class TravDataModule(LightningDataModule):
         net = self._model_net()
         return int(net.image_scale) if net is not None and getattr(net, "image_scale", None) else None
 
+    def _lidar_channels(self) -> tuple[str, ...]:
+        """The attached model's LiDAR input channels (the defaults without a model)."""
+        from lightning_trav.data.channels import LIDAR_CHANNELS
+
+        net = self._model_net()
+        return tuple(getattr(net, "lidar_channels", None) or LIDAR_CHANNELS)
+
     def _window_stride(self) -> int:
         if self.hparams.window_stride is not None:
             return int(self.hparams.window_stride)
@@ -108,7 +115,7 @@ class TravDataModule(LightningDataModule):
             dirs, crop=h.crop, image_scale=self._image_scale(), train=train,
             samples_per_epoch=h.samples_per_epoch, eval_samples_per_scene=h.eval_samples_per_scene,
             augment=h.augment, heatmap_sigma=h.heatmap_sigma, window_stride=self._window_stride(),
-            seed=h.seed, preload=h.preload_scenes,
+            seed=h.seed, preload=h.preload_scenes, lidar_channels=self._lidar_channels(),
         )
 
     def setup(self, stage: str) -> None:
@@ -128,7 +135,7 @@ class TravDataModule(LightningDataModule):
             self.test_ds = self._dataset(self.split_dirs("test"), False, "test")
         elif stage == "predict":
             dirs = self.split_dirs(self.hparams.predict_split)
-            self.predict_ds = SceneDataset(dirs, image_scale=self._image_scale())
+            self.predict_ds = SceneDataset(dirs, image_scale=self._image_scale(), lidar_channels=self._lidar_channels())
 
     # -- corridor prior ----------------------------------------------------------------------
     def class_prior(self, mask: str = "traj_mask", radius: int = 5) -> float:

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset, Sampler
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import rgb_to_float
+from lightning_trav.data.channels import LIDAR_CHANNELS, rgb_to_float
 from lightning_trav.data.heatmaps import DEFAULT_SIGMA, gaussian_heatmap
 from lightning_trav.data.windows import WindowedScene, open_scene
 
@@ -77,13 +77,15 @@ class TravDataset(Dataset):
         seed: int = 0,
         scenes: list[WindowedScene] | None = None,
         preload: bool = False,
+        lidar_channels: tuple[str, ...] = LIDAR_CHANNELS,
     ) -> None:
         """Open the scenes (unlabeled ones are skipped; no pixel is read) and, for evaluation, fix the windows.
 
         ``preload``: read each labeled scene whole into memory now (faster steps for a few small
         scenes; memory grows with their number). Samples are identical either way.
+        ``lidar_channels``: the model's LiDAR input channels (a scene lacking one is an InputError).
         """
-        opened = scenes if scenes is not None else [open_scene(d) for d in scene_dirs]
+        opened = scenes if scenes is not None else [open_scene(d, lidar_channels) for d in scene_dirs]
         self.scenes = [s.preload() if preload else s for s in opened if s.labeled]
         if not self.scenes:
             names = ", ".join(str(d) for d in scene_dirs) or "(none)"
@@ -225,19 +227,23 @@ class RandomIndexSampler(Sampler[int]):
 class SceneDataset(Dataset):
     """Whole scenes for ``predict``: imagery at ``image_scale`` and the LiDAR stack, one per item."""
 
-    def __init__(self, scene_dirs: list[str | Path], image_scale: int | None = None) -> None:
+    def __init__(
+        self, scene_dirs: list[str | Path], image_scale: int | None = None,
+        lidar_channels: tuple[str, ...] = LIDAR_CHANNELS,
+    ) -> None:
         """Scenes are read when their item is asked for, one at a time, since whole scenes can be large."""
         self.scene_dirs = [Path(d) for d in scene_dirs]
         if not self.scene_dirs:
             raise InputError("predict: no scenes selected")
         self.image_scale = image_scale
+        self.lidar_channels = tuple(lidar_channels)
 
     def __len__(self) -> int:
         return len(self.scene_dirs)
 
     def __getitem__(self, index: int) -> dict:
-        """{'image' (3, H*s, W*s) uint8 or float, 'lidar' (8, H, W), 'scene', 'path'} of one scene."""
-        s = open_scene(self.scene_dirs[index])
+        """{'image' (3, H*s, W*s) uint8 or float, 'lidar' (C, H, W), 'scene', 'path'} of one scene."""
+        s = open_scene(self.scene_dirs[index], self.lidar_channels)
         lidar, _, rgb = s.read_all()
         sc = int(self.image_scale or s.img_factor)
         H, W = s.grid.shape

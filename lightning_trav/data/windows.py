@@ -27,7 +27,13 @@ from rasterio.env import get_gdal_config, set_gdal_config
 from rasterio.windows import Window
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE, build_lidar_stack
+from lightning_trav.data.channels import (
+    LIDAR_CHANNELS,
+    RGB_FILE,
+    build_lidar_stack,
+    missing_channels,
+    stack_rasters,
+)
 from lightning_trav.data.rasterize import polyline_cells
 from lightning_trav.data.scene import (
     META_FILE,
@@ -44,7 +50,6 @@ from lightning_trav.geo.grid import SceneGrid
 
 GDAL_CACHE_MB = 128  # GDAL block cache per process (unless GDAL_CACHEMAX is set by the user)
 MAX_OPEN = 256  # open datasets per process: about twenty scenes of 13 rasters (well under `ulimit -n`)
-_STACK_RASTERS = (*LIDAR_RASTERS, *OSM_MASKS, VALID_FILE)  # what build_lidar_stack reads
 
 
 class OpenRasters:
@@ -179,12 +184,13 @@ class WindowedScene:
     labeled: bool
     fingerprint: str = ""  # changes when the scene is re-prepared (feature-cache key)
     has_traj_count: bool = True  # an older scene without traj_count.tif reads zeros
+    lidar_channels: tuple[str, ...] = LIDAR_CHANNELS  # the model's LiDAR input channels
     _arrays: dict[str, np.ndarray] | None = field(default=None, repr=False)
 
     def read(self, r0: int, c0: int, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Model-ready window at LiDAR cell (r0, c0), h x w cells; zero (invalid) outside the scene.
 
-        Returns the float32 (8, h, w) LiDAR stack, the float32 (1, h, w) any-trajectory mask and
+        Returns the float32 (C, h, w) LiDAR stack (``lidar_channels``), the float32 (1, h, w) any-trajectory mask and
         the uint8 (3, h * f, w * f) imagery (``f = img_factor``).
         """
         f = self.img_factor
@@ -193,9 +199,9 @@ class WindowedScene:
             return (take_window(a["lidar"], r0, c0, h, w), take_window(a["traj_any"], r0, c0, h, w),
                     take_window(a["rgb"], r0 * f, c0 * f, h * f, w * f))
         d = self.path
-        rasters = {n: read_window(d / f"{n}.tif", r0, c0, h, w)[0] for n in _STACK_RASTERS}
+        rasters = {n: read_window(d / f"{n}.tif", r0, c0, h, w)[0] for n in stack_rasters(self.lidar_channels)}
         # Padding is zero in every raster, hence valid = 0 there: the stack's padding is zero too.
-        lidar = build_lidar_stack(rasters, self.height_offset)
+        lidar = build_lidar_stack(rasters, self.height_offset, self.lidar_channels, str(d))
         if self.has_traj_count:
             traj_any = (read_window(d / f"{TRAJ_COUNT_FILE}.tif", r0, c0, h, w) > 0).astype(np.float32)
         else:
@@ -220,19 +226,22 @@ class WindowedScene:
         return self._arrays is not None
 
 
-def open_scene(scene_dir: str | Path) -> WindowedScene:
+def open_scene(scene_dir: str | Path, lidar_channels: tuple[str, ...] = LIDAR_CHANNELS) -> WindowedScene:
     """A prepared scene's metadata and trajectory chains; every raster's header is checked, no pixel read.
 
     Checks what ``load_scene`` checks (every raster present, on the scene grid; imagery of the
     right shape; no file cut short) from the file headers, so a broken scene fails here, not
-    mid-training.
+    mid-training; ``lidar_channels`` (the model's) may add ground rasters the scene must hold.
     """
     scene_dir = Path(scene_dir)
     meta = read_meta(scene_dir)
     grid = meta.scene_grid
     f = int(meta.img_factor)
     has_count = (scene_dir / f"{TRAJ_COUNT_FILE}.tif").exists()
-    for name in (*REQUIRED_RASTERS, *([TRAJ_COUNT_FILE] if has_count else []), RGB_FILE):
+    extra = [n for n in stack_rasters(lidar_channels) if n not in REQUIRED_RASTERS]
+    missing_channels([n for n in extra if (scene_dir / f"{n}.tif").exists()] + list(REQUIRED_RASTERS),
+                     lidar_channels, str(scene_dir))
+    for name in (*REQUIRED_RASTERS, *extra, *([TRAJ_COUNT_FILE] if has_count else []), RGB_FILE):
         p = scene_dir / f"{name}.tif"
         if not p.exists():
             what = "imagery raster" if name == RGB_FILE else f"raster '{name}'"
@@ -258,5 +267,5 @@ def open_scene(scene_dir: str | Path) -> WindowedScene:
             chains.append(np.stack([rows, cols], axis=1).astype(np.int32))
     return WindowedScene(
         meta.scene_id, scene_dir, grid, f, float(meta.height_offset), chains, bool(meta.labeled and chains),
-        scene_fingerprint(scene_dir), has_count,
+        scene_fingerprint(scene_dir), has_count, tuple(lidar_channels),
     )

@@ -9,9 +9,11 @@ from torch import nn
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.models.fpn import conv_norm_act
 
-# Initial scale per input channel so that typical values are O(1): height-offset in metres
-# (tens of metres of relief), slope in radians (0..1.5), the rest already in [0, 1].
-INITIAL_SCALES = {"height": 0.1, "slope": 1.0, "inv_intensity": 1.0}
+# Initial scale per input channel so that typical values are O(1): heights relative to the
+# scene's offset in metres (tens of metres of relief), vegetation height in metres (0..30), steps
+# and roughness in metres (mostly < 2), slopes in radians (0..1.5), the rest already in [0, 1].
+INITIAL_SCALES = {"height": 0.1, "slope": 1.0, "inv_intensity": 1.0, "dtm": 0.1, "chm": 0.1, "ground_slope": 1.0,
+                  "ground_step": 1.0, "ground_roughness": 1.0}
 
 
 class ChannelScale(nn.Module):
@@ -29,22 +31,19 @@ class ChannelScale(nn.Module):
 
 
 class LidarCNN(nn.Module):
-    """(B, 8, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution, then average pooling.
+    """(B, C, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution, then average pooling.
 
     ``full_resolution`` exposes the features before the pooling: the U-Net decoder's skip, which
     keeps fine geometry such as a 1-cell ditch that the pooled fusion grid averages away.
     """
 
     def __init__(
-        self, in_channels: int = len(LIDAR_CHANNELS), width: int = 64, stride: int = 4
+        self, channels: tuple[str, ...] = LIDAR_CHANNELS, width: int = 64, stride: int = 4
     ) -> None:
         super().__init__()
-        self.scale = ChannelScale(
-            LIDAR_CHANNELS
-            if in_channels == len(LIDAR_CHANNELS)
-            else tuple(map(str, range(in_channels)))
-        )
-        self.stage1 = conv_norm_act(in_channels, width // 2)
+        self.channels = tuple(channels)
+        self.scale = ChannelScale(self.channels)
+        self.stage1 = conv_norm_act(len(self.channels), width // 2)
         self.stage2 = conv_norm_act(width // 2, width)
         self.stage3 = nn.Sequential(
             conv_norm_act(width, width), nn.Conv2d(width, width, 3, padding=1)

@@ -3,7 +3,7 @@
 Data flow (H x W LiDAR cells, fusion grid h = H / fusion_stride)::
 
     image (B,3,H*s,W*s) -> encoder.encode -> [cacheable feats] -> encoder.decode -> (B,C,h,w) --+
-    lidar (B,8,H,W) -> LidarCNN.full_resolution -> (B,C,H,W) -> pool -> (B,C,h,w) -> SpatialFiLM
+    lidar (B,C,H,W) -> LidarCNN.full_resolution -> (B,C,H,W) -> pool -> (B,C,h,w) -> SpatialFiLM
         -> Refinement -> F (B,C,h,w)
 
     decoder "bilinear": trav head(F) -> logit_T --(bilinear)--> sigmoid -> traversability
@@ -37,7 +37,7 @@ import torch
 from torch import nn
 
 from lightning_trav import InputError
-from lightning_trav.data.channels import N_LIDAR_CHANNELS
+from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.models.decoder import UNetDecoder
 from lightning_trav.models.film import Refinement, SpatialFiLM
 from lightning_trav.models.goal_encoder import GoalEncoder
@@ -72,6 +72,7 @@ class TravNet(nn.Module):
         decoder: str,
         decoder_width: int,
         fixed_tile: int | None = None,
+        lidar_channels: tuple[str, ...] = LIDAR_CHANNELS,
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
@@ -83,7 +84,8 @@ class TravNet(nn.Module):
                 "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"
             )
         self.image_encoder = image_encoder
-        self.lidar = LidarCNN(N_LIDAR_CHANNELS, lidar_width, fusion_stride)
+        self.lidar_channels = tuple(lidar_channels)  # the ``lidar`` input's order (export records it)
+        self.lidar = LidarCNN(self.lidar_channels, lidar_width, fusion_stride)
         self.film = SpatialFiLM(feat_channels, feat_channels, hidden=feat_channels)
         self.refine = Refinement(feat_channels, n_refine)
         self.decoder_name = decoder
@@ -134,8 +136,10 @@ class TravNet(nn.Module):
 
     def check_inputs(self, image: torch.Tensor | None, lidar: torch.Tensor) -> None:
         """Raise ValueError with the expected shapes when image/lidar do not fit this network."""
-        if lidar.ndim != 4 or lidar.shape[1] != N_LIDAR_CHANNELS:
-            raise ValueError(f"lidar must be (B,{N_LIDAR_CHANNELS},H,W), got {tuple(lidar.shape)}")
+        n = len(self.lidar_channels)
+        if lidar.ndim != 4 or lidar.shape[1] != n:
+            raise ValueError(f"lidar must be (B,{n},H,W) with channels {list(self.lidar_channels)}, "
+                             f"got {tuple(lidar.shape)}")
         h, w = lidar.shape[-2:]
         if h % self.size_multiple or w % self.size_multiple:
             raise ValueError(f"lidar H, W must be multiples of {self.size_multiple}, got {h}x{w}")
@@ -221,6 +225,7 @@ def network_from_options(opts: NetworkOptions) -> TravNet:
         trav_coupling=opts.trav_coupling,
         decoder=opts.decoder,
         decoder_width=opts.decoder_width,
+        lidar_channels=tuple(opts.lidar_channels),
     )
 
 

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal, get_args
 
 from lightning_trav import InputError
+from lightning_trav.data.channels import LIDAR_CHANNELS, OPTIONAL_CHANNELS, check_lidar_channels
 
 Decoder = Literal["bilinear", "unet"]
 DECODERS: tuple[str, ...] = get_args(Decoder)
@@ -38,6 +39,9 @@ class NetworkOptions:
         decoder: "bilinear" predicts at the fusion grid and resizes the logits; "unet" upsamples F,
             joins the full-resolution LiDAR features and predicts both heads at the LiDAR grid.
         decoder_width: channels of the full-resolution decoder and heads ("unet" only).
+        lidar_channels: the LiDAR input channels in order: the default stack
+            (``data.channels.LIDAR_CHANNELS``), then any ground rasters (``OPTIONAL_CHANNELS``, e.g.
+            configs/ground.yaml); null: the default stack. Scenes must hold every raster named.
     """
 
     image_encoder: str = "small_cnn"
@@ -54,6 +58,7 @@ class NetworkOptions:
     trav_coupling: bool = True
     decoder: Decoder = "unet"
     decoder_width: int = 32
+    lidar_channels: list[str] | None = None
 
     def __post_init__(self) -> None:
         """Refuse a value of the wrong type or range, naming the key (a YAML string is not a bool)."""
@@ -77,6 +82,12 @@ class NetworkOptions:
             _bad("encoder_kwargs", self.encoder_kwargs, "a mapping or null")
         if self.decoder not in DECODERS:
             _bad("decoder", self.decoder, f"one of {list(DECODERS)}")
+        if self.lidar_channels is None:
+            self.lidar_channels = list(LIDAR_CHANNELS)  # recorded complete, whatever the default becomes
+        elif isinstance(self.lidar_channels, str) or not all(isinstance(c, str) for c in self.lidar_channels):
+            _bad("lidar_channels", self.lidar_channels, f"a list of channel names ({list(OPTIONAL_CHANNELS)} extra)")
+        else:
+            self.lidar_channels = list(check_lidar_channels(self.lidar_channels, f"{WHERE}.lidar_channels"))
 
     @classmethod
     def from_dict(cls, options: NetworkOptions | dict[str, Any] | None) -> NetworkOptions:
@@ -95,6 +106,7 @@ class NetworkOptions:
         out = asdict(self)
         if out["encoder_kwargs"] is not None:
             out["encoder_kwargs"] = dict(out["encoder_kwargs"])
+        out["lidar_channels"] = list(out["lidar_channels"])
         return out
 
 

@@ -23,7 +23,7 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
     a model exported before they were).
     """
     rng = np.random.default_rng(seed)
-    c = len(LIDAR_CHANNELS)
+    c = len(lidar_channels or LIDAR_CHANNELS)
     s = image_scale
     w_lidar = (0.3 * rng.standard_normal((1, c, 3, 3))).astype(np.float32)
     if lethal_water:

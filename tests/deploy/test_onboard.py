@@ -111,7 +111,7 @@ def test_bad_inputs(tiny_model, prepared_scenes, tmp_path, capsys) -> None:
     narrow = make_tiny_onnx(tmp_path / "g3.onnx", g_res=2.0, g_res_range=[1.5, 3.0])  # scene at 1 m: outside
     _fails(["--model", str(narrow), *base], out, capsys, "outside the model's training G_res 1.500-3.000 m")
     _fails(["--model", str(make_tiny_onnx(tmp_path / "ch.onnx", lidar_channels=["height"] * 8)), *base], out, capsys,
-           "channel order")
+           "must begin with the default channels")
     _fails(["--model", str(tiny_model), "--scene", str(tmp_path), *goal], out, capsys, "not a prepared scene")
     _fails(
         ["--model", str(tiny_model), "--scene", str(sc), "--goal-utm", "1.0,2.0"], out, capsys, "outside the costmap"

@@ -17,8 +17,8 @@ import numpy as np
 LOGIT_STD = 2.0  # target spread of logit_T: T covers ~0.05-0.95 on varied inputs
 
 
-def probe_inputs(h: int, w: int, image_scale: int, seed: int = 0):
-    """Smooth random imagery and LiDAR (torch tensors), structured like terrain rather than noise."""
+def probe_inputs(h: int, w: int, image_scale: int, seed: int = 0, channels: int = 8):
+    """Smooth random imagery and ``channels`` LiDAR channels (torch tensors), structured like terrain."""
     import torch
     import torch.nn.functional as F
 
@@ -29,7 +29,7 @@ def probe_inputs(h: int, w: int, image_scale: int, seed: int = 0):
         return F.interpolate(x, size=(hh, ww), mode="bilinear", align_corners=False)
 
     image = smooth(3, h * image_scale, w * image_scale)
-    lidar = smooth(8, h, w)
+    lidar = smooth(channels, h, w)
     lidar[:, 3:7] = (lidar[:, 3:7] > 0.7).float()  # OSM masks are binary
     lidar[:, 7] = 1.0  # valid
     return image, lidar
@@ -64,7 +64,7 @@ def spread_weights(net, seed: int = 0, logit_std: float = LOGIT_STD, film_std: f
         out.bias.copy_(noise(out.bias, 0.1))
     side = int(net.fixed_tile or 64)
     _calibrate_batchnorm(net, side, seed)
-    image, lidar = probe_inputs(side, side, int(net.image_scale), seed=seed + 1)
+    image, lidar = probe_inputs(side, side, int(net.image_scale), seed=seed + 1, channels=len(net.lidar_channels))
     head = net.trav_head.out
     with torch.no_grad():
         for _ in range(2):  # logit_T is affine in the head's last conv: the second pass only checks
@@ -87,7 +87,8 @@ def _calibrate_batchnorm(net, side: int, seed: int) -> None:
     net.train()
     with torch.no_grad():
         for k in range(2):
-            image, lidar = probe_inputs(side, side, int(net.image_scale), seed=seed + 100 + k)
+            image, lidar = probe_inputs(side, side, int(net.image_scale), seed=seed + 100 + k,
+                                         channels=len(net.lidar_channels))
             net(image, lidar)
     for m in bns:
         m.momentum = 0.1
@@ -114,7 +115,7 @@ def spread_stats(net, seed: int = 7) -> dict[str, float]:
     import torch
 
     h = w = int(net.fixed_tile or 64)
-    image, lidar = probe_inputs(h, w, int(net.image_scale), seed=seed)
+    image, lidar = probe_inputs(h, w, int(net.image_scale), seed=seed, channels=len(net.lidar_channels))
     with torch.no_grad():
         t = net.eval()(image, lidar)["traversability"].numpy()
         t_bgr = net(image.flip(1), lidar)["traversability"].numpy()
