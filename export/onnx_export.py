@@ -24,6 +24,7 @@ import onnx
 import torch
 from lightning_trav_export.onnx_validate import (
     example_inputs,
+    net_lidar_channels,
     parity_check,
     reduced_precision_error,
     reduced_precision_model,
@@ -93,7 +94,7 @@ def torch_to_onnx(net: nn.Module, path: Path, *, tile: int, dynamic: bool, opset
     """Run the chosen exporter on ``net`` (eval mode) at a ``tile`` x ``tile`` example into ``path``."""
     graph = InferenceGraph(net).eval()
     s = int(net.image_scale)
-    args = example_inputs(tile, tile, s, channels=len(net.lidar_channels))
+    args = example_inputs(tile, tile, s, channels=len(net_lidar_channels(net)))
     kw = {"input_names": list(INPUT_NAMES), "output_names": list(OUTPUT_NAMES), "opset_version": opset}
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # exporter deprecation / constant-folding chatter
@@ -162,7 +163,7 @@ def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset
     cfg = _jsonable(hparams)
     constraints = Constraints.from_dict(hparams.get("constraints") or None, "checkpoint hparams constraints")
     return ModelMeta(
-        lidar_channels=list(net.lidar_channels),
+        lidar_channels=list(net_lidar_channels(net)),
         image_mean=[float(v) for v in net.image_mean.flatten()],
         image_std=[float(v) for v in net.image_std.flatten()],
         image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),

@@ -17,6 +17,11 @@ from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
 from lightning_trav.runtime.session import ModelSession
 
 
+def net_lidar_channels(net: nn.Module) -> tuple[str, ...]:
+    """The LiDAR channels ``net`` takes (a wrapper without the attribute: the default stack)."""
+    return tuple(getattr(net, "lidar_channels", LIDAR_CHANNELS))
+
+
 def example_inputs(
     h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True, channels: int = N_LIDAR_CHANNELS
 ) -> tuple[torch.Tensor, ...]:
@@ -38,7 +43,7 @@ def example_inputs(
 def parity_check(net: nn.Module, onnx_path: str | Path, h: int, w: int, seed: int = 1) -> tuple[float, float]:
     """Max |onnxruntime - torch| on (traversability, path_logits) for one random h x w batch, on CPU."""
     image, lidar, start, goal = example_inputs(h, w, int(net.image_scale), seed=seed,
-                                               channels=len(net.lidar_channels))
+                                               channels=len(net_lidar_channels(net)))
     with torch.no_grad():
         ref = net.eval().cpu()(image, lidar, start, goal)
     sess = ModelSession(onnx_path, graph_opt="all")  # the options deploy runs with

@@ -14,6 +14,16 @@ fixed physical scale (so one weight means the same on every site):
 * ``off_way``: 1 where no OSM road, track or path is mapped (the OSM way prior);
 * ``water``: the OSM water mask.
 
+A scene with the ground model (``prepare``'s ``ground_*`` rasters, ``chm``, ``canopy_cover``) gets
+the same six features measured on the bare ground instead of on all LiDAR returns (a fair,
+stronger baseline: canopy and shrubs no longer read as steep, rough, stepped terrain):
+
+* ``slope``: ``ground_slope`` (Horn on the DTM over the vehicle footprint), / 45 degrees;
+* ``ruggedness``: ``ground_roughness`` (RMS residual of the DTM about a 3x3 plane), / 0.25 m;
+* ``step``: ``ground_step`` (largest DTM difference to an 8-neighbour), / 0.5 m;
+* ``vegetation``: the mean of ``canopy_cover`` and the vegetation height ``chm`` / 5 m;
+* ``water``: the OSM water mask or the LiDAR's ``water_evidence``, whichever is larger.
+
 Weights live on the simplex (they sum to 1) so the cost stays in [0, 1] and its scale against
 the planner's length term is fixed; the per-site sweep visits every simplex point of a grid
 (step 1/4 by default: 126 weightings for 6 features) and keeps the one whose optimal routes
@@ -39,6 +49,10 @@ GEOMETRIC_FEATURES = ("slope", "ruggedness", "step", "vegetation", "off_way", "w
 SLOPE_SCALE_RAD = math.radians(45.0)
 RUGGEDNESS_SCALE_M = 1.0
 STEP_SCALE_M = 0.5
+GROUND_ROUGHNESS_SCALE_M = 0.25  # plane residual (RMS): a few cm on a track, decimetres in rubble or ruts
+CHM_SCALE_M = 5.0  # vegetation this tall blocks the view and the way as much as vegetation gets to
+# The ground model's rasters the ground features read (scenes prepared before it lack them).
+GROUND_FEATURE_RASTERS = ("ground_slope", "ground_roughness", "ground_step", "chm", "canopy_cover", "water_evidence")
 # Baseline costs stay below the lethal threshold: a human may drive anywhere the map is wrong.
 MAX_BASELINE_COST = 0.99
 # Cost of a failed trajectory in the sweep's mean d_F: it must never make a weighting look good.
@@ -127,8 +141,42 @@ def step_height(z: np.ndarray) -> np.ndarray:
     return np.abs(_neighbour_diffs(np.asarray(z, np.float64))).max(axis=0)
 
 
-def geometric_features(scene: Scene) -> np.ndarray:
-    """(6, H, W) float32 features in [0, 1], in GEOMETRIC_FEATURES order."""
+def has_ground_features(scene: Scene) -> bool:
+    """True when the scene holds every ground-model raster the ground features read."""
+    return all(n in scene.rasters for n in GROUND_FEATURE_RASTERS)
+
+
+def _ground_raster(scene: Scene, name: str, empty: float = 0.0) -> np.ndarray:
+    """A ground raster as float64 with NaN (no LiDAR) filled from the nearest cell (``empty`` if none)."""
+    a = np.asarray(scene.rasters[name], np.float64)
+    return fill_nearest(a, f"{scene.path}/{name}.tif") if np.isfinite(a).any() else np.full(a.shape, empty)
+
+
+def ground_features(scene: Scene) -> np.ndarray:
+    """(6, H, W) float32 features in [0, 1] from the ground model, in GEOMETRIC_FEATURES order."""
+    r = scene.rasters
+    ways = (r["osm_road"] > 0) | (r["osm_track"] > 0) | (r["osm_path"] > 0)
+    veg = 0.5 * _ground_raster(scene, "canopy_cover") + 0.5 * np.clip(_ground_raster(scene, "chm") / CHM_SCALE_M, 0, 1)
+    water = np.maximum((r["osm_water"] > 0).astype(np.float64), _ground_raster(scene, "water_evidence"))
+    feats = [
+        _ground_raster(scene, "ground_slope") / SLOPE_SCALE_RAD,
+        _ground_raster(scene, "ground_roughness") / GROUND_ROUGHNESS_SCALE_M,
+        _ground_raster(scene, "ground_step") / STEP_SCALE_M,
+        veg,
+        (~ways).astype(np.float64),
+        water,
+    ]
+    return np.clip(np.stack(feats), 0.0, 1.0).astype(np.float32)
+
+
+def geometric_features(scene: Scene, ground: bool = True) -> np.ndarray:
+    """(6, H, W) float32 features in [0, 1], in GEOMETRIC_FEATURES order.
+
+    On the ground model when the scene has it and ``ground`` (:func:`ground_features`), else on
+    all returns (``height``, ``inv_intensity``: scenes prepared before the ground model).
+    """
+    if ground and has_ground_features(scene):
+        return ground_features(scene)
     r = scene.rasters
     z = fill_nearest(r["height"], f"{scene.path}/height.tif")
     res = scene.grid.res
