@@ -157,7 +157,7 @@ def scene_cost(session: ModelSession, scene: Scene, constraints: Constraints, ti
     trav = predict_scene(session, scene, tile, overlap, progress=progress, allow_res_mismatch=allow_res_mismatch)
     # float64 like the benchmark's learned costmap, so both plan on the same values (the float32
     # GeoTIFF rounds cells with T < 6e-8 to 1.0 = lethal; a robot reading it sees them as such).
-    return learned_planner_cost(trav, scene.rasters, constraints)
+    return learned_planner_cost(trav, scene.rasters, constraints, str(scene.path))
 
 
 def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], start, goal) -> Path:

@@ -102,7 +102,7 @@ def score_routes(
             out.maps[scene.scene_id] = t
         if not trajs:
             continue
-        cost = constrained_cost(1.0 - np.asarray(t, np.float64), scene.rasters, constraints)
+        cost = constrained_cost(1.0 - np.asarray(t, np.float64), scene.rasters, constraints, str(scene.path))
         for traj in trajs:
             res = evaluate_trajectory(cost, scene.grid, traj, settings, scene=scene.scene_id, metrics=False)
             if res.ok:

@@ -67,7 +67,7 @@ def planner_cost(m: Method, scene: Scene, constraints: Constraints) -> np.ndarra
         raise InputError(f"{scene.path}: costmap '{m.name}' has shape {c.shape}, scene grid is {scene.grid.shape}")
     if m.kind in UNCONSTRAINED_KINDS:
         return c
-    return apply_masks(c, constraint_masks(scene.rasters, constraints))
+    return apply_masks(c, constraint_masks(scene.rasters, constraints, str(scene.path)))
 
 
 @dataclass
@@ -137,7 +137,7 @@ TUNED_IN_SAMPLE = "in-sample: the evaluated trajectories (optimistic)"
 
 def _tuning_data(scene: Scene, config: RunConfig) -> SiteTrajectories:
     return SiteTrajectories(scene.scene_id, geometric_features(scene), scene.grid, queries(scene, config),
-                            constraint_masks(scene.rasters, config.constraints))
+                            constraint_masks(scene.rasters, config.constraints, str(scene.path)))
 
 
 def _sweep(site: str, data: list[SiteTrajectories], config: RunConfig) -> SweepResult:

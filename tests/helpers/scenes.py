@@ -45,12 +45,13 @@ def ground_model_rasters(
 ) -> dict[str, np.ndarray]:
     """The ground model's rasters (``channels.GROUND_RASTERS`` + ``dtm_filled``) from a DTM and a CHM.
 
-    What ``prepare`` writes, made here the simple way: slope by Horn's 3x3 differences, step the
-    largest difference to an 8-neighbour, roughness the ruggedness index, canopy cover 1 where the
-    vegetation is over CANOPY_M, ``water`` the water evidence (default none). NaN in ``dtm``
-    (no LiDAR) stays NaN in every float raster.
+    What ``prepare`` writes from the DTM (``data/ground_surface.py``: Horn slope over 3x3 cells,
+    step, plane roughness), the rest made here the simple way: canopy cover 1 where the vegetation
+    is over CANOPY_M, ``water`` the water evidence (default none). NaN in ``dtm`` (no LiDAR)
+    stays NaN in every float raster.
     """
-    from lightning_trav.benchmark.baselines import fill_nearest, horn_slope, step_height, terrain_ruggedness
+    from lightning_trav.benchmark.baselines import fill_nearest
+    from lightning_trav.data.ground_surface import horn_slope, max_step, plane_roughness
 
     dtm = np.asarray(dtm, np.float32)
     hole = ~np.isfinite(dtm)
@@ -61,8 +62,8 @@ def ground_model_rasters(
         "chm": np.asarray(chm, np.float32),
         "canopy_cover": (np.asarray(chm) > CANOPY_M).astype(np.float32),
         "ground_slope": horn_slope(z, res).astype(np.float32),
-        "ground_step": step_height(z).astype(np.float32),
-        "ground_roughness": (terrain_ruggedness(z) / 8.0).astype(np.float32),
+        "ground_step": max_step(z).astype(np.float32),
+        "ground_roughness": plane_roughness(z).astype(np.float32),
         "water_evidence": (np.zeros(dtm.shape) if water is None else np.asarray(water)).astype(np.float32),
     }
     for name, a in out.items():
