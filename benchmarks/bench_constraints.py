@@ -8,6 +8,10 @@ world of ``benchmarks/route_quality.sh``) and the world's hidden truth
 * ``driven``: share of driven cells (cells the scenes' trajectories pass through) made lethal
   (target: <= 2 %);
 * ``lethal``: share of all cells made lethal (for scale: the truth's own share is printed);
+* ``driven fp``: share of driven cells made lethal that are not truly lethal (the truth itself
+  makes some driven cells lethal: GPS noise beside ditches and streams, culverts of unmapped
+  tracks; these cells are the masks' own mistakes);
+* ``precision``: share of the cells made lethal that are truly lethal;
 * ``blocked``: share of the trajectories whose start and goal no passable path joins (after the
   benchmark's 5 m endpoint snap): queries the planner can no longer answer (target: <= 3 %).
 
@@ -37,7 +41,7 @@ import rasterio
 from rasterio.warp import Resampling, reproject
 from scipy import ndimage
 
-from lightning_trav.benchmark.protocol import resample_polyline
+from lightning_trav.data.rasterize import polyline_cells
 from lightning_trav.data.scene import list_scenes, load_scene
 from lightning_trav.runtime.constraints import LETHAL_COST, Constraints, constraint_masks
 
@@ -80,10 +84,8 @@ def driven_cells(scene) -> np.ndarray:
     """Boolean (H, W): cells any trajectory of the scene passes through (polylines at one cell)."""
     out = np.zeros(scene.grid.shape, bool)
     for t in scene.trajectories:
-        xy = resample_polyline(np.asarray(t["xy"], np.float64), scene.grid.res * 0.5)
-        r, c = scene.grid.world_to_cell(xy[:, 0], xy[:, 1])
-        ok = (r >= 0) & (r < out.shape[0]) & (c >= 0) & (c < out.shape[1])
-        out[r[ok], c[ok]] = True
+        r, c = polyline_cells(scene.grid, np.asarray(t["xy"], np.float64))
+        out[r, c] = True
     return out
 
 
@@ -108,17 +110,18 @@ def _txt(v: float | None) -> str:
 
 
 def score(data: list, c: Constraints, n_truth: int, n_driven: int, n_cells: int) -> tuple[float, ...]:
-    """(caught %, driven %, lethal %, blocked %) of thresholds ``c`` over the world's scenes."""
-    caught = driven = lethal = n_q = n_bad = 0
+    """(caught, driven, driven fp, lethal, precision, blocked) in % for thresholds ``c`` over the world's scenes."""
+    caught = driven = driven_fp = lethal = n_q = n_bad = 0
     for s, truth, drv, own in data:
         m = constraint_masks(s.rasters, c, s.scene_id).lethal | own
         caught += int((m & truth).sum())
         driven += int((m & drv).sum())
+        driven_fp += int((m & drv & ~truth).sum())
         lethal += int(m.sum())
         q, bad = blocked_queries(s, m)
         n_q, n_bad = n_q + q, n_bad + bad
-    return (100 * caught / max(n_truth, 1), 100 * driven / max(n_driven, 1), 100 * lethal / n_cells,
-            100 * n_bad / max(n_q, 1))
+    return (100 * caught / max(n_truth, 1), 100 * driven / max(n_driven, 1), 100 * driven_fp / max(n_driven, 1),
+            100 * lethal / n_cells, 100 * caught / max(lethal, 1), 100 * n_bad / max(n_q, 1))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,25 +156,32 @@ def main(argv: list[str] | None = None) -> int:
         print(f"learned cost >= {LETHAL_COST} by itself: {own} cells")
     print(f"targets: caught >= {TARGETS['caught']:.0f} %, driven <= {TARGETS['driven']:.0f} %, "
           f"blocked <= {TARGETS['blocked']:.0f} %")
-    print(f"| {'choice':<28} | caught % | driven % | lethal % | blocked % | constraints |")
-    print("|" + "|".join(["-" * 30, "-" * 10, "-" * 10, "-" * 10, "-" * 11, "-" * 13]) + "|")
+    print(f"| {'choice':<28} | caught % | driven % | driven fp % | lethal % | precision % | blocked % | constraints |")
+    print("|" + "|".join(["-" * 30, "-" * 10, "-" * 10, "-" * 13, "-" * 10, "-" * 13, "-" * 11, "-" * 13]) + "|")
     rows = [(label, c) for label, c in CHOICES]
     if not args.no_grid:
         rows += [(f"slope {_txt(a)} step {_txt(b)} water {_txt(w)}",
                   Constraints(max_slope_deg=a, max_step_m=b, water_evidence_min=w))
                  for a, b, w in itertools.product(GRID_SLOPE_DEG, GRID_STEP_M, GRID_WATER)]
-    best = None
+    best: list = [None, None]  # the best row by each choosing rule (see the end)
     for i, (label, c) in enumerate(rows):
-        caught, driven, lethal, blocked = score(data, c, n_truth, n_driven, n_cells)
+        caught, driven, driven_fp, lethal, precision, blocked = score(data, c, n_truth, n_driven, n_cells)
         changed = {k: v for k, v in c.to_dict().items() if v != getattr(Constraints(), k)}
-        print(f"| {label:<28} | {caught:8.1f} | {driven:8.2f} | {lethal:8.1f} | {blocked:9.1f} | "
-              f"{changed or 'defaults'} |")
-        meets = driven <= TARGETS["driven"] and blocked <= TARGETS["blocked"]
-        if i >= len(CHOICES) and meets and (best is None or caught > best[0]):
-            best = (caught, driven, blocked, label)
-    if best is not None:
-        print(f"chosen (most caught within the driven and blocked targets): {best[3]} "
-              f"(caught {best[0]:.1f} %, driven {best[1]:.2f} %, blocked {best[2]:.1f} %)")
+        print(f"| {label:<28} | {caught:8.1f} | {driven:8.2f} | {driven_fp:11.2f} | {lethal:8.1f} | "
+              f"{precision:11.1f} | {blocked:9.1f} | {changed or 'defaults'} |")
+        if i < len(CHOICES) or blocked > TARGETS["blocked"]:
+            continue
+        for rule, value in ((0, driven), (1, driven_fp)):
+            if value <= TARGETS["driven"] and (best[rule] is None or caught > best[rule][0]):
+                best[rule] = (caught, driven, driven_fp, blocked, label)
+    rules = ("within the driven and blocked targets",
+             "within the blocked target, driven cells not truly lethal <= the driven target (driven fp)")
+    for rule, b in enumerate(best):
+        if b is None:
+            print(f"no grid row catches anything {rules[rule]}")
+        else:
+            print(f"most caught {rules[rule]}: {b[4]} (caught {b[0]:.1f} %, driven {b[1]:.2f} %, "
+                  f"driven fp {b[2]:.2f} %, blocked {b[3]:.1f} %)")
     print(f"defaults: {Constraints().to_dict()}")
     return 0
 

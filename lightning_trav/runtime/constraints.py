@@ -57,9 +57,12 @@ class Constraints:
 
     water: bool = True  # OSM water polygons/lines are lethal
     water_crossings: bool = True  # ... except cells where a mapped road/track/path crosses them
-    water_evidence_min: float | None = 0.5  # LiDAR water_evidence at or above this is lethal; None: off
-    max_slope_deg: float | None = 30.0  # slope (radians raster, compared in degrees) above this is lethal; None: off
-    max_step_m: float | None = 0.5  # height step to an 8-neighbour above this is lethal; None: off
+    # Defaults measured on the synthetic training world (benchmarks/bench_constraints.py, docs/constraints.md):
+    # the grid row catching most truly lethal cells with <= 3 % of queries blocked and <= 2 % of
+    # driven cells wrongly made lethal.
+    water_evidence_min: float | None = 0.7  # LiDAR water_evidence at or above this is lethal; None: off
+    max_slope_deg: float | None = 25.0  # slope (radians raster, compared in degrees) above this is lethal; None: off
+    max_step_m: float | None = 1.5  # height step to an 8-neighbour above this is lethal; None: off
     terrain: str = "ground"  # slope/step on the ground model ("ground") or on all returns ("returns")
     no_lidar: str = "free"  # cells without LiDAR: "free" (cost as predicted), "unknown" (NaN) or "lethal"
     dilate_cells: int = 0  # grow the lethal mask by this many cells (robot footprint margin)

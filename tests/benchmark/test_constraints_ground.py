@@ -80,12 +80,12 @@ def test_water_evidence_is_lethal_except_under_a_mapped_way():
     r = _terrain_scene()
     ev = np.zeros((N, N), np.float32)
     ev[30:36, 10:14] = 0.9  # a pond the OSM does not map
-    ev[30:36, 20:24] = 0.1  # wet-looking ground, below the threshold
+    ev[30:36, 20:24] = 0.4  # wet-looking ground, below the threshold
     track = np.zeros((N, N), np.uint8)
     track[32, :] = 1
     r.update(water_evidence=ev, osm_track=track)
     lethal = constraint_masks(r, Constraints()).lethal
-    pond = ev > 0.5
+    pond = ev >= Constraints().water_evidence_min
     np.testing.assert_array_equal(lethal[30:36, 8:26], (pond & (track == 0))[30:36, 8:26])
     assert not constraint_masks(r, Constraints(water_evidence_min=None)).lethal[30:36].any()
     assert not constraint_masks(r, Constraints(water=False)).lethal[30:36].any()
