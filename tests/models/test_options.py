@@ -15,7 +15,8 @@ from lightning_trav.models.options import DECODERS, NetworkOptions
 def test_defaults_round_trip_through_a_plain_dict():
     kw = NetworkOptions().as_kwargs()
     assert type(kw) is dict and kw["decoder"] == "unet" and set(DECODERS) == {"bilinear", "unet"}
-    assert all(v is None or isinstance(v, (str, int, bool, dict)) for v in kw.values())  # weights_only-safe
+    assert all(v is None or isinstance(v, (str, int, bool, dict, list)) for v in kw.values())  # weights_only-safe
+    assert all(isinstance(c, str) for c in kw["lidar_channels"])
     assert NetworkOptions.from_dict(kw) == NetworkOptions()
     assert NetworkOptions.from_dict(None) == NetworkOptions()
 
