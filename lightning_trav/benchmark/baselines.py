@@ -14,14 +14,17 @@ fixed physical scale (so one weight means the same on every site):
 * ``off_way``: 1 where no OSM road, track or path is mapped (the OSM way prior);
 * ``water``: the OSM water mask.
 
-A scene with the ground model (``prepare``'s ``ground_*`` rasters, ``chm``, ``canopy_cover``) gets
-the same six features measured on the bare ground instead of on all LiDAR returns (a fair,
-stronger baseline: canopy and shrubs no longer read as steep, rough, stepped terrain):
+A scene with the ground model (``prepare``'s ``ground_*`` rasters) gets the terrain features
+measured on the bare ground instead of on all LiDAR returns (a fair baseline: canopy
+and shrubs no longer read as steep, rough, stepped terrain):
 
 * ``slope``: ``ground_slope`` (Horn on the DTM over the vehicle footprint), / 45 degrees;
 * ``ruggedness``: ``ground_roughness`` (RMS residual of the DTM about a 3x3 plane), / 0.25 m;
 * ``step``: ``ground_step`` (largest DTM difference to an 8-neighbour), / 0.5 m;
-* ``vegetation``: the mean of ``canopy_cover`` and the vegetation height ``chm`` / 5 m;
+* ``vegetation``: still the intensity cue. Measured on the unseen synthetic world (tuned on the
+  training world, docs/constraints.md), vegetation as the mean of ``canopy_cover`` and ``chm`` / 5 m
+  gave d_F@1 71.5 m against 43.3 m with the intensity cue: the drivers avoid shrubs and tall
+  grass, which the canopy height does not see, more than they avoid forest floor;
 * ``water``: the OSM water mask or the LiDAR's ``water_evidence``, whichever is larger.
 
 Weights live on the simplex (they sum to 1) so the cost stays in [0, 1] and its scale against
@@ -50,9 +53,8 @@ SLOPE_SCALE_RAD = math.radians(45.0)
 RUGGEDNESS_SCALE_M = 1.0
 STEP_SCALE_M = 0.5
 GROUND_ROUGHNESS_SCALE_M = 0.25  # plane residual (RMS): a few cm on a track, decimetres in rubble or ruts
-CHM_SCALE_M = 5.0  # vegetation this tall blocks the view and the way as much as vegetation gets to
 # The ground model's rasters the ground features read (scenes prepared before it lack them).
-GROUND_FEATURE_RASTERS = ("ground_slope", "ground_roughness", "ground_step", "chm", "canopy_cover", "water_evidence")
+GROUND_FEATURE_RASTERS = ("ground_slope", "ground_roughness", "ground_step", "water_evidence")
 # Baseline costs stay below the lethal threshold: a human may drive anywhere the map is wrong.
 MAX_BASELINE_COST = 0.99
 # Cost of a failed trajectory in the sweep's mean d_F: it must never make a weighting look good.
@@ -156,7 +158,8 @@ def ground_features(scene: Scene) -> np.ndarray:
     """(6, H, W) float32 features in [0, 1] from the ground model, in GEOMETRIC_FEATURES order."""
     r = scene.rasters
     ways = (r["osm_road"] > 0) | (r["osm_track"] > 0) | (r["osm_path"] > 0)
-    veg = 0.5 * _ground_raster(scene, "canopy_cover") + 0.5 * np.clip(_ground_raster(scene, "chm") / CHM_SCALE_M, 0, 1)
+    veg = r["inv_intensity"].astype(np.float64)
+    veg = fill_nearest(veg, f"{scene.path}/inv_intensity.tif") if np.isfinite(veg).any() else np.zeros(veg.shape)
     water = np.maximum((r["osm_water"] > 0).astype(np.float64), _ground_raster(scene, "water_evidence"))
     feats = [
         _ground_raster(scene, "ground_slope") / SLOPE_SCALE_RAD,

@@ -33,12 +33,12 @@ def test_ground_features_see_the_terrain_under_the_forest():
         assert _feature(ground, name)[FOREST][1:].max() < 0.05, name
     assert _feature(ground, "slope")[BANK].min() > 0.7  # 35 of 45 degrees
     assert _feature(ground, "step")[WALL].min() == 1.0  # 2 m over the 0.5 m scale
-    assert _feature(ground, "vegetation")[FOREST].min() == 1.0 and _feature(ground, "vegetation")[:12].max() == 0.0
+    np.testing.assert_array_equal(_feature(ground, "vegetation"), _feature(returns, "vegetation"))  # intensity cue
 
 
 def test_a_scene_without_the_ground_model_keeps_the_all_returns_features():
     full = _scene(_terrain_scene())
-    old = _scene({k: v for k, v in full.rasters.items() if k not in ("chm", "ground_step")})
+    old = _scene({k: v for k, v in full.rasters.items() if k not in ("ground_roughness", "ground_step")})
     assert not has_ground_features(old)
     np.testing.assert_array_equal(geometric_features(old), geometric_features(full, ground=False))
 
