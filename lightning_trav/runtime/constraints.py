@@ -60,7 +60,7 @@ class Constraints:
     # Defaults measured on the synthetic training world (benchmarks/bench_constraints.py, docs/constraints.md):
     # the grid row catching most truly lethal cells with <= 3 % of queries blocked and <= 2 % of
     # driven cells wrongly made lethal.
-    water_evidence_min: float | None = 0.7  # LiDAR water_evidence at or above this is lethal; None: off
+    water_evidence_min: float | None = 0.3  # LiDAR water_evidence at or above this is lethal; None: off
     max_slope_deg: float | None = 25.0  # slope (radians raster, compared in degrees) above this is lethal; None: off
     max_step_m: float | None = 1.5  # height step to an 8-neighbour above this is lethal; None: off
     terrain: str = "ground"  # slope/step on the ground model ("ground") or on all returns ("returns")

@@ -80,7 +80,7 @@ def test_water_evidence_is_lethal_except_under_a_mapped_way():
     r = _terrain_scene()
     ev = np.zeros((N, N), np.float32)
     ev[30:36, 10:14] = 0.9  # a pond the OSM does not map
-    ev[30:36, 20:24] = 0.4  # wet-looking ground, below the threshold
+    ev[30:36, 20:24] = 0.1  # wet-looking ground, below the threshold
     track = np.zeros((N, N), np.uint8)
     track[32, :] = 1
     r.update(water_evidence=ev, osm_track=track)
