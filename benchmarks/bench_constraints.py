@@ -41,7 +41,7 @@ import rasterio
 from rasterio.warp import Resampling, reproject
 from scipy import ndimage
 
-from lightning_trav.data.rasterize import polyline_cells
+from lightning_trav.data.raw.rasterize import polyline_cells
 from lightning_trav.data.scene import list_scenes, load_scene
 from lightning_trav.runtime.constraints import LETHAL_COST, Constraints, constraint_masks
 

@@ -31,8 +31,8 @@ sys.path.insert(0, str(ROOT))  # this checkout first, before an installed copy (
 
 from lightning_trav.benchmark.agreement import agreement  # noqa: E402
 from lightning_trav.benchmark.external import load_external_costmap  # noqa: E402
-from lightning_trav.data.dataset import RandomIndexSampler, SceneDataset, TravDataset  # noqa: E402
 from lightning_trav.data.scene import list_scenes, read_meta  # noqa: E402
+from lightning_trav.data.training.dataset import RandomIndexSampler, SceneDataset, TravDataset  # noqa: E402
 from lightning_trav.module import TravTask  # noqa: E402
 from lightning_trav.priors import estimate_class_prior  # noqa: E402
 

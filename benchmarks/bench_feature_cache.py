@@ -22,8 +22,8 @@ from torch.utils.data import DataLoader
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout: this tree's package first
 
-from lightning_trav.data.dataset import RandomIndexSampler, TravDataset  # noqa: E402
-from lightning_trav.data.splits import scene_split  # noqa: E402
+from lightning_trav.data.training.dataset import RandomIndexSampler, TravDataset  # noqa: E402
+from lightning_trav.data.training.splits import scene_split  # noqa: E402
 from lightning_trav.models.dinov3 import create_dinov3  # noqa: E402
 from lightning_trav.module import TravTask  # noqa: E402
 

@@ -8,7 +8,7 @@ prepares both, and prints
    on cells with at most 1 m of true relief in their 3x3 neighbourhood, in the open and under
    tree canopy (truth/<id>_landcover.tif codes 0 and 1), beside the mean-height raster
    (height.tif, what every LiDAR raster was computed from before) read as ground;
-2. the ground filter candidates on the unclassified clouds: the SMRF of data/ground_filter.py
+2. the ground filter candidates on the unclassified clouds: the SMRF of data/ground/filter.py
    and, when the package is importable, the cloth simulation filter (PyPI
    ``cloth-simulation-filter``), each through the same per-cell DTM, with their time;
 3. ``prepare`` time per scene (one worker) with the ground model, the ground step's time and
@@ -100,10 +100,10 @@ def synth(out: Path, scenes: int, seed: int, unclassified: bool) -> None:
 
 def timed_prepare(raw: Path, out: Path) -> tuple[float, float, int]:
     """Prepare ``raw`` into ``out`` with one worker: (total s, ground step s incl. its files, scenes)."""
-    from lightning_trav.data import prepare_steps
     from lightning_trav.data.channels import GROUND_MASK, GROUND_RASTERS
-    from lightning_trav.data.prepare import prepare
-    from lightning_trav.data.prepare_config import PrepareConfig
+    from lightning_trav.data.prepare import steps as prepare_steps
+    from lightning_trav.data.prepare.config import PrepareConfig
+    from lightning_trav.data.prepare.pipeline import prepare
 
     spent = [0.0]
     model, write = prepare_steps.ground_model, prepare_steps.write_geotiff
@@ -157,9 +157,9 @@ def csf_ground(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray | None
 
 def candidates(raw_u: Path, scenes_u: Path, raw_truth: Path, use_csf: bool) -> dict[str, dict]:
     """DTM RMSE and time of each filter on the unclassified clouds, on the prepared scenes' grids."""
-    from lightning_trav.data.ground import WATER_CLASS, ground_rasters
-    from lightning_trav.data.ground_filter import smrf_ground
-    from lightning_trav.data.lidar import read_lidar
+    from lightning_trav.data.ground.filter import smrf_ground
+    from lightning_trav.data.ground.model import WATER_CLASS, ground_rasters
+    from lightning_trav.data.raw.lidar import read_lidar
     from lightning_trav.data.scene import read_meta
 
     filters = {"smrf": lambda p, grid: smrf_ground(p.x, p.y, p.z, grid)}

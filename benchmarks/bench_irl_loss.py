@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import yaml
 
-from lightning_trav.data.heatmaps import gaussian_heatmap
+from lightning_trav.data.training.heatmaps import gaussian_heatmap
 from lightning_trav.losses import TravLoss
 from lightning_trav.losses.maxent_irl import default_iterations
 from lightning_trav.models.network import build_network

@@ -1,6 +1,6 @@
 """LiDAR benchmark: LAZ decoding and rasterisation throughput (points/s) and peak memory.
 
-Prints, side by side in one run, ``lightning_trav.data.lidar_raster.rasterize_points`` and the
+Prints, side by side in one run, ``lightning_trav.data.raw.lidar_raster.rasterize_points`` and the
 issue's reference -- a straightforward numpy version (np.unique voxels + bincount sums +
 batched eigh) -- on the same synthetic clouds (default 5 M and 20 M points at 20 pts/m^2, a
 USGS-3DEP-like density: 20 M points is a 1 km^2 tile), plus LAZ decoding (lazrs, single-thread
@@ -143,7 +143,7 @@ def child(task: str, n: int, path: str | None) -> dict:
     """One measurement, in this (fresh) process."""
     import numba
 
-    from lightning_trav.data.lidar_raster import rasterize_points
+    from lightning_trav.data.raw.lidar_raster import rasterize_points
 
     if task in ("ours", "reference"):
         x, y, z, inten = synthetic_cloud(n)
@@ -164,7 +164,7 @@ def child(task: str, n: int, path: str | None) -> dict:
                 "median_slope_deg": float(np.degrees(np.nanmedian(slope))), "threads": numba.get_num_threads()}
     import laspy
 
-    from lightning_trav.data.lidar import read_lidar
+    from lightning_trav.data.raw.lidar import read_lidar
 
     with PeakRSS() as mem:
         t0, c0 = time.perf_counter(), _cpu()

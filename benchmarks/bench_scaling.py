@@ -40,7 +40,7 @@ import json, resource, sys, time, warnings
 t_start = time.perf_counter()
 import torch
 from lightning.pytorch import Callback, Trainer
-from lightning_trav.data.datamodule import TravDataModule
+from lightning_trav.data.training.datamodule import TravDataModule
 from lightning_trav.module import TravTask
 warnings.filterwarnings("ignore")
 torch.set_num_threads(int(sys.argv[6]))

@@ -48,7 +48,7 @@ from lightning_trav.benchmark.baselines import height_costmap, uniform_costmap
 from lightning_trav.benchmark.external import load_external_costmap
 from lightning_trav.benchmark.runner import Method, RunConfig, planner_cost, queries
 from lightning_trav.data.scene import load_scene
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.splits import scene_split
 from lightning_trav.geo.crs import transformer
 from lightning_trav.planning.line_of_sight import blocked_cells, segment_cells
 from lightning_trav.runtime.constraints import Constraints

@@ -92,7 +92,7 @@ world unseen 1 "$UNSEEN"
 # test; the unseen world is all test.
 $PY - "$OUT" <<'EOF'
 import sys
-from lightning_trav.data.splits import make_splits, scene_entries, write_split_file
+from lightning_trav.data.training.splits import make_splits, scene_entries, write_split_file
 out = sys.argv[1]
 ids = [e["id"] for e in scene_entries(f"{out}/train/scenes") if e["labeled"]]
 write_split_file(f"{out}/train_split.json", make_splits(ids, val_fraction=0.2, test_fraction=0.0, seed=0))

@@ -31,7 +31,7 @@ from lightning_trav.benchmark.baselines import (
 from lightning_trav.benchmark.protocol import PlanSettings
 from lightning_trav.benchmark.runner import RunConfig, queries
 from lightning_trav.data.scene import load_scene
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.splits import scene_split
 
 
 def _data(root: Path, split: str, split_file: Path, config: RunConfig) -> list[SiteTrajectories]:

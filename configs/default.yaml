@@ -56,7 +56,7 @@ model:
     val_routes: 16
     val_maps: 2
 data:
-  class_path: lightning_trav.data.datamodule.TravDataModule
+  class_path: lightning_trav.data.training.datamodule.TravDataModule
   init_args:
     scenes_root: data/synth_default/scenes
     crop: 64

@@ -62,7 +62,7 @@ model:
     predict_tile: 1024
     predict_overlap: 128
 data:
-  class_path: lightning_trav.data.datamodule.TravDataModule
+  class_path: lightning_trav.data.training.datamodule.TravDataModule
   init_args:
     scenes_root: data/scenes
     crop: 1024

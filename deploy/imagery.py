@@ -43,7 +43,7 @@ def _bilinear_resize_axis(x: np.ndarray, n_out: int, axis: int) -> np.ndarray:
 def imagery_at_scale(rgb: np.ndarray, img_factor: int, image_scale: int, source: str) -> np.ndarray:
     """Scene imagery at the model's ``image_scale`` px per cell, resampled as training does.
 
-    As ``lightning_trav.data.dataset.resample_imagery``: area mean down, bilinear up, any ratio;
+    As ``lightning_trav.data.training.dataset.resample_imagery``: area mean down, bilinear up, any ratio;
     float32 [0, 1] when resampled, the uint8 original otherwise (tiled inference scales uint8
     tiles itself).
     """

@@ -55,7 +55,7 @@ from lightning_trav.cli.pair_args import join_pair_values, parse_pair
 from lightning_trav.cli.parsers import command_parser
 from lightning_trav.cli_errors import run_cli
 from lightning_trav.data.channels import build_lidar_stack, check_lidar_channels, missing_channels
-from lightning_trav.data.prepare_workers import terminate_on_sigterm
+from lightning_trav.data.prepare.workers import terminate_on_sigterm
 from lightning_trav.data.scene import Scene, load_scene
 from lightning_trav.geo.crs import linear_unit_to_metres
 from lightning_trav.geo.raster_io import atomic_path

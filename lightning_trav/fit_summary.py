@@ -60,7 +60,7 @@ class FitSummary(Callback):
         dm = trainer.datamodule
         if not trainer.is_global_zero or dm is None or not hasattr(dm, "splits"):
             return
-        from lightning_trav.data.splits import scene_entries
+        from lightning_trav.data.training.splits import scene_entries
 
         splits = dm.splits()
         sites = {e["id"]: e["site"] for e in scene_entries(dm.scenes_root) if e.get("site")}

@@ -11,7 +11,7 @@ import torch
 from lightning.pytorch import LightningModule
 
 from lightning_trav import InputError
-from lightning_trav.data.feature_cache import FeatureCache, cache_key
+from lightning_trav.data.training.feature_cache import FeatureCache, cache_key
 from lightning_trav.losses.options import LossOptions
 from lightning_trav.models.options import NetworkOptions
 

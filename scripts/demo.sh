@@ -38,7 +38,7 @@ $PY -m lightning_trav export --ckpt "$CKPT" --out "$OUT/model.onnx"
 
 echo "== 6/6 onboard: route on a held-out scene -> $OUT/onboard"
 TEST_SCENE=$($PY -c "
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.splits import scene_split
 print(scene_split('$OUT/scenes', 'test')[0])")
 $PY -m lightning_trav onboard --model "$OUT/model.onnx" --scene "$TEST_SCENE" --out "$OUT/onboard"
 

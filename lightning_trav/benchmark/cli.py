@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _scene_dirs(scenes: Path, split: str, split_file: Path | None, seed: int) -> list[Path]:
-    from lightning_trav.data.splits import scene_split
+    from lightning_trav.data.training.splits import scene_split
 
     return scene_split(scenes, split, split_file=split_file, seed=seed)
 

@@ -38,7 +38,7 @@ def model_imagery(scene: Scene, scale: int) -> np.ndarray:
     if int(scene.meta.img_factor) == int(scale):
         return scene.rgb
     from lightning_trav.data.channels import rgb_to_float
-    from lightning_trav.data.dataset import resample_imagery  # the training-time resampling
+    from lightning_trav.data.training.dataset import resample_imagery  # the training-time resampling
 
     h, w = scene.grid.shape
     return resample_imagery(rgb_to_float(scene.rgb), (h * scale, w * scale)).numpy()

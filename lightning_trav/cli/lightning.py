@@ -51,7 +51,7 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
 
     from lightning.pytorch.cli import LightningCLI
 
-    from lightning_trav.data.datamodule import TravDataModule
+    from lightning_trav.data.training.datamodule import TravDataModule
     from lightning_trav.fit_summary import FitSummary
     from lightning_trav.learning_curves import LearningCurves
     from lightning_trav.module import TravTask

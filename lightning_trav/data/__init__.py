@@ -1,4 +1,10 @@
-"""Data: raw readers and rasterisers, prepare, synthetic worlds, scenes on disk, torch datasets.
+"""Data, by job; the scene format (``scene``, ``channels``) is the contract between them.
 
-Submodules that need torch (``dataset``, ``datamodule``) are imported explicitly, never here.
+- ``raw``: reading raw files (LAS/LAZ and its rasters, orthophotos, OSM, GPS traces);
+- ``ground``: the ground model from the LiDAR points (ground filter, terrain, vegetation, water);
+- ``prepare``: the pipeline from raw files to one co-registered scene per stem, with its site;
+- ``training``: scenes to torch datasets (windows, splits, heat maps, feature caches).
+
+Submodules that need torch (``training.dataset``, ``training.datamodule``) are imported
+explicitly, never here.
 """

@@ -11,7 +11,7 @@ from lightning_trav import InputError
 # Per-scene GeoTIFFs that `prepare` writes on the LiDAR grid (file stem -> meaning).
 LIDAR_RASTERS = ("height", "slope", "inv_intensity")
 OSM_MASKS = ("osm_road", "osm_track", "osm_path", "osm_water")
-# The ground model `prepare` writes beside them (data/ground.py; float32, NaN beyond the survey);
+# The ground model `prepare` writes beside them (data/ground/model.py; float32, NaN beyond the survey);
 # scenes prepared before it lack these files and still load.
 GROUND_RASTERS = ("dtm", "chm", "canopy_cover", "ground_slope", "ground_step", "ground_roughness", "water_evidence")
 GROUND_MASK = "dtm_filled"  # uint8 1 where the cell had no ground return and dtm is interpolated

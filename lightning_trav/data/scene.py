@@ -9,7 +9,7 @@ Layout of ``SCENES/<scene_id>/``::
     inv_intensity.tif    float32 1 - normalised intensity in [0, 1], nodata NaN
     valid.tif            uint8 1 where the cell holds enough LiDAR points
     dtm.tif, chm.tif, canopy_cover.tif, ground_slope.tif, ground_step.tif, ground_roughness.tif,
-    water_evidence.tif   float32 ground model (data/ground.py), NaN beyond the survey
+    water_evidence.tif   float32 ground model (data/ground/model.py), NaN beyond the survey
     dtm_filled.tif       uint8 1 where dtm was interpolated (no ground return in the cell)
                          (the ground files are optional: scenes prepared before them lack them)
     osm_road.tif, osm_track.tif, osm_path.tif, osm_water.tif   uint8 masks
@@ -80,7 +80,7 @@ class SceneMeta:
     traces_dropped: list = field(default_factory=list)  # [{"file", "name", "reason"}]
     sources: dict = field(default_factory=dict)  # modality -> source file
     extra: dict = field(default_factory=dict)
-    site: str | None = None  # region of the scene (data/sites.py); None: the scene is its own site
+    site: str | None = None  # region of the scene (data/prepare/sites.py); None: the scene is its own site
     # how the ground model was made: {"source": "classes" | "filter", "classes" | "filter" + "params",
     # "interpolation", "filled_share", "ground_share", ...}; {} in a scene prepared before it
     ground: dict = field(default_factory=dict)

@@ -1,6 +1,6 @@
 """Writers for the raw dataset layout: LAZ (LAS 1.4), GPKG (OSM-like layers), KML, GPX, JSON.
 
-Trace formats (what ``lightning_trav.data.trace_read`` reads):
+Trace formats (what ``lightning_trav.data.raw.trace_read`` reads):
 - KML 2.2: one ``<Placemark>`` per trace holding a ``<gx:Track>`` with one ``<when>`` (ISO 8601
   UTC, ``Z``) per ``<gx:coord>`` (``lon lat alt``, WGS84, altitude metres), in order.
 - GPX 1.1: one ``<trk>`` per trace, one ``<trkseg>``, ``<trkpt lat= lon=>`` with ``<ele>`` and

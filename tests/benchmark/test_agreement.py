@@ -17,7 +17,7 @@ from lightning_trav.benchmark.agreement import (
 )
 from lightning_trav.benchmark.cli import cli
 from lightning_trav.data.scene import load_scene
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.splits import scene_split
 from lightning_trav.geo.raster_io import write_geotiff
 
 

@@ -12,7 +12,7 @@ from lightning_trav.benchmark.cli import cli
 from lightning_trav.benchmark.protocol import ROW_COLUMNS
 from lightning_trav.benchmark.stats import SUMMARY_COLUMNS
 from lightning_trav.data.scene import load_scene
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.splits import scene_split
 from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.geo.raster_io import write_geotiff
 from lightning_trav.planning import frechet

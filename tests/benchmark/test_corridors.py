@@ -128,7 +128,7 @@ def test_grouping_matches_the_synthetic_truth(tmp_path):
     """
     import json
 
-    from lightning_trav.data.prepare_cli import cli as prepare_cli
+    from lightning_trav.data.prepare.cli import cli as prepare_cli
     from lightning_trav.data.scene import list_scenes, load_scene
     from lightning_trav.synth.config import SynthConfig
     from lightning_trav.synth.world import generate_world

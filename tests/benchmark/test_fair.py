@@ -17,7 +17,7 @@ from lightning_trav.benchmark import runner
 from lightning_trav.benchmark.cli import cli
 from lightning_trav.benchmark.protocol import evaluate_trajectory
 from lightning_trav.data.scene import load_scene
-from lightning_trav.data.splits import split_ids
+from lightning_trav.data.training.splits import split_ids
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.planning import PlannerSettings, frechet, plan_routes

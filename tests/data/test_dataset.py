@@ -9,14 +9,14 @@ import pytest
 import torch
 
 from lightning_trav import InputError
-from lightning_trav.data.dataset import (
+from lightning_trav.data.training.dataset import (
     RandomIndexSampler,
     SceneDataset,
     TravDataset,
     apply_transform,
 )
-from lightning_trav.data.splits import scene_split
-from lightning_trav.data.windows import take_window
+from lightning_trav.data.training.splits import scene_split
+from lightning_trav.data.training.windows import take_window
 from tests.helpers.scenes import make_prepared_scene
 
 TRACK_RGB = np.array([170, 150, 120]) / 255.0  # colour the helper paints on OSM tracks

@@ -1,4 +1,4 @@
-"""The ground model (data/ground.py): a known plane under a canopy, water evidence, old scenes, prepare, synth truth."""
+"""The ground model (data/ground/): a known plane under a canopy, water evidence, old scenes, prepare, synth truth."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from rasterio.crs import CRS
 
 from lightning_trav.data.channels import GROUND_MASK, GROUND_RASTERS
-from lightning_trav.data.ground import ground_model
-from lightning_trav.data.lidar import LidarPoints
+from lightning_trav.data.ground.model import ground_model
+from lightning_trav.data.raw.lidar import LidarPoints
 from lightning_trav.data.scene import META_FILE, OPTIONAL_RASTERS, list_scenes, load_scene
 from lightning_trav.geo.grid import SceneGrid
 
@@ -150,7 +150,7 @@ def test_cells_beyond_the_survey_are_nan():
 
 
 def _synth_prepared(tmp_path: Path, unclassified: bool, name: str) -> Path:
-    from lightning_trav.data.prepare_cli import cli
+    from lightning_trav.data.prepare.cli import cli
     from lightning_trav.synth.config import SynthConfig
     from lightning_trav.synth.world import generate_world
 
@@ -230,8 +230,8 @@ def test_old_scene_without_ground_loads(tmp_path):
 
 def test_ground_footprint_flag(tmp_path, capsys):
     # --ground-footprint sets the slope's baseline (recorded, and part of the fingerprint); 0 is refused.
-    from lightning_trav.data.ground import footprint_step
-    from lightning_trav.data.prepare_cli import cli
+    from lightning_trav.data.ground.model import footprint_step
+    from lightning_trav.data.prepare.cli import cli
     from tests.helpers.raw_data import write_raw_scene
 
     raw = tmp_path / "raw"
@@ -250,7 +250,7 @@ def test_ground_footprint_flag(tmp_path, capsys):
 
 
 def test_fill_holes_keeps_known_cells_and_bridges_a_plane():
-    from lightning_trav.data.ground_surface import fill_holes
+    from lightning_trav.data.ground.surface import fill_holes
 
     rows, cols = np.mgrid[0:40, 0:40]
     plane_z = 0.3 * cols - 0.2 * rows

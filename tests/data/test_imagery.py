@@ -10,7 +10,7 @@ from pyproj import Transformer
 from rasterio.crs import CRS
 
 from lightning_trav import InputError
-from lightning_trav.data.imagery import check_covers, coverage_mask, imagery_info, warp_imagery
+from lightning_trav.data.raw.imagery import check_covers, coverage_mask, imagery_info, warp_imagery
 from lightning_trav.geo.grid import SceneGrid
 from tests.helpers.raw_data import write_tif
 

@@ -11,8 +11,8 @@ from pyproj import Transformer
 from rasterio.crs import CRS
 
 from lightning_trav import InputError
-from lightning_trav.data.lidar import choose_g_res, point_density, read_lidar
-from lightning_trav.data.lidar_raster import rasterize_points
+from lightning_trav.data.raw.lidar import choose_g_res, point_density, read_lidar
+from lightning_trav.data.raw.lidar_raster import rasterize_points
 from lightning_trav.geo.grid import SceneGrid
 from tests.helpers.raw_data import write_las
 
@@ -254,7 +254,7 @@ def test_coordinates_the_crs_cannot_place(tmp_path, crs, coord):
 
 def test_reprojection_beyond_stale_header_bounds(tmp_path):
     # a writer that left the header bounds too small: points past them are still reprojected exactly
-    from lightning_trav.data.lidar import PointReprojector
+    from lightning_trav.data.raw.lidar import PointReprojector
 
     to_ft = Transformer.from_crs(4326, 2992, always_xy=True)
     cx, cy = to_ft.transform(-123.07, 44.05)

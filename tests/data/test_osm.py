@@ -11,7 +11,7 @@ import pytest
 import shapely
 
 from lightning_trav import InputError
-from lightning_trav.data.osm import (
+from lightning_trav.data.raw.osm import (
     MASKS,
     OsmFeatures,
     osm_summary,
@@ -20,7 +20,7 @@ from lightning_trav.data.osm import (
     way_class,
     way_width_m,
 )
-from lightning_trav.data.rasterize import polyline_cells
+from lightning_trav.data.raw.rasterize import polyline_cells
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, transformer, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from lightning_trav.data.prepare_cli import cli
-from lightning_trav.data.prepare_sources import find_scenes
+from lightning_trav.data.prepare.cli import cli
+from lightning_trav.data.prepare.sources import find_scenes
 from lightning_trav.data.scene import list_scenes, load_scene
 from tests.helpers.raw_data import UTM10, scene_origin, write_las, write_raw_scene, write_tif
 
@@ -197,7 +197,7 @@ def test_autzen_real(real_data, tmp_path, capsys):
     # co-registration: the points' own RGB matches the warped orthophoto best at zero offset
     import laspy
 
-    from lightning_trav.data.lidar import read_lidar
+    from lightning_trav.data.raw.lidar import read_lidar
 
     src = real_data / "autzen"
     las = laspy.read(src / "autzen_trim.laz")

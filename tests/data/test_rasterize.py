@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from lightning_trav.data.rasterize import (
+from lightning_trav.data.raw.rasterize import (
     endpoint_cells,
     polyline_cells,
     trajectory_count,
@@ -91,6 +91,6 @@ def test_nan_points_are_ignored_and_bad_shapes_rejected() -> None:
 def test_imports_without_torch() -> None:
     code = (
         "import sys; sys.modules['torch'] = None\n"
-        "import lightning_trav.data.rasterize, lightning_trav.data.traces, lightning_trav.data.osm\n"
+        "import lightning_trav.data.raw.rasterize, lightning_trav.data.raw.traces, lightning_trav.data.raw.osm\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

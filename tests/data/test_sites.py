@@ -7,9 +7,9 @@ import json
 import pytest
 
 from lightning_trav import InputError
-from lightning_trav.data.prepare_cli import cli
+from lightning_trav.data.prepare.cli import cli
+from lightning_trav.data.prepare.sites import assign_sites, cluster_sites, haversine_km, read_sites_file
 from lightning_trav.data.scene import read_meta
-from lightning_trav.data.sites import assign_sites, cluster_sites, haversine_km, read_sites_file
 from tests.data.test_prepare import write_scene
 
 

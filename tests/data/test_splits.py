@@ -9,7 +9,7 @@ import pytest
 from shapely.geometry import box
 
 from lightning_trav import InputError
-from lightning_trav.data.splits import (
+from lightning_trav.data.training.splits import (
     footprint_groups,
     load_split_file,
     make_splits,

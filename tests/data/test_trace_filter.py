@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lightning_trav.data.traces import (
+from lightning_trav.data.raw.traces import (
     Trace,
     TraceFilterConfig,
     augment_trajectories,

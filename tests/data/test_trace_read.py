@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lightning_trav import InputError
-from lightning_trav.data.traces import (
+from lightning_trav.data.raw.traces import (
     Trace,
     filter_traces,
     parse_time,

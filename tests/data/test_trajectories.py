@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import shapely
 
-from lightning_trav.data.osm import OsmFeatures
-from lightning_trav.data.rasterize import polyline_cells
-from lightning_trav.data.scene import load_trajectories
-from lightning_trav.data.traces import (
+from lightning_trav.data.raw.osm import OsmFeatures
+from lightning_trav.data.raw.rasterize import polyline_cells
+from lightning_trav.data.raw.traces import (
     TraceFilterConfig,
     Trajectory,
     augment_trajectories,
@@ -22,6 +21,7 @@ from lightning_trav.data.traces import (
     traces_to_trajectories,
     trajectories_geojson,
 )
+from lightning_trav.data.scene import load_trajectories
 from tests.helpers.gps_traces import (
     GRID,
     X0,

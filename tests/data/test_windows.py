@@ -14,10 +14,10 @@ from torch.utils.data import DataLoader
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
-from lightning_trav.data.dataset import RandomIndexSampler, SceneDataset, TravDataset, apply_transform
 from lightning_trav.data.scene import TRAJ_COUNT_FILE, Scene, load_scene
-from lightning_trav.data.splits import scene_split
-from lightning_trav.data.windows import OPEN_RASTERS, OpenRasters, open_scene, read_window, take_window
+from lightning_trav.data.training.dataset import RandomIndexSampler, SceneDataset, TravDataset, apply_transform
+from lightning_trav.data.training.splits import scene_split
+from lightning_trav.data.training.windows import OPEN_RASTERS, OpenRasters, open_scene, read_window, take_window
 from tests.helpers.scenes import make_prepared_scene
 
 KEYS = ("image", "lidar", "start", "goal", "traj_mask", "traj_agg", "window", "transform")

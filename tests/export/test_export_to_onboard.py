@@ -70,7 +70,7 @@ def test_exported_model_plans_on_held_out_scene(small_ckpt, small_onnx, prepared
 
 @pytest.mark.real
 def test_onboard_plans_on_prepared_autzen(real_data: Path, small_onnx, tmp_path) -> None:
-    from lightning_trav.data.prepare_cli import cli as prepare
+    from lightning_trav.data.prepare.cli import cli as prepare
     from tests.helpers.scenes import autzen_raw_layout
 
     raw = autzen_raw_layout(real_data, tmp_path / "raw")

@@ -7,7 +7,7 @@ import pytest
 from lightning_trav_deploy.imagery import imagery_at_scale
 
 from lightning_trav.data.channels import rgb_to_float
-from lightning_trav.data.dataset import resample_imagery
+from lightning_trav.data.training.dataset import resample_imagery
 
 
 @pytest.mark.parametrize(

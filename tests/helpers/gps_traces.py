@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lightning_trav.data.traces import Trace
+from lightning_trav.data.raw.traces import Trace
 from lightning_trav.geo.crs import from_wgs84, to_wgs84, utm_crs_for
 from lightning_trav.geo.grid import SceneGrid
 

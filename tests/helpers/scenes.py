@@ -45,13 +45,13 @@ def ground_model_rasters(
 ) -> dict[str, np.ndarray]:
     """The ground model's rasters (``channels.GROUND_RASTERS`` + ``dtm_filled``) from a DTM and a CHM.
 
-    What ``prepare`` writes from the DTM (``data/ground_surface.py``: Horn slope over 3x3 cells,
+    What ``prepare`` writes from the DTM (``data/ground/surface.py``: Horn slope over 3x3 cells,
     step, plane roughness), the rest made here the simple way: canopy cover 1 where the vegetation
     is over CANOPY_M, ``water`` the water evidence (default none). NaN in ``dtm`` (no LiDAR)
     stays NaN in every float raster.
     """
     from lightning_trav.benchmark.baselines import fill_nearest
-    from lightning_trav.data.ground_surface import horn_slope, max_step, plane_roughness
+    from lightning_trav.data.ground.surface import horn_slope, max_step, plane_roughness
 
     dtm = np.asarray(dtm, np.float32)
     hole = ~np.isfinite(dtm)
@@ -81,7 +81,7 @@ def make_prepared_scene(
     ``ground`` also writes the ground model (:func:`ground_model_rasters`): the DTM is ``height``
     less the vegetation (the mean of all returns sits above the ground where plants grow).
     """
-    from lightning_trav.data.rasterize import trajectory_count
+    from lightning_trav.data.raw.rasterize import trajectory_count
 
     rng = np.random.default_rng(seed * 1000 + index)
     grid = SceneGrid(TEST_CRS, 500_000.0 + index * SCENE_SPACING_M, 4_900_000.0, res, size, size)

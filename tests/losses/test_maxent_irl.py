@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from lightning_trav.data.heatmaps import gaussian_heatmap
+from lightning_trav.data.training.heatmaps import gaussian_heatmap
 from lightning_trav.losses import TravLoss, expected_visitation, maxent_irl_nll, maxent_irl_term, soft_values
 from lightning_trav.losses.maxent_irl import BIG, MOVES, STEPS, edge_costs
 from lightning_trav.planning import astar

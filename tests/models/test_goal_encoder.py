@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from lightning_trav.data.heatmaps import gaussian_heatmap
+from lightning_trav.data.training.heatmaps import gaussian_heatmap
 from lightning_trav.models.goal_encoder import DISTANCE_UNIT_CELLS, GoalEncoder, soft_centroid
 
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from lightning_trav import InputError
-from lightning_trav.data.heatmaps import gaussian_heatmap
+from lightning_trav.data.training.heatmaps import gaussian_heatmap
 from lightning_trav.models.network import build_network, network_from_checkpoint
 from tests.models.dino_checkpoints import TINY, save_timm_safetensors, tiny_dinov3
 

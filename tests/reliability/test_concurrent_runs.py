@@ -125,7 +125,7 @@ def test_fit_into_a_busy_run_folder_exits_2(tmp_path, prepared_scenes, capsys):
 def test_finished_runs_remove_their_lock_files(tmp_path, prepared_scenes, capsys):
     # before: every benchmark left .<out>.lightning_trav.lock beside --out, every prepare SCENES/.lightning_trav.lock
     from lightning_trav.benchmark.cli import cli as benchmark
-    from lightning_trav.data.prepare_cli import cli as prepare
+    from lightning_trav.data.prepare.cli import cli as prepare
 
     out = tmp_path / "results"
     assert benchmark(["--scenes", str(prepared_scenes), "--split", "all", "--methods", "uniform", "--out", str(out),

@@ -10,7 +10,7 @@ import pytest
 
 from lightning_trav import InputError
 from lightning_trav.data.scene import list_scenes, read_meta
-from lightning_trav.data.splits import scene_entries
+from lightning_trav.data.training.splits import scene_entries
 from lightning_trav.output_dirs import safe_join
 from tests.helpers.scenes import make_prepared_scenes
 

@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from lightning_trav.data import prepare_scene, prepare_steps
-from lightning_trav.data.prepare_cli import cli
-from lightning_trav.data.prepare_workers import run_jobs
+from lightning_trav.data.prepare import build_scene as prepare_scene
+from lightning_trav.data.prepare import steps as prepare_steps
+from lightning_trav.data.prepare.cli import cli
+from lightning_trav.data.prepare.workers import run_jobs
 from lightning_trav.data.scene import list_scenes, load_scene, read_meta
 from tests.helpers.raw_data import write_raw_scene
 from tests.reliability.cli_process import prepare_args

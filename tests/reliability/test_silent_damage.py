@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from lightning_trav.data.prepare_cli import cli
+from lightning_trav.data.prepare.cli import cli
 from lightning_trav.data.scene import load_scene
 from tests.helpers.raw_data import UTM10, scene_origin, write_raw_scene, write_tif
 from tests.reliability.cli_process import prepare_args

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import pytest
 
 from lightning_trav import InputError
-from lightning_trav.data.datamodule import TravDataModule
+from lightning_trav.data.training.datamodule import TravDataModule
 
 
 def test_stages_use_disjoint_scenes(prepared_scenes: Path) -> None:

@@ -8,9 +8,9 @@ import pytest
 import torch
 from torch.utils.data import default_collate
 
-from lightning_trav.data.dataset import TravDataset
-from lightning_trav.data.feature_cache import FeatureCache, cache_key
-from lightning_trav.data.splits import scene_split
+from lightning_trav.data.training.dataset import TravDataset
+from lightning_trav.data.training.feature_cache import FeatureCache, cache_key
+from lightning_trav.data.training.splits import scene_split
 from tests.trainers.tiny_dino import TINY_VIT, write_tiny_dinov3
 
 

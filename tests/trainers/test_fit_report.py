@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from lightning_trav.data.splits import split_ids
+from lightning_trav.data.training.splits import split_ids
 from lightning_trav.main import main
 from tests.trainers.conftest import CONFIGS, SMALL, overlay, run_main
 

@@ -9,8 +9,8 @@ import numpy as np
 import torch
 
 from lightning_trav.data.channels import build_lidar_stack, rgb_to_float
-from lightning_trav.data.datamodule import TravDataModule
 from lightning_trav.data.scene import list_scenes, load_scene
+from lightning_trav.data.training.datamodule import TravDataModule
 from lightning_trav.module import TravTask
 
 STEPS = 150

@@ -21,8 +21,8 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from lightning_trav.data.ground_surface import fill_holes
-from lightning_trav.data.lidar_raster import cell_ids
+from lightning_trav.data.ground.surface import fill_holes
+from lightning_trav.data.raw.lidar_raster import cell_ids
 from lightning_trav.geo.grid import SceneGrid
 
 FILTER_NAME = "smrf"

@@ -7,11 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from lightning_trav import InputError
-from lightning_trav.data.imagery import ImageryInfo, imagery_info
-from lightning_trav.data.lidar import read_lidar
-from lightning_trav.data.prepare_config import MODALITIES, PrepareConfig, scene_fingerprint
-from lightning_trav.data.prepare_sources import Sources, one_file
-from lightning_trav.data.prepare_steps import (
+from lightning_trav.data.prepare.config import MODALITIES, PrepareConfig, scene_fingerprint
+from lightning_trav.data.prepare.sources import Sources, one_file
+from lightning_trav.data.prepare.steps import (
     Labels,
     LidarGrid,
     crop_to_imagery,
@@ -21,6 +19,8 @@ from lightning_trav.data.prepare_steps import (
     scene_rgb,
     write_scene_files,
 )
+from lightning_trav.data.raw.imagery import ImageryInfo, imagery_info
+from lightning_trav.data.raw.lidar import read_lidar
 from lightning_trav.data.scene import SceneMeta, write_meta
 from lightning_trav.output_dirs import safe_join, staged_dir
 

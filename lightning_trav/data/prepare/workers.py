@@ -54,7 +54,7 @@ def die_with_parent() -> None:
 
     Under the forkserver a worker's parent is the fork server, which would outlive the run while
     any worker holds its "alive" pipe; so the server itself is tethered to the run (it imports
-    ``lightning_trav.data.forkserver_tether``) and dies with it, and the kernel then kills the
+    ``lightning_trav.data.prepare.forkserver_tether``) and dies with it, and the kernel then kills the
     worker. A daemon thread waiting on the run's sentinel covers systems without the signal.
     """
     arm_parent_death_signal()

@@ -9,13 +9,13 @@ from pathlib import Path
 
 from lightning_trav import InputError
 from lightning_trav.cli.parsers import command_parser
-from lightning_trav.data.ground import DEFAULT_FOOTPRINT_M
-from lightning_trav.data.lidar import MIN_POINTS_PER_CELL
-from lightning_trav.data.lidar_raster import MIN_CELL_POINTS
-from lightning_trav.data.prepare import __doc__ as PREPARE_DOC
-from lightning_trav.data.prepare import prepare
-from lightning_trav.data.prepare_config import MAX_SCENE_CELLS, MIN_IMAGERY_COVER, MODALITIES, PrepareConfig
-from lightning_trav.data.sites import DEFAULT_SITE_RADIUS_KM
+from lightning_trav.data.ground.model import DEFAULT_FOOTPRINT_M
+from lightning_trav.data.prepare.config import MAX_SCENE_CELLS, MIN_IMAGERY_COVER, MODALITIES, PrepareConfig
+from lightning_trav.data.prepare.pipeline import __doc__ as PREPARE_DOC
+from lightning_trav.data.prepare.pipeline import prepare
+from lightning_trav.data.prepare.sites import DEFAULT_SITE_RADIUS_KM
+from lightning_trav.data.raw.lidar import MIN_POINTS_PER_CELL
+from lightning_trav.data.raw.lidar_raster import MIN_CELL_POINTS
 
 
 def _parse_require(text: str) -> tuple[str, ...]:

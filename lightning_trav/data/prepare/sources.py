@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from lightning_trav import InputError
-from lightning_trav.data.imagery import IMAGERY_SUFFIXES
-from lightning_trav.data.lidar import LIDAR_SUFFIXES
+from lightning_trav.data.raw.imagery import IMAGERY_SUFFIXES
+from lightning_trav.data.raw.lidar import LIDAR_SUFFIXES
 
 FOLDERS = {"lidar": "pointcloud", "imagery": "geotiff", "osm": "OSM", "traces": "trajectories"}
 OSM_SUFFIXES = (".gpkg", ".osm.gz", ".osm.bz2", ".osm.pbf", ".pbf", ".osm", ".geojson", ".json")

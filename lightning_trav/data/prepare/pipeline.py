@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lightning_trav import InputError
-from lightning_trav.data.prepare_config import PrepareConfig, scene_fingerprint, validate_config
-from lightning_trav.data.prepare_scene import prepare_scene
-from lightning_trav.data.prepare_sources import FOLDERS, Sources, find_scenes, find_sources
+from lightning_trav.data.prepare.build_scene import prepare_scene
+from lightning_trav.data.prepare.config import PrepareConfig, scene_fingerprint, validate_config
+from lightning_trav.data.prepare.sites import assign_sites, read_sites_file
+from lightning_trav.data.prepare.sources import FOLDERS, Sources, find_scenes, find_sources
 from lightning_trav.data.scene import SceneMeta, check_scene_id, read_meta, scene_complete, write_index, write_meta
-from lightning_trav.data.sites import assign_sites, read_sites_file
 from lightning_trav.output_dirs import LOCK_NAME, folder_lock, remove_stale_partials
 
 
@@ -47,7 +47,7 @@ def _worker_init(threads: int) -> None:
 def _serial_jobs(jobs: list[tuple[str, tuple]]):
     """The in-process counterpart of ``prepare_workers.run_jobs``: one outcome per scene."""
     from lightning_trav.cli_errors import user_error
-    from lightning_trav.data.prepare_workers import Outcome
+    from lightning_trav.data.prepare.workers import Outcome
 
     for key, args in jobs:
         try:
@@ -130,7 +130,7 @@ def _pool_context():
     # has imported this module once forks the workers cheaply (spawn where there is none)
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["lightning_trav.data.forkserver_tether", __name__])
+        ctx.set_forkserver_preload(["lightning_trav.data.prepare.forkserver_tether", __name__])
         return ctx
     return multiprocessing.get_context("spawn")
 
@@ -138,7 +138,7 @@ def _pool_context():
 def prepare(raw: str | Path, out: str | Path, cfg: PrepareConfig | None = None, workers: int = 1,
             progress: bool = True) -> PrepareResult:
     """Prepare every scene of a raw folder into ``out`` (skipping current ones) and write index.json."""
-    from lightning_trav.data.prepare_workers import run_jobs, terminate_on_sigterm
+    from lightning_trav.data.prepare.workers import run_jobs, terminate_on_sigterm
 
     cfg = cfg or PrepareConfig()
     validate_config(cfg)

@@ -10,9 +10,9 @@ from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
 from lightning_trav import InputError
-from lightning_trav.data.dataset import RandomIndexSampler, SceneDataset, TravDataset
-from lightning_trav.data.heatmaps import DEFAULT_SIGMA
-from lightning_trav.data.splits import scene_split, split_ids
+from lightning_trav.data.training.dataset import RandomIndexSampler, SceneDataset, TravDataset
+from lightning_trav.data.training.heatmaps import DEFAULT_SIGMA
+from lightning_trav.data.training.splits import scene_split, split_ids
 
 log = logging.getLogger(__name__)
 

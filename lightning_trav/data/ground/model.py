@@ -34,8 +34,8 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from lightning_trav.data.ground_filter import FILTER_NAME, SmrfParams, smrf_ground
-from lightning_trav.data.ground_surface import (
+from lightning_trav.data.ground.filter import FILTER_NAME, SmrfParams, smrf_ground
+from lightning_trav.data.ground.surface import (
     INTERPOLATION,
     fill_holes,
     horn_slope,
@@ -43,8 +43,8 @@ from lightning_trav.data.ground_surface import (
     outside_survey,
     plane_roughness,
 )
-from lightning_trav.data.lidar import LidarPoints
-from lightning_trav.data.lidar_raster import cell_ids
+from lightning_trav.data.raw.lidar import LidarPoints
+from lightning_trav.data.raw.lidar_raster import cell_ids
 from lightning_trav.geo.grid import SceneGrid
 
 GROUND_CLASSES = (2, 8)  # ASPRS ground, model key points

@@ -9,10 +9,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from lightning_trav import InputError
-from lightning_trav.data.ground import DEFAULT_FOOTPRINT_M
-from lightning_trav.data.lidar import MIN_POINTS_PER_CELL
-from lightning_trav.data.lidar_raster import MIN_CELL_POINTS
-from lightning_trav.data.sites import DEFAULT_SITE_RADIUS_KM
+from lightning_trav.data.ground.model import DEFAULT_FOOTPRINT_M
+from lightning_trav.data.prepare.sites import DEFAULT_SITE_RADIUS_KM
+from lightning_trav.data.raw.lidar import MIN_POINTS_PER_CELL
+from lightning_trav.data.raw.lidar_raster import MIN_CELL_POINTS
 
 MODALITIES = ("lidar", "imagery", "osm", "traces")
 MIN_IMAGERY_COVER = 0.75  # share of the LiDAR extent the imagery must cover (the scene is cropped to it)
@@ -38,7 +38,7 @@ class PrepareConfig:
     seed: int = 0
     trace_filter: dict = field(default_factory=dict)  # TraceFilterConfig overrides
     max_cells: int = MAX_SCENE_CELLS  # largest scene raster (cells or imagery pixels)
-    sites_file: Path | None = None  # stem -> site (data/sites.py); None: cluster the scene centres
+    sites_file: Path | None = None  # stem -> site (data/prepare/sites.py); None: cluster the scene centres
     site_radius_km: float = DEFAULT_SITE_RADIUS_KM
     ground_footprint_m: float = DEFAULT_FOOTPRINT_M  # baseline of ground_slope (the vehicle's footprint)
 
@@ -50,7 +50,7 @@ def _finite_positive(value: float | None, flag: str) -> None:
 
 def _check_trace_filter(overrides: dict) -> None:
     """InputError for an unknown TraceFilterConfig key or a value of the wrong type."""
-    from lightning_trav.data.trace_filter import TraceFilterConfig
+    from lightning_trav.data.raw.trace_filter import TraceFilterConfig
 
     fields = {f.name: f for f in dataclasses.fields(TraceFilterConfig)}
     for key, value in overrides.items():

@@ -34,7 +34,7 @@ from lightning_trav.data.channels import (
     missing_channels,
     stack_rasters,
 )
-from lightning_trav.data.rasterize import polyline_cells
+from lightning_trav.data.raw.rasterize import polyline_cells
 from lightning_trav.data.scene import (
     META_FILE,
     REQUIRED_RASTERS,

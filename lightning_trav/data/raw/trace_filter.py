@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from lightning_trav.data.runs import true_runs
-from lightning_trav.data.trace_read import Trace, geodesic_distance, step_lengths
+from lightning_trav.data.raw.runs import true_runs
+from lightning_trav.data.raw.trace_read import Trace, geodesic_distance, step_lengths
 from lightning_trav.geo.crs import transformer
 from lightning_trav.geo.grid import SceneGrid
 

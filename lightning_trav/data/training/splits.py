@@ -2,7 +2,7 @@
 
 Every scene goes to exactly one split. Scenes whose footprints intersect (same CRS, overlapping
 bounds in ``index.json``) are grouped and assigned together, so no ground is shared between
-training and evaluation; every site (``data/sites.py``) with three or more such groups puts
+training and evaluation; every site (``data/prepare/sites.py``) with three or more such groups puts
 groups in train, val and test, so each test site has training scenes of its own. A split file
 is JSON ``{"train": [ids], "val": [ids], "test": [ids]}``; ``benchmark --split test`` reads the
 same file through :func:`scene_split`.

@@ -9,7 +9,7 @@ the sample is built, so masks, heatmaps, imagery and LiDAR stay aligned.
 
 Training draws fresh random samples from an integer seed per index (see
 :class:`RandomIndexSampler`); evaluation enumerates a fixed list of windows, the same on every
-run and every process. Scenes are read by window (``data/windows.py``), so memory does not grow
+run and every process. Scenes are read by window (``data/training/windows.py``), so memory does not grow
 with the number of scenes; ``preload=True`` keeps them whole in memory instead.
 """
 
@@ -25,8 +25,8 @@ from torch.utils.data import Dataset, Sampler
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS, rgb_to_float
-from lightning_trav.data.heatmaps import DEFAULT_SIGMA, gaussian_heatmap
-from lightning_trav.data.windows import WindowedScene, open_scene
+from lightning_trav.data.training.heatmaps import DEFAULT_SIGMA, gaussian_heatmap
+from lightning_trav.data.training.windows import WindowedScene, open_scene
 
 N_TRANSFORMS = 8  # the dihedral group of the square: 4 rotations x optional flip
 

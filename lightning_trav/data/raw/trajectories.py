@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from lightning_trav.data.trace_read import Trace
+from lightning_trav.data.raw.trace_read import Trace
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import cumulative_length, directness, section, segment_lengths
@@ -142,7 +142,7 @@ def share_outside_osm(trajs: Iterable[Any], features: Any, buffer_m: float = 5.0
     """Share of traversed distance farther than ``buffer_m`` from OSM roads, tracks and paths (NaN if none driven)."""
     import shapely
 
-    from lightning_trav.data.osm import WAY_CLASSES, way_class
+    from lightning_trav.data.raw.osm import WAY_CLASSES, way_class
 
     unit_m = linear_unit_to_metres(features.crs)
     lines = [g for g, tags in features.ways if way_class(tags) in WAY_CLASSES]

@@ -16,11 +16,11 @@ import numpy as np
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import GROUND_MASK, GROUND_RASTERS, LIDAR_RASTERS, OSM_MASKS, RGB_FILE, VALID_FILE
-from lightning_trav.data.ground import ground_model
-from lightning_trav.data.imagery import ImageryInfo, cells_with_data, coverage_mask, warp_imagery_with_mask
-from lightning_trav.data.lidar import DENSITY_TILE_M, LidarPoints, choose_g_res, point_density
-from lightning_trav.data.lidar_raster import rasterize_points
-from lightning_trav.data.prepare_config import PrepareConfig
+from lightning_trav.data.ground.model import ground_model
+from lightning_trav.data.prepare.config import PrepareConfig
+from lightning_trav.data.raw.imagery import ImageryInfo, cells_with_data, coverage_mask, warp_imagery_with_mask
+from lightning_trav.data.raw.lidar import DENSITY_TILE_M, LidarPoints, choose_g_res, point_density
+from lightning_trav.data.raw.lidar_raster import rasterize_points
 from lightning_trav.data.scene import TRAJ_COUNT_FILE, TRAJ_FILE
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import write_geotiff
@@ -45,7 +45,7 @@ class LidarGrid:
     factor: int  # imagery pixels per cell side
     density: float  # points per m^2
     source_crs_name: str | None
-    ground: dict = field(default_factory=dict)  # meta.json's "ground" record (data/ground.py)
+    ground: dict = field(default_factory=dict)  # meta.json's "ground" record (data/ground/model.py)
 
 
 def lidar_grid(pts: LidarPoints, lidar_path: Path, img_res: float | None, cfg: PrepareConfig) -> LidarGrid:
@@ -127,7 +127,7 @@ def scene_osm(scene_id: str, osm_path: Path | None, crs: Any, grid: SceneGrid,
     """OSM features of the scene (None without a file) and their masks (zeros without a file)."""
     if osm_path is None:
         return None, {k: np.zeros(grid.shape, np.uint8) for k in OSM_MASKS}
-    from lightning_trav.data import osm
+    from lightning_trav.data.raw import osm
 
     features = osm.read_osm(osm_path, crs, grid.bounds)
     masks = osm.rasterize_osm(features, grid)
@@ -160,7 +160,7 @@ def scene_labels(scene_id: str, trace_paths: list[Path], grid: SceneGrid, featur
     labels = Labels(np.zeros(grid.shape, np.uint16))
     if not trace_paths:
         return labels
-    from lightning_trav.data import rasterize, traces
+    from lightning_trav.data.raw import rasterize, traces
 
     all_traces = [t for p in trace_paths for t in traces.read_traces(p)]
     tcfg = traces.TraceFilterConfig(**cfg.trace_filter)
@@ -196,7 +196,7 @@ def write_scene_files(out_dir: Path, scene_id: str, lidar: LidarGrid, masks: dic
     write_geotiff(out_dir / f"{RGB_FILE}.tif", rgb, grid.scaled(factor), band_names=["red", "green", "blue"],
                   tags={"scene": scene_id, "img_res": lidar.g_res / factor})
     if with_traces:
-        from lightning_trav.data import traces
+        from lightning_trav.data.raw import traces
         from lightning_trav.geo.geojson import write_geojson_lonlat
 
         # lon/lat for GIS tools, scene CRS in trajectories_utm.geojson for load_scene

@@ -49,7 +49,7 @@ from rasterio.features import rasterize
 from shapely.geometry.base import BaseGeometry
 
 from lightning_trav import InputError
-from lightning_trav.data.runs import true_runs
+from lightning_trav.data.raw.runs import true_runs
 from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 

@@ -8,9 +8,9 @@
   windows), their GeoJSON and the share of driving outside OSM ways.
 """
 
-from lightning_trav.data.trace_filter import TraceFilterConfig, filter_traces, stop_mask, window_speed
-from lightning_trav.data.trace_read import Trace, parse_time, read_traces
-from lightning_trav.data.trajectories import (
+from lightning_trav.data.raw.trace_filter import TraceFilterConfig, filter_traces, stop_mask, window_speed
+from lightning_trav.data.raw.trace_read import Trace, parse_time, read_traces
+from lightning_trav.data.raw.trajectories import (
     Trajectory,
     augment_trajectories,
     share_outside_osm,

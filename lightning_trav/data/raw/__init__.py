@@ -1,0 +1,1 @@
+"""Reading raw files: LiDAR (LAS/LAZ) and its rasters, orthophotos, OSM, GPS traces."""

@@ -1,0 +1,1 @@
+"""Feeding training: scenes -> torch datasets, windows, splits, heat maps, feature caches."""
