@@ -259,7 +259,7 @@ def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, 
     """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored."""
     path = out.with_name(f"{out.stem}.{precision}{out.suffix}")
     with atomic_path(path) as tmp:
-        reduced_precision_model(out, tmp, precision)
+        reduced_precision_model(out, tmp, precision, meta.image_scale)
         err = reduced_precision_error(out, tmp, meta.image_scale, *shape)
         red = onnx.load(str(tmp))
         vmeta = ModelMeta(**meta.__dict__)
