@@ -15,8 +15,8 @@ runs the same measurements in a child process:
 
 Comparisons (what the tests assert; T = traversability, range = max-min of the fp32 T map):
 torch vs ONNX on T and path_logits at the tests' shapes, the fp16 and int8 variants vs the fp32
-ONNX (max and mean, as a fraction of T's range), int8 as exported before (dynamic) and now
-(static), and the deploy test's tiled vs whole-map ONNX run.
+ONNX (max and mean, as a fraction of T's range; 1 and 4 threads), int8 as exported now (static
+QDQ) and before (dynamic), and the deploy test's tiled vs whole-map run.
 
     .venv/bin/python benchmarks/bench_numerics_isa.py [--settings native,qemu-Haswell,...]
 
@@ -56,10 +56,10 @@ VARIANT_SHAPE, VARIANT_SEED = (48, 64), 2  # test_fp16_variant_and_int8, reduced
 
 def build(work: Path) -> None:
     """The models every child measures: a trained-like checkpoint's fp32/fp16/int8 exports, the tiny deploy model."""
+    from lightning_trav_export.onnx_export import export_network
+    from lightning_trav_export.onnx_validate import reduced_precision_model
     from onnxruntime.quantization import QuantType, quantize_dynamic
 
-    from lightning_trav_export.onnx_export import export_network
-    from lightning_trav_export.onnx_validate import int8_static_model, reduced_precision_model
     from lightning_trav.models.network import network_from_checkpoint
     from tests.deploy.onnx_models import make_tiny_onnx
     from tests.helpers.trained_like import save_trained_like_checkpoint
@@ -67,20 +67,18 @@ def build(work: Path) -> None:
     ckpt = save_trained_like_checkpoint(work / "small.ckpt", {"image_scale": 2}, 0)  # = tests/export's small_ckpt
     net, hparams = network_from_checkpoint(ckpt)
     export_network(net, work / "model.onnx", hparams, tile=64, g_res=1.0, precision="fp16", log=lambda *_: None)
-    reduced_precision_model(work / "model.onnx", work / "model.int8.onnx", "int8")
-    # the same with unsigned activations (U8S8), the kind non-VNNI CPUs compute with saturating int16 sums
-    int8_static_model(work / "model.onnx", work / "model.int8-u8s8.onnx", 2, activation="uint8")
-    # int8 as exported until now: dynamic quantisation, uint8 weights (the "before" column)
+    reduced_precision_model(work / "model.onnx", work / "model.int8.onnx", "int8")  # static QDQ, as exported
+    # int8 as exported until 2026-12-20: dynamic quantisation, uint8 weights (the "before" row)
     quantize_dynamic(str(work / "model.onnx"), str(work / "model.int8-dynamic.onnx"), weight_type=QuantType.QUInt8,
                      op_types_to_quantize=["MatMul", "Conv", "Gemm"])
     make_tiny_onnx(work / "tiny.onnx")
 
 
 def torch_outputs(work: Path) -> dict[str, np.ndarray]:
-    """torch's T and path_logits at the parity shapes, this process's ISA."""
+    """The torch T and path_logits at the parity shapes, this process's ISA."""
     import torch
-
     from lightning_trav_export.onnx_validate import example_inputs
+
     from lightning_trav.models.network import network_from_checkpoint
 
     net, _ = network_from_checkpoint(work / "small.ckpt")
@@ -96,6 +94,7 @@ def torch_outputs(work: Path) -> dict[str, np.ndarray]:
 def onnx_measurements(work: Path) -> dict[str, list[float]]:
     """Every comparison that needs only onnxruntime and numpy: name -> [max, mean] (T range fractions for variants)."""
     from lightning_trav_export.onnx_validate import example_inputs
+
     from lightning_trav.inference import tiled_predict
     from lightning_trav.runtime.session import ModelSession
 
@@ -110,16 +109,17 @@ def onnx_measurements(work: Path) -> dict[str, list[float]]:
     image, lidar, start, goal = (t.numpy() for t in example_inputs(*VARIANT_SHAPE, 2, seed=VARIANT_SEED))
     ref = fp32.run(image, lidar, start, goal)["traversability"]
     rng = float(np.ptp(ref))
-    for name in ("fp16", "int8-dynamic", "int8", "int8-u8s8"):
-        import onnxruntime as ort
+    import onnxruntime as ort
 
-        from lightning_trav.runtime.session import session_options
+    from lightning_trav.runtime.session import session_options
 
-        sess = ort.InferenceSession(str(work / f"model.{name}.onnx"), sess_options=session_options(),
-                                    providers=["CPUExecutionProvider"])
-        out = sess.run(["traversability"], {"image": image, "lidar": lidar, "start": start, "goal": goal})[0]
-        err = np.abs(out.astype(np.float32) - ref)
-        res[f"{name} vs fp32 T /range"] = [float(err.max()) / rng, float(err.mean()) / rng]
+    for name in ("fp16", "int8", "int8-dynamic"):
+        for threads in (1, 4):  # a robot's core count differs from CI's: MLAS splits the work by it
+            sess = ort.InferenceSession(str(work / f"model.{name}.onnx"), sess_options=session_options(threads),
+                                        providers=["CPUExecutionProvider"])
+            out = sess.run(["traversability"], {"image": image, "lidar": lidar, "start": start, "goal": goal})[0]
+            err = np.abs(out.astype(np.float32) - ref)
+            res[f"{name} vs fp32 T /range {threads}t"] = [float(err.max()) / rng, float(err.mean()) / rng]
     tiny = ModelSession(work / "tiny.onnx")
     g = np.random.default_rng(1)  # tests/deploy/test_tiled_inference.py::test_onnx_session_tiled_vs_whole
     im, li = g.random((3, 2 * 96, 2 * 130), dtype=np.float32), g.random((8, 96, 130), dtype=np.float32)
@@ -138,7 +138,7 @@ def child(work: Path, torch_too: bool) -> None:
 
 
 def parity(work: Path, onnx_file: str) -> dict[str, list[float]]:
-    """torch vs ONNX: the worst over every saved torch setting, per shape and output."""
+    """Torch vs ONNX: the worst over every saved torch setting, per shape and output."""
     o = np.load(work / onnx_file)
     res = {}
     for tf in sorted(work.glob("torch_*.npz")):

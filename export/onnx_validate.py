@@ -6,7 +6,6 @@ and never the other way round.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,8 @@ from torch import nn
 
 from lightning_trav.data.channels import N_LIDAR_CHANNELS
 from lightning_trav.runtime.session import ModelSession
+
+INPUT_ORDER = ("image", "lidar", "start", "goal")  # example_inputs' order
 
 
 def example_inputs(h: int, w: int, s: int, seed: int = 0, heatmaps: bool = True) -> tuple[torch.Tensor, ...]:
@@ -67,67 +68,31 @@ def toposort(graph: onnx.GraphProto) -> None:
     graph.node.extend(nodes)
 
 
-# int8: static quantisation, chosen by benchmarks/bench_numerics_isa.py (numbers in the README's export
-# section): activations calibrated on example batches instead of measured per call (dynamic
-# quantisation's DynamicQuantizeLinear), per-channel int8 weights, QDQ graph (onnxruntime fuses it
-# into QLinearConv). Signed activations (S8S8): x86 CPUs without VNNI multiply u8 x s8 with
-# pmaddubsw, whose int16 sums saturate; onnxruntime runs S8S8 on a path without that overflow.
-INT8_FLOAT_MODULES = ("net.film", "net.trav_head.out", "net.path_head.out")  # imagery modulation, logits
-INT8_FLOAT_OPS = ("Sigmoid", "Tanh", "Resize")  # squashing and the final upsampling stay float
-CALIBRATION_SEEDS = tuple(range(100, 108))  # never the seeds the checks below measure with
+# int8: static quantisation, chosen by benchmarks/bench_numerics_isa.py over the dynamic one used
+# before: activation ranges calibrated once on example batches (not measured on every call), int8
+# weights per output channel, a QDQ graph that onnxruntime fuses into QLinearConv. Measured
+# 2026-12-20 (T error vs fp32, max / mean as fractions of T's range, 48x64 seed 2):
+#   TravNet trained 30 steps:   dynamic 0.070 / 0.0099   static 0.048 / 0.0048
+#   tests' trained-like net:    dynamic 0.346 / 0.026    static 0.30-0.53 / 0.023-0.037 (by thread count)
+# Keeping FiLM, the logit convs, the first conv and the sigmoid in float changed neither by more
+# than 0.005. The ISA table (same numbers on AVX-512-VNNI and qemu Haswell/Nehalem) is the bench's.
+CALIBRATION_SEEDS = tuple(range(100, 108))  # none of the seeds the checks measure with
+CALIBRATION_TILE = 64
 
 
-def module_path(node: onnx.NodeProto) -> str:
-    """The torch module a node came from (``net.film.out``), from the exporter's records; '' if none.
-
-    The dynamo exporter stores the module chain in the node's ``namespace`` metadata; the
-    TorchScript one names nodes after it (``/net/film/out/Conv``).
-    """
-    md = {p.key: p.value for p in node.metadata_props}
-    found = re.findall(r"net\.[\w.]+", md.get("namespace", ""))
-    if found:
-        return found[-1]
-    parts = [p for p in node.name.split("/") if p][:-1]
-    return ".".join(parts) if parts and parts[0] == "net" else ""
-
-
-def int8_float_nodes(model: onnx.ModelProto, modules: tuple[str, ...] = INT8_FLOAT_MODULES,
-                     ops: tuple[str, ...] = INT8_FLOAT_OPS) -> list[str]:
-    """Names of the nodes an int8 copy keeps in float: ``ops``, ``modules``, and the first Conv."""
-    convs = [n for n in model.graph.node if n.op_type == "Conv"]
-    keep = {n.name for n in model.graph.node
-            if n.op_type in ops or any(module_path(n) == m or module_path(n).startswith(m + ".") for m in modules)}
-    if convs:
-        keep.add(convs[0].name)  # raw imagery and LiDAR in: their ranges differ per channel
-    return sorted(keep)
-
-
-def calibration_batches(s: int, tile: int = 64, seeds: tuple[int, ...] = CALIBRATION_SEEDS) -> list[dict]:
-    """Feeds for int8 calibration: random example batches, every second one smoothed like terrain."""
+def calibration_batches(s: int, names: list[str]) -> list[dict]:
+    """int8 calibration feeds (the model's input ``names`` only): example batches at CALIBRATION_SEEDS."""
     batches = []
-    for k, seed in enumerate(seeds):
-        image, lidar, start, goal = example_inputs(tile, tile, s, seed=seed)
-        if k % 2:  # smooth fields as well as noise: a scene's imagery and LiDAR are mostly smooth
-            image = torch.nn.functional.interpolate(torch.nn.functional.avg_pool2d(image, 8), size=image.shape[2:],
-                                                    mode="bilinear", align_corners=False)
-            valid = lidar[:, -1:].clone()
-            lidar = torch.nn.functional.interpolate(torch.nn.functional.avg_pool2d(lidar, 4), size=lidar.shape[2:],
-                                                    mode="bilinear", align_corners=False)
-            lidar[:, -1:] = valid
-        batches.append({"image": image.numpy(), "lidar": lidar.numpy(), "start": start.numpy(), "goal": goal.numpy()})
+    for seed in CALIBRATION_SEEDS:
+        feeds = dict(zip(INPUT_ORDER, (t.numpy() for t in example_inputs(CALIBRATION_TILE, CALIBRATION_TILE, s,
+                                                                          seed=seed))))
+        batches.append({k: v for k, v in feeds.items() if k in names})
     return batches
 
 
-def int8_static_model(src: str | Path, dst: str | Path, s: int, *, activation: str = "int8",
-                      float_modules: tuple[str, ...] = INT8_FLOAT_MODULES) -> None:
-    """Statically quantised int8 copy of ``src`` (QDQ, per-channel weights) calibrated on ``calibration_batches``."""
-    from onnxruntime.quantization import (
-        CalibrationDataReader,
-        CalibrationMethod,
-        QuantFormat,
-        QuantType,
-        quantize_static,
-    )
+def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
+    """Statically quantised int8 copy of ``src``: QDQ, per-channel S8S8, calibrated on ``calibration_batches``."""
+    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
 
     class Batches(CalibrationDataReader):
         def __init__(self, feeds: list[dict]) -> None:
@@ -136,21 +101,15 @@ def int8_static_model(src: str | Path, dst: str | Path, s: int, *, activation: s
         def get_next(self) -> dict | None:
             return next(self.feeds, None)
 
-    model = onnx.load(str(src))
-    names = {i.name for i in model.graph.input}
-    feeds = [{k: v for k, v in b.items() if k in names} for b in calibration_batches(s)]
-    act = {"int8": QuantType.QInt8, "uint8": QuantType.QUInt8}[activation]
-    quantize_static(
-        str(src), str(dst), Batches(feeds), quant_format=QuantFormat.QDQ, per_channel=True,
-        activation_type=act, weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.MinMax,
-        nodes_to_exclude=int8_float_nodes(model, float_modules),
-    )
+    names = [i.name for i in onnx.load(str(src)).graph.input]
+    quantize_static(str(src), str(dst), Batches(calibration_batches(s, names)), quant_format=QuantFormat.QDQ,
+                    per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
 
 
 def reduced_precision_model(src: str | Path, dst: str | Path, precision: str, s: int = 2) -> None:
-    """Write an fp16 (weights and activations, fp32 I/O kept) or int8 (static, ``int8_static_model``) copy.
+    """Write an fp16 (weights and activations, fp32 I/O kept) or int8 (``int8_static_model``) copy.
 
-    ``s`` is the network's image scale (the int8 calibration batches' imagery size).
+    ``s`` is the network's image scale: the int8 calibration batches' imagery size.
     """
     if precision == "fp16":
         from onnxruntime.transformers.float16 import convert_float_to_float16
@@ -179,6 +138,6 @@ def reduced_precision_error(
 
     sess = ort.InferenceSession(str(variant_path), sess_options=session_options(), providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
-    feeds = dict(zip(("image", "lidar", "start", "goal"), (image, lidar, start, goal)))
+    feeds = dict(zip(INPUT_ORDER, (image, lidar, start, goal)))
     out = sess.run(["traversability"], {k: v for k, v in feeds.items() if k in names})[0]
     return float(np.abs(out.astype(np.float32) - ref).max())

@@ -11,7 +11,6 @@ import torch
 from lightning_trav_export.__main__ import cli
 from lightning_trav_export.onnx_export import example_inputs, export_checkpoint
 from lightning_trav_export.onnx_validate import (
-    int8_float_nodes,
     parity_check,
     reduced_precision_error,
     reduced_precision_model,
@@ -28,7 +27,7 @@ from lightning_trav.runtime.session import ModelSession
 # Bounds of the reduced-precision variants vs the fp32 ONNX, as fractions of T's range (measurements
 # beside each test).
 FP16_MAX, FP16_MEAN = 0.02, 2e-3
-INT8_MAX, INT8_MEAN = 0.5, 0.05
+INT8_MAX, INT8_MEAN = 0.75, 0.04
 
 
 def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
@@ -136,28 +135,24 @@ def test_fp16_variant(small_onnx) -> None:
     assert 0 < e_max < FP16_MAX * rng and e_mean < FP16_MEAN * rng
 
 
-def test_int8_static_variant(small_onnx, tmp_path) -> None:
-    """The int8 copy: calibrated QDQ (no run-time activation ranges), float where it matters, error bounded."""
+def test_int8_variant(small_onnx, tmp_path) -> None:
+    """The int8 copy: static (calibrated) QDQ with per-channel int8 weights; its error vs fp32 is bounded."""
     q = tmp_path / "model.int8.onnx"
     reduced_precision_model(small_onnx, q, "int8")
     model = onnx.load(str(q))
     onnx.checker.check_model(model, full_check=True)
     ops = Counter(n.op_type for n in model.graph.node)
-    assert ops["DynamicQuantizeLinear"] == 0 and ops["ConvInteger"] == 0  # static, not dynamic
-    assert ops["QuantizeLinear"] > 10 and ops["DequantizeLinear"] > ops["QuantizeLinear"]  # weights too
-    scales = [t for t in model.graph.initializer if t.name.endswith("_scale")]
-    assert any(len(t.dims) == 1 and t.dims[0] > 1 for t in scales)  # per-channel weight scales
-    kept = set(int8_float_nodes(onnx.load(str(small_onnx))))
-    produced_by = {o: n for n in model.graph.node for o in n.output}
-    for n in model.graph.node:
-        if n.name in kept and n.op_type in ("Sigmoid", "Conv"):  # fed float, no dequantised int8 weight/input
-            fed = [produced_by[i].op_type for i in n.input if i in produced_by]
-            assert "DequantizeLinear" not in fed, n.name
-    assert {"Sigmoid", "Tanh"} <= {n.op_type for n in model.graph.node if n.name in kept}
+    assert ops["DynamicQuantizeLinear"] == 0 and ops["ConvInteger"] == 0  # no activation ranges measured per call
+    assert ops["QuantizeLinear"] > 10 and ops["DequantizeLinear"] > ops["QuantizeLinear"]  # activations and weights
+    init = {t.name: t for t in model.graph.initializer}
+    w_scales = [init[n.input[1]] for n in model.graph.node if n.op_type == "DequantizeLinear"
+                and n.input[0] in init and init[n.input[0]].data_type == onnx.TensorProto.INT8]
+    assert w_scales and all(len(t.dims) == 1 for t in w_scales) and any(t.dims[0] > 1 for t in w_scales)  # per channel
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
     # Measured (benchmarks/bench_numerics_isa.py, 2026-12-20, 48x64 seed 2): max INT8_MAX_MEASURED, mean
-    # INT8_MEAN_MEASURED of T's range, worst of the ISA settings above; bounds with a margin.
+    # INT8_MEAN_MEASURED of T's range on every ISA setting, 1 and 4 threads. This trained-like net is int8's worst
+    # case (a TravNet trained 30 steps: 0.038 / 0.0036): the mean bound is the one that catches a broken export.
     assert rng > 0.5 and err == pytest.approx(e_max)
     assert 0 < e_max < INT8_MAX * rng and e_mean < INT8_MEAN * rng
 
