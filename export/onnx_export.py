@@ -40,7 +40,10 @@ from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta
 
 DEFAULT_OPSET = 18
 DEFAULT_TILE = 256  # LiDAR cells: the tile deploy runs a dynamic model at (~0.3 s on 2 cores)
-PARITY_ATOL = 1e-4  # max |ONNX - torch| on traversability, CPU
+# max |ONNX - torch| on traversability, CPU. Measured worst 2.8e-5 at the export's own check shape (80x104,
+# trained-like small CNN; torch at AVX-512 / AVX2 / no vector ISA, onnxruntime on AVX-512-VNNI, qemu Haswell
+# and Nehalem; benchmarks/bench_numerics_isa.py, 2026-12-20): 3.6x margin.
+PARITY_ATOL = 1e-4
 
 
 class ExportError(RuntimeError):

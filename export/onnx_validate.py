@@ -72,10 +72,13 @@ def toposort(graph: onnx.GraphProto) -> None:
 # before: activation ranges calibrated once on example batches (not measured on every call), int8
 # weights per output channel, a QDQ graph that onnxruntime fuses into QLinearConv. Measured
 # 2026-12-20 (T error vs fp32, max / mean as fractions of T's range, 48x64 seed 2):
-#   TravNet trained 30 steps:   dynamic 0.070 / 0.0099   static 0.048 / 0.0048
-#   tests' trained-like net:    dynamic 0.346 / 0.026    static 0.30-0.53 / 0.023-0.037 (by thread count)
-# Keeping FiLM, the logit convs, the first conv and the sigmoid in float changed neither by more
-# than 0.005. The ISA table (same numbers on AVX-512-VNNI and qemu Haswell/Nehalem) is the bench's.
+#   TravNet trained 30 steps:   dynamic 0.070 / 0.0099   static 0.038 / 0.0036 (1-64 threads)
+#     (calibrated on mixed noise/smooth batches: 0.048 / 0.0048, the same under qemu Haswell)
+#   tests' trained-like net:    dynamic 0.346 / 0.026    static 0.559 / 0.028 (AVX-512-VNNI, SSE4.2)
+#                               on AVX2 without VNNI:    static 0.865 / 0.074 (dynamic unchanged)
+# (presumably that net's wide activations saturate the u8 x s8 int16 sums of non-VNNI AVX2 kernels;
+# the trained net's did not). Keeping FiLM, the logit convs and the sigmoid in float changed the
+# trained net's error by < 0.001. The bench prints the table per ISA.
 CALIBRATION_SEEDS = tuple(range(100, 108))  # none of the seeds the checks measure with
 CALIBRATION_TILE = 64
 

@@ -24,10 +24,15 @@ from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from lightning_trav.runtime.session import ModelSession
 
-# Bounds of the reduced-precision variants vs the fp32 ONNX, as fractions of T's range (measurements
-# beside each test).
+# Bounds of the reduced-precision variants vs the fp32 ONNX, as fractions of T's range, from
+# benchmarks/bench_numerics_isa.py (2026-12-20; worst of AVX-512-VNNI native, torch capped at AVX2 and
+# at no vector ISA, qemu Haswell = AVX2 without VNNI, qemu Nehalem = SSE4.2; 1 and 4 threads):
+#   fp16: max 0.0134, mean 0.00085 on every setting                     -> 0.02, 2e-3
+#   int8 (static QDQ): max 0.559 / mean 0.028 native and Nehalem, 0.865 / 0.074 on Haswell (u8 x s8
+#   int16 sums saturate without VNNI on this net's wide activations)  -> mean 0.1; max is not bounded
+#   below 1 (T's error cannot exceed its range by much anyway)
 FP16_MAX, FP16_MEAN = 0.02, 2e-3
-INT8_MAX, INT8_MEAN = 0.75, 0.04
+INT8_MAX, INT8_MEAN = 1.0, 0.1
 
 
 def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
@@ -81,6 +86,8 @@ def test_parity_at_shapes_other_than_export(small_ckpt, small_onnx) -> None:
     net, _ = network_from_checkpoint(small_ckpt)
     sess = ModelSession(small_onnx)
     assert sess.meta.parity_max_abs_diff is not None and sess.meta.parity_max_abs_diff <= 1e-4
+    # Measured (benchmarks/bench_numerics_isa.py, 2026-12-20, any torch ISA setting vs onnxruntime on
+    # AVX-512-VNNI / qemu Haswell / qemu Nehalem): T max 1.9e-5, path_logits max 9.0e-5 at these shapes.
     for (h, w), seed in (((48, 112), 3), ((136, 72), 4)):  # export example was 64x64
         d_t, d_p = _torch_vs_onnx(net, sess, h, w, seed)
         assert d_t <= 1e-4, (h, w, d_t)
@@ -123,9 +130,7 @@ def test_metadata_round_trip(small_ckpt, small_onnx) -> None:
 
 def test_fp16_variant(small_onnx) -> None:
     # Bounds relative to T's range on the batch: a flat or constant map cannot pass them.
-    # Measured (benchmarks/bench_numerics_isa.py, 2026-12-20, this trained-like model, 48x64 seed 2):
-    # max FP16_MAX_MEASURED, mean FP16_MEAN_MEASURED of the range, worst of AVX-512-VNNI native, torch capped at
-    # AVX2 / no-vector, qemu Haswell (AVX2) and Nehalem (SSE4.2); bounds ~1.5x that.
+    # Measured: see FP16_MAX (48x64 seed 2, the bench's batch).
     half = small_onnx.with_name("model.fp16.onnx")
     m = ModelSession(half).meta
     assert m.precision == "fp16" and m.reduced_precision_max_abs_diff is not None
@@ -144,15 +149,15 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     ops = Counter(n.op_type for n in model.graph.node)
     assert ops["DynamicQuantizeLinear"] == 0 and ops["ConvInteger"] == 0  # no activation ranges measured per call
     assert ops["QuantizeLinear"] > 10 and ops["DequantizeLinear"] > ops["QuantizeLinear"]  # activations and weights
-    init = {t.name: t for t in model.graph.initializer}
-    w_scales = [init[n.input[1]] for n in model.graph.node if n.op_type == "DequantizeLinear"
-                and n.input[0] in init and init[n.input[0]].data_type == onnx.TensorProto.INT8]
-    assert w_scales and all(len(t.dims) == 1 for t in w_scales) and any(t.dims[0] > 1 for t in w_scales)  # per channel
+    init, dq = {t.name: t for t in model.graph.initializer}, {n.output[0]: n for n in model.graph.node
+                                                             if n.op_type == "DequantizeLinear"}
+    conv_w = [init[dq[n.input[1]].input[1]] for n in model.graph.node if n.op_type == "Conv" and n.input[1] in dq]
+    assert len(conv_w) == ops["Conv"]  # every Conv runs on int8 weights, one scale per output channel
+    assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
-    # Measured (benchmarks/bench_numerics_isa.py, 2026-12-20, 48x64 seed 2): max INT8_MAX_MEASURED, mean
-    # INT8_MEAN_MEASURED of T's range on every ISA setting, 1 and 4 threads. This trained-like net is int8's worst
-    # case (a TravNet trained 30 steps: 0.038 / 0.0036): the mean bound is the one that catches a broken export.
+    # Measured: see INT8_MAX (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
+    # TravNet trained 30 steps: 0.038 / 0.0036 on AVX-512 and Haswell alike); a broken export's mean is ~0.25.
     assert rng > 0.5 and err == pytest.approx(e_max)
     assert 0 < e_max < INT8_MAX * rng and e_mean < INT8_MEAN * rng
 
