@@ -16,6 +16,8 @@ from torch import nn
 from lightning_trav.data.channels import LIDAR_CHANNELS, N_LIDAR_CHANNELS
 from lightning_trav.runtime.session import ModelSession
 
+INPUT_ORDER = ("image", "lidar", "start", "goal")  # example_inputs' order
+
 
 def net_lidar_channels(net: nn.Module) -> tuple[str, ...]:
     """The LiDAR channels ``net`` takes (a wrapper without the attribute: the default stack)."""
@@ -74,8 +76,52 @@ def toposort(graph: onnx.GraphProto) -> None:
     graph.node.extend(nodes)
 
 
-def reduced_precision_model(src: str | Path, dst: str | Path, precision: str) -> None:
-    """Write an fp16 (weights and activations, fp32 I/O kept) or int8 (dynamic quantisation) copy."""
+# int8: static quantisation, chosen by benchmarks/bench_numerics_isa.py over the dynamic one used
+# before: activation ranges calibrated once on example batches (not measured on every call), int8
+# weights per output channel, a QDQ graph that onnxruntime fuses into QLinearConv. Measured
+# 2026-12-20 (T error vs fp32, max / mean as fractions of T's range, 48x64 seed 2):
+#   TravNet trained 30 steps:   dynamic 0.070 / 0.0099   static 0.038 / 0.0036 (1-64 threads)
+#     (calibrated on mixed noise/smooth batches: 0.048 / 0.0048, the same under qemu Haswell)
+#   tests' trained-like net:    dynamic 0.346 / 0.026    static 0.559 / 0.028 (AVX-512-VNNI, SSE4.2)
+#                               on AVX2 without VNNI:    static 0.865 / 0.074 (dynamic unchanged)
+# (presumably that net's wide activations saturate the u8 x s8 int16 sums of non-VNNI AVX2 kernels;
+# the trained net's did not). Keeping FiLM, the logit convs and the sigmoid in float changed the
+# trained net's error by < 0.001. The bench prints the table per ISA.
+CALIBRATION_SEEDS = tuple(range(100, 108))  # none of the seeds the checks measure with
+CALIBRATION_TILE = 64
+
+
+def calibration_batches(s: int, names: list[str]) -> list[dict]:
+    """int8 calibration feeds (the model's input ``names`` only): example batches at CALIBRATION_SEEDS."""
+    batches = []
+    for seed in CALIBRATION_SEEDS:
+        feeds = dict(zip(INPUT_ORDER, (t.numpy() for t in example_inputs(CALIBRATION_TILE, CALIBRATION_TILE, s,
+                                                                          seed=seed))))
+        batches.append({k: v for k, v in feeds.items() if k in names})
+    return batches
+
+
+def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
+    """Statically quantised int8 copy of ``src``: QDQ, per-channel S8S8, calibrated on ``calibration_batches``."""
+    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+
+    class Batches(CalibrationDataReader):
+        def __init__(self, feeds: list[dict]) -> None:
+            self.feeds = iter(feeds)
+
+        def get_next(self) -> dict | None:
+            return next(self.feeds, None)
+
+    names = [i.name for i in onnx.load(str(src)).graph.input]
+    quantize_static(str(src), str(dst), Batches(calibration_batches(s, names)), quant_format=QuantFormat.QDQ,
+                    per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
+
+
+def reduced_precision_model(src: str | Path, dst: str | Path, precision: str, s: int = 2) -> None:
+    """Write an fp16 (weights and activations, fp32 I/O kept) or int8 (``int8_static_model``) copy.
+
+    ``s`` is the network's image scale: the int8 calibration batches' imagery size.
+    """
     if precision == "fp16":
         from onnxruntime.transformers.float16 import convert_float_to_float16
 
@@ -85,12 +131,7 @@ def reduced_precision_model(src: str | Path, dst: str | Path, precision: str) ->
         toposort(half.graph)  # the converter appends its input Casts at the end of the node list
         onnx.save(half, str(dst))
     elif precision == "int8":
-        from onnxruntime.quantization import QuantType, quantize_dynamic
-
-        # Dynamic quantisation: int8 weights, activations quantised at run time (no calibration set).
-        quantize_dynamic(
-            str(src), str(dst), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul", "Conv", "Gemm"]
-        )
+        int8_static_model(src, dst, s)
     else:
         raise ValueError(f"precision must be fp16 or int8, got {precision!r}")
 
@@ -110,6 +151,6 @@ def reduced_precision_error(
 
     sess = ort.InferenceSession(str(variant_path), sess_options=session_options(), providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
-    feeds = dict(zip(("image", "lidar", "start", "goal"), (image, lidar, start, goal)))
+    feeds = dict(zip(INPUT_ORDER, (image, lidar, start, goal)))
     out = sess.run(["traversability"], {k: v for k, v in feeds.items() if k in names})[0]
     return float(np.abs(out.astype(np.float32) - ref).max())

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import onnx
 import pytest
 import torch
 from lightning_trav_export.__main__ import cli
 from lightning_trav_export.onnx_export import example_inputs, export_checkpoint
-from lightning_trav_export.onnx_validate import parity_check, reduced_precision_error, reduced_precision_model
+from lightning_trav_export.onnx_validate import (
+    parity_check,
+    reduced_precision_error,
+    reduced_precision_model,
+)
 
 from lightning_trav import InputError
 from lightning_trav.data.channels import LIDAR_CHANNELS
@@ -17,6 +23,16 @@ from lightning_trav.models.network import network_from_checkpoint
 from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 from lightning_trav.runtime.session import ModelSession
+
+# Bounds of the reduced-precision variants vs the fp32 ONNX, as fractions of T's range, from
+# benchmarks/bench_numerics_isa.py (2026-12-20; worst of AVX-512-VNNI native, torch capped at AVX2 and
+# at no vector ISA, qemu Haswell = AVX2 without VNNI, qemu Nehalem = SSE4.2; 1 and 4 threads):
+#   fp16: max 0.0134, mean 0.00085 on every setting                     -> 0.02, 2e-3
+#   int8 (static QDQ): max 0.559 / mean 0.028 native and Nehalem, 0.865 / 0.074 on Haswell (u8 x s8
+#   int16 sums saturate without VNNI on this net's wide activations)  -> mean 0.1; max is not bounded
+#   below 1 (T's error cannot exceed its range by much anyway)
+FP16_MAX, FP16_MEAN = 0.02, 2e-3
+INT8_MAX, INT8_MEAN = 1.0, 0.1
 
 
 def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
@@ -70,6 +86,8 @@ def test_parity_at_shapes_other_than_export(small_ckpt, small_onnx) -> None:
     net, _ = network_from_checkpoint(small_ckpt)
     sess = ModelSession(small_onnx)
     assert sess.meta.parity_max_abs_diff is not None and sess.meta.parity_max_abs_diff <= 1e-4
+    # Measured (benchmarks/bench_numerics_isa.py, 2026-12-20, any torch ISA setting vs onnxruntime on
+    # AVX-512-VNNI / qemu Haswell / qemu Nehalem): T max 1.9e-5, path_logits max 9.0e-5 at these shapes.
     for (h, w), seed in (((48, 112), 3), ((136, 72), 4)):  # export example was 64x64
         d_t, d_p = _torch_vs_onnx(net, sess, h, w, seed)
         assert d_t <= 1e-4, (h, w, d_t)
@@ -110,21 +128,49 @@ def test_metadata_round_trip(small_ckpt, small_onnx) -> None:
         ModelMeta.from_props(props)
 
 
-def test_fp16_variant_and_int8(small_onnx, tmp_path) -> None:
+def test_fp16_variant(small_onnx) -> None:
     # Bounds relative to T's range on the batch: a flat or constant map cannot pass them.
+    # Measured: see FP16_MAX (48x64 seed 2, the bench's batch).
     half = small_onnx.with_name("model.fp16.onnx")
     m = ModelSession(half).meta
     assert m.precision == "fp16" and m.reduced_precision_max_abs_diff is not None
     e_max, e_mean, rng = _variant_errors(small_onnx, half, 48, 64, seed=2)
     assert rng > 0.5
-    assert 0 < m.reduced_precision_max_abs_diff < 0.02 * rng
-    assert 0 < e_max < 0.02 * rng and e_mean < 2e-3 * rng
+    assert 0 < m.reduced_precision_max_abs_diff < FP16_MAX * rng
+    assert 0 < e_max < FP16_MAX * rng and e_mean < FP16_MEAN * rng
+
+
+def test_int8_variant(small_onnx, tmp_path) -> None:
+    """The int8 copy: static (calibrated) QDQ with per-channel int8 weights; its error vs fp32 is bounded."""
     q = tmp_path / "model.int8.onnx"
     reduced_precision_model(small_onnx, q, "int8")
+    model = onnx.load(str(q))
+    onnx.checker.check_model(model, full_check=True)
+    ops = Counter(n.op_type for n in model.graph.node)
+    assert ops["DynamicQuantizeLinear"] == 0 and ops["ConvInteger"] == 0  # no activation ranges measured per call
+    assert ops["QuantizeLinear"] > 10 and ops["DequantizeLinear"] > ops["QuantizeLinear"]  # activations and weights
+    init, dq = {t.name: t for t in model.graph.initializer}, {n.output[0]: n for n in model.graph.node
+                                                             if n.op_type == "DequantizeLinear"}
+    conv_w = [init[dq[n.input[1]].input[1]] for n in model.graph.node if n.op_type == "Conv" and n.input[1] in dq]
+    assert len(conv_w) == ops["Conv"]  # every Conv runs on int8 weights, one scale per output channel
+    assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
-    # Dynamic int8 on a trained-like map: ~2 % of the range on average, up to ~20 % on a few cells.
-    assert err == pytest.approx(e_max) and 0 < e_max < 0.35 * rng and e_mean < 0.05 * rng
+    # Measured: see INT8_MAX (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
+    # TravNet trained 30 steps: 0.038 / 0.0036 on AVX-512 and Haswell alike); a broken export's mean is ~0.25.
+    assert rng > 0.5 and err == pytest.approx(e_max)
+    assert 0 < e_max < INT8_MAX * rng and e_mean < INT8_MEAN * rng
+
+
+def test_int8_export_loads_with_the_fp32_metadata(small_ckpt, tmp_path) -> None:
+    out = tmp_path / "m.onnx"
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--int8"]) == 0
+    fp32, q = ModelSession(out).meta, ModelSession(out.with_name("m.int8.onnx")).meta
+    assert q.precision == "int8" and 0 < q.reduced_precision_max_abs_diff < INT8_MAX
+    same = {k: v for k, v in fp32.__dict__.items() if k not in ("precision", "reduced_precision_max_abs_diff")}
+    assert {k: q.__dict__[k] for k in same} == same
+    image, lidar, _, _ = (t.numpy() for t in example_inputs(48, 64, 2, seed=2))
+    assert ModelSession(out.with_name("m.int8.onnx")).traversability(image, lidar).shape == (1, 1, 48, 64)
 
 
 def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
