@@ -39,7 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     prec = ap.add_mutually_exclusive_group()
     prec.add_argument("--fp16", action="store_true", help="also write <out>.fp16.onnx and print its error vs fp32")
-    prec.add_argument("--int8", action="store_true", help="also write <out>.int8.onnx (dynamic quantisation)")
+    prec.add_argument("--int8", action="store_true",
+                      help="also write <out>.int8.onnx (static QDQ quantisation, calibrated, per-channel weights), "
+                           "only if its T error vs fp32 is within --max-variant-error")
+    ap.add_argument("--max-variant-error", type=float, default=None, metavar="E",
+                    help="largest max|T difference| vs fp32 for the --fp16/--int8 copy to be written "
+                         "(default: 0.05 for fp16, 0.1 for int8)")
     ap.add_argument("--trusted", action="store_true",
                     help="allow pickled objects in the checkpoint (trusted files only)")
     return ap
@@ -129,7 +134,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         with stage_lines(onnx_export):
             res = export_checkpoint(args.ckpt, args.out, trusted=args.trusted, opset=args.opset, tile=args.tile,
-                                    exporter=args.exporter, g_res=args.g_res, precision=precision)
+                                    exporter=args.exporter, g_res=args.g_res, precision=precision,
+                                    variant_max_error=args.max_variant_error)
     except ExportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -224,6 +224,7 @@ def export_network(
     img_res: float | None = None,
     g_res_range: list[float] | None = None,
     precision: str | None = None,
+    variant_max_error: float | None = None,
     parity_atol: float = PARITY_ATOL,
     log=print,
 ) -> ExportResult:
@@ -266,19 +267,35 @@ def export_network(
         onnx.save(model, str(tmp))
     result = ExportResult(out, meta, float(d_t), float(d_p), (ph, pw))
     if precision in ("fp16", "int8"):
+        limit = variant_max_error if variant_max_error is not None else VARIANT_MAX_ERROR[precision]
         result.variant_path, result.variant_max_abs_diff = write_reduced_precision(
-            out, model, meta, precision, (ph, pw), log
+            out, model, meta, precision, (ph, pw), log, max_error=limit
         )
     return result
 
 
+# The largest max|T difference| vs fp32 a reduced-precision copy may have to be written: a robot is
+# only offered a variant that plans on nearly the same map. fp16 measures 0.013 on every ISA
+# (benchmarks/bench_numerics_isa.py); static int8 0.038 on a TravNet trained 30 steps, while some
+# networks do not quantise (the tests' trained-like net: 0.56 on AVX-512-VNNI, 0.87 on AVX2): those
+# are refused rather than written.
+VARIANT_MAX_ERROR = {"fp16": 0.05, "int8": 0.1}
+
+
 def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, precision: str,
-                            shape: tuple[int, int], log=print) -> tuple[Path, float]:
-    """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored."""
+                            shape: tuple[int, int], log=print, *, max_error: float) -> tuple[Path, float]:
+    """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored.
+
+    ExportError (and no variant file; the fp32 model stays) when that error exceeds ``max_error``.
+    """
     path = out.with_name(f"{out.stem}.{precision}{out.suffix}")
     with atomic_path(path) as tmp:
         reduced_precision_model(out, tmp, precision, meta.image_scale)
         err = reduced_precision_error(out, tmp, meta.image_scale, *shape)
+        if not err <= max_error:
+            raise ExportError(f"{path}: the {precision} copy's traversability differs from fp32 by up to {err:.3f} "
+                              f"> {max_error:g} at {shape[0]}x{shape[1]}: this network does not quantise well enough "
+                              f"to offer; not written ({out.name} is; use it, or --fp16)")
         red = onnx.load(str(tmp))
         vmeta = ModelMeta(**meta.__dict__)
         vmeta.precision = precision

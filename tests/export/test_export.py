@@ -29,10 +29,11 @@ from lightning_trav.runtime.session import ModelSession
 # at no vector ISA, qemu Haswell = AVX2 without VNNI, qemu Nehalem = SSE4.2; 1 and 4 threads):
 #   fp16: max 0.0134, mean 0.00085 on every setting                     -> 0.02, 2e-3
 #   int8 (static QDQ): max 0.559 / mean 0.028 native and Nehalem, 0.865 / 0.074 on Haswell (u8 x s8
-#   int16 sums saturate without VNNI on this net's wide activations)  -> mean 0.1; max is not bounded
-#   below 1 (T's error cannot exceed its range by much anyway)
+#   int16 sums saturate without VNNI on this net's wide activations)  -> mean 0.1. The max is what
+#   export's gate (VARIANT_MAX_ERROR["int8"] = 0.1, absolute) judges: this net quantises badly on every
+#   ISA (>= 0.28 absolute), so `export --int8` refuses it, and the round trip below lifts the gate.
 FP16_MAX, FP16_MEAN = 0.02, 2e-3
-INT8_MAX, INT8_MEAN = 1.0, 0.1
+INT8_MEAN = 0.1
 
 
 def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[float, float]:
@@ -156,21 +157,32 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
-    # Measured: see INT8_MAX (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
+    # Measured: see INT8_MEAN (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
     # TravNet trained 30 steps: 0.038 / 0.0036 on AVX-512 and Haswell alike); a broken export's mean is ~0.25.
     assert rng > 0.5 and err == pytest.approx(e_max)
-    assert 0 < e_max < INT8_MAX * rng and e_mean < INT8_MEAN * rng
+    assert 0 < e_max and e_mean < INT8_MEAN * rng
 
 
 def test_int8_export_loads_with_the_fp32_metadata(small_ckpt, tmp_path) -> None:
     out = tmp_path / "m.onnx"
-    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--int8"]) == 0
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--int8",
+                "--max-variant-error", "1"]) == 0
     fp32, q = ModelSession(out).meta, ModelSession(out.with_name("m.int8.onnx")).meta
-    assert q.precision == "int8" and 0 < q.reduced_precision_max_abs_diff < INT8_MAX
+    assert q.precision == "int8" and 0 < q.reduced_precision_max_abs_diff <= 1
     same = {k: v for k, v in fp32.__dict__.items() if k not in ("precision", "reduced_precision_max_abs_diff")}
     assert {k: q.__dict__[k] for k in same} == same
     image, lidar, _, _ = (t.numpy() for t in example_inputs(48, 64, 2, seed=2))
     assert ModelSession(out.with_name("m.int8.onnx")).traversability(image, lidar).shape == (1, 1, 48, 64)
+
+
+def test_an_int8_copy_worse_than_the_gate_is_refused(small_ckpt, tmp_path, capsys) -> None:
+    """A network that does not quantise is not offered as int8: one line, no int8 file, the fp32 model kept."""
+    out = tmp_path / "m.onnx"
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--int8"]) != 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error:")]
+    assert len(err) == 1 and "m.int8.onnx" in err[0] and "> 0.1" in err[0] and "not written" in err[0]
+    assert out.is_file() and not out.with_name("m.int8.onnx").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name not in ("m.onnx",)]  # no temporary left
 
 
 def test_dinov3_fixed_tile_export(dino_ckpt, tmp_path) -> None:
