@@ -81,31 +81,56 @@ def slope_prior(lidar: torch.Tensor, sigma: float = SLOPE_SIGMA) -> torch.Tensor
 def height_gradient(lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """|grad h| (m per cell, forward differences) and the mask of cells whose differences use valid cells.
 
-    Only differences between valid cells count, so LiDAR holes do not create cliffs.
+    Only differences between valid cells count, so LiDAR holes do not create cliffs. The mask is
+    built from float products (not boolean ops) so the same code exports to ONNX inside the network.
     """
     h = lidar[:, CH["height"] : CH["height"] + 1]
-    v = lidar[:, CH["valid"] : CH["valid"] + 1] > 0.5
+    v = (lidar[:, CH["valid"] : CH["valid"] + 1] > 0.5).to(h.dtype)
     gx = F.pad(h[..., :, 1:] - h[..., :, :-1], (0, 1, 0, 0))
     gy = F.pad(h[..., 1:, :] - h[..., :-1, :], (0, 0, 0, 1))
-    vx = F.pad(v[..., :, 1:] & v[..., :, :-1], (0, 1, 0, 0))
-    vy = F.pad(v[..., 1:, :] & v[..., :-1, :], (0, 0, 0, 1))
-    return torch.sqrt(gx * gx + gy * gy), v & vx & vy
+    vx = F.pad(v[..., :, 1:] * v[..., :, :-1], (0, 1, 0, 0))
+    vy = F.pad(v[..., 1:, :] * v[..., :-1, :], (0, 0, 0, 1))
+    return torch.sqrt(gx * gx + gy * gy), (v * vx * vy) > 0.5
 
 
 def height_prior(
-    lidar: torch.Tensor, sigma: float = HEIGHT_SIGMA, quantile: float = HEIGHT_QUANTILE
+    lidar: torch.Tensor,
+    sigma: float = HEIGHT_SIGMA,
+    quantile: float = HEIGHT_QUANTILE,
+    scale: float | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(prior, mask): prior = exp(-g^2 / (2 sigma^2)) of the normalised height gradient g.
 
-    g = |grad h| / (per-sample ``quantile`` over masked cells), clamped to 1. Normalising per
-    sample makes it unit- and resolution-free and keeps its meaning "the roughest 5 % of this crop".
+    g = |grad h| / q, clamped to 1. With ``scale`` None, q is the per-sample ``quantile`` over
+    masked cells: unit- and resolution-free, "the roughest 5 % of this crop" (the loss's target).
+    With ``scale`` (m per cell) q is that constant: the prior of a cell then does not depend on the
+    crop or tile around it, which the network's prior needs for tiled inference and ONNX export.
     """
     g, m = height_gradient(lidar)
-    q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(
-        -1, 1, 1, 1
-    )
-    gn = (g / q.clamp_min(1e-6)).clamp(0.0, 1.0)
+    if scale is None:
+        q = torch.stack([masked_quantile(g[i], m[i], quantile) for i in range(g.shape[0])]).view(-1, 1, 1, 1)
+        gn = (g / q.clamp_min(1e-6)).clamp(0.0, 1.0)
+    else:
+        gn = (g / max(float(scale), 1e-6)).clamp(0.0, 1.0)
     return torch.exp(-(gn * gn) / (2.0 * sigma * sigma)), m
+
+
+def priors_blend(
+    lidar: torch.Tensor, weights: tuple[float, float, float], height_scale: float | None = None
+) -> torch.Tensor:
+    """(B,1,H,W) in [0, 1]: the intensity, slope and height priors averaged with ``weights``.
+
+    ``weights`` are (intensity, slope, height), the loss's weights of those terms: per cell this
+    is the T that minimises the three prior terms alone. Where the height prior is masked (next to
+    a LiDAR hole, last row and column) it drops out of the average, as it does from the loss.
+    ``height_scale``: see ``height_prior``'s ``scale`` (None: per-sample 95th percentile). The
+    one implementation behind the benchmark's ``priors`` row and the network's ``residual_prior``.
+    """
+    wi, ws, wh = (float(w) for w in weights)
+    h_prior, h_mask = height_prior(lidar, scale=height_scale)
+    whm = wh * h_mask.to(h_prior.dtype)
+    t = wi * intensity_prior(lidar) + ws * slope_prior(lidar) + whm * h_prior
+    return t / (wi + ws + whm)
 
 
 def masked_quantile(x: torch.Tensor, mask: torch.Tensor, q: float) -> torch.Tensor:

@@ -83,15 +83,12 @@ def priors_costmap(scene: Scene) -> np.ndarray:
 
     from lightning_trav.data.channels import build_lidar_stack
     from lightning_trav.losses import LossWeights
-    from lightning_trav.priors import height_prior, intensity_prior, slope_prior
+    from lightning_trav.priors import priors_blend
 
     w = LossWeights()
     lidar = torch.from_numpy(build_lidar_stack(scene.rasters, scene.meta.height_offset))[None]
     with torch.no_grad():
-        h_prior, h_mask = height_prior(lidar)
-        wh = w.height * h_mask.to(h_prior.dtype)
-        t = w.intensity * intensity_prior(lidar) + w.slope * slope_prior(lidar) + wh * h_prior
-        t = (t / (w.intensity + w.slope + wh))[0, 0].numpy().astype(np.float64)
+        t = priors_blend(lidar, (w.intensity, w.slope, w.height))[0, 0].numpy().astype(np.float64)
     t[~scene.rasters["valid"].astype(bool)] = np.nan
     cost = 1.0 - fill_nearest(t, f"{scene.path}/valid.tif")
     return np.clip(cost, 0.0, MAX_BASELINE_COST).astype(np.float32)

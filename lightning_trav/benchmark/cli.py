@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "scored like --costmap but never the reference baseline")
     p.add_argument("--methods", nargs="*", default=None, choices=BUILTIN_METHODS,
                    help="built-in methods to score (default: learned if --model, geometric, height, "
-                   "uniform); give none to score only --costmap files")
+                   "uniform, priors); give none to score only --costmap files")
     d = DEFAULTS
     p.add_argument("--k", type=int, default=d.k, help=f"candidate routes per trajectory (default {d.k})")
     p.add_argument("--mode", default=d.mode, choices=MODES, help=f"candidate planner (default {d.mode})")
@@ -100,7 +100,8 @@ def main(args: argparse.Namespace) -> int:
         raise InputError(f"--snap-radius {args.snap_radius}: must be >= 0")
     methods = args.methods
     if methods is None:
-        methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform"]
+        # priors: what the loss's LiDAR priors alone give, the row learning has to beat
+        methods = (["learned"] if args.model else []) + ["geometric", "height", "uniform", "priors"]
     if args.tune_in_sample and "geometric_insample" not in methods:
         methods = [*methods, "geometric_insample"]
     if args.model and "learned" not in methods:

@@ -9,7 +9,10 @@ drives). For each of the two:
   method's d_F is the smallest (ties split evenly between the tied methods);
 * Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of paired d_F against the best
   baseline of that figure = the baseline or external method with the smallest mean, over
-  trajectories both methods planned.
+  trajectories both methods planned;
+* gap closed (``gap_closed``): (geometric - method) / (geometric - oracle) of the mean, from the
+  rows of the table: 0 = no better than the hand-tuned geometric costmap, 1 = as good as the
+  true cost, < 0 = worse than geometric.
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ SUMMARY_COLUMNS = (
     "n_distinct_mean", "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "d_frechet_1_m_mean",
     "d_frechet_1_m_std", "d_frechet_1_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
     "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline", "win_rate_1", "n_paired_1",
-    "wilcoxon_p_1_vs_best_baseline",
+    "wilcoxon_p_1_vs_best_baseline", "gap_closed_1", "gap_closed",
 )
+GEOMETRIC = "geometric"  # the reference of the gap: the per-site tuned geometric costmap
 # Kinds that compete for "best baseline"; learned models, the sanity and ablation rows (the
 # loss's priors as a costmap) and oracles do not.
 BASELINE_KINDS = ("baseline", "external")
@@ -104,6 +108,25 @@ def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
     return len(pairs), paired_wilcoxon(np.asarray([p[0] for p in pairs]), np.asarray([p[1] for p in pairs]))
 
 
+def gap_closed(summary: list[dict], metric: str = "d_frechet_m", reference: str = GEOMETRIC) -> dict[str, float]:
+    """Per method: the share of the geometric -> oracle gap of mean ``metric`` it closes.
+
+    (geometric - method) / (geometric - oracle) of ``{metric}_mean`` over the table's rows
+    (``summarize``'s dicts, or table.csv read back): 1 = as close to the driven routes as the true
+    cost, 0 = as the geometric costmap, negative = farther. The oracle is the first row of kind
+    "oracle". NaN for every method when the table has no ``reference`` or oracle row, or when the
+    two means are equal (no gap to close).
+    """
+    key = f"{metric}_mean"
+    by = {r["method"]: float(r[key]) for r in summary}
+    oracle = next((r["method"] for r in summary if r["kind"] == "oracle"), None)
+    geo = by.get(reference, math.nan)
+    den = geo - by[oracle] if oracle is not None else math.nan
+    if not (math.isfinite(den) and abs(den) > 1e-12):
+        return dict.fromkeys(by, math.nan)
+    return {m: (geo - v) / den for m, v in by.items()}
+
+
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
     """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K.
 
@@ -139,4 +162,7 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
         row["n_paired_1"], row["wilcoxon_p_1_vs_best_baseline"] = _paired_vs(
             tables["d_frechet_1_m"], m, refs["d_frechet_1_m"])
         out.append(row)
+    for metric, col in (("d_frechet_1_m", "gap_closed_1"), ("d_frechet_m", "gap_closed")):
+        for row, g in zip(out, gap_closed(out, metric).values(), strict=True):
+            row[col] = g
     return out, refs["d_frechet_m"]

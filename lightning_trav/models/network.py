@@ -22,7 +22,9 @@ learnable weight kept positive (softplus): people drive where it is traversable,
 corridor terms raise T on driven corridors and lower it on ground nobody drives, with a fixed
 sign (a plain input channel could be used with either sign and invert T). Without it the heads
 share only F. With ``single_head`` (ablation E) there is no goal encoder and ``path_logits`` is
-T's logit. Measured comparisons of these options: docs/results_network.md.
+T's logit. With ``t_param="residual_prior"`` T's logit is logit(P) + the T head's output (P the
+LiDAR priors' blend, models/prior_logit.py; the head's last layer starts at zero), and the
+coupling adds the same full logit. Measured comparisons of these options: docs/results_network.md.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ from lightning_trav.models.goal_encoder import GoalEncoder
 from lightning_trav.models.heads import Head, upsample
 from lightning_trav.models.image_encoders import ImageEncoder, build_image_encoder
 from lightning_trav.models.lidar_cnn import LidarCNN
-from lightning_trav.models.options import DECODERS, NetworkOptions
+from lightning_trav.models.options import DECODERS, T_PARAMS, NetworkOptions
+from lightning_trav.models.prior_logit import PriorLogit
 from lightning_trav.models.state_dict import state_dict_mismatch
 
 STATE_PREFIX = "net."  # TravTask stores the network as ``self.net``
@@ -72,12 +75,15 @@ class TravNet(nn.Module):
         decoder: str,
         decoder_width: int,
         fixed_tile: int | None = None,
+        t_param: str = "free",
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
             raise TypeError(f"trav_coupling must be a bool, got {trav_coupling!r}")
         if decoder not in DECODERS:
             raise ValueError(f"decoder must be one of {list(DECODERS)}, got {decoder!r}")
+        if t_param not in T_PARAMS:
+            raise ValueError(f"t_param must be one of {list(T_PARAMS)}, got {t_param!r}")
         if lidar_width != feat_channels:
             raise ValueError(
                 "lidar_width must equal feat_channels (FiLM modulates the LiDAR features)"
@@ -93,6 +99,12 @@ class TravNet(nn.Module):
             self.decoder = UNetDecoder(feat_channels, lidar_width, decoder_width)
             head_in = decoder_width
         self.trav_head = Head(head_in, hidden=head_in)
+        self.t_param = t_param
+        if t_param == "residual_prior":
+            # delta starts at 0: the untrained T is the priors map, training learns the correction.
+            self.prior_logit = PriorLogit()
+            nn.init.zeros_(self.trav_head.out.weight)
+            nn.init.zeros_(self.trav_head.out.bias)
         self.single_head = single_head
         if not single_head:
             self.goal_encoder = GoalEncoder(goal_channels, fusion_stride)
@@ -170,6 +182,9 @@ class TravNet(nn.Module):
         # "unet": the heads run at the LiDAR grid; "bilinear": at the fusion grid, then resized.
         t_head = self.trav_head.logits(f)
         t_logit = t_head if full else upsample(t_head, (h_full, w_full))
+        p_logit = self.prior_logit(lidar) if self.t_param == "residual_prior" else None
+        if p_logit is not None:
+            t_logit = t_logit + p_logit
         trav = torch.sigmoid(t_logit)
         if self.single_head:
             return {"traversability": trav, "path_logits": t_logit}
@@ -184,6 +199,9 @@ class TravNet(nn.Module):
             path = path + nn.functional.softplus(self.trav_to_path) * t_head
         if not full:
             path = upsample(path, (h_full, w_full))
+        if self.trav_coupling and p_logit is not None:
+            # The coupling reads T's full logit; P is at the LiDAR grid, so it joins after the resize.
+            path = path + nn.functional.softplus(self.trav_to_path) * p_logit
         return {"traversability": trav, "path_logits": path}
 
 
@@ -221,6 +239,7 @@ def network_from_options(opts: NetworkOptions) -> TravNet:
         trav_coupling=opts.trav_coupling,
         decoder=opts.decoder,
         decoder_width=opts.decoder_width,
+        t_param=opts.t_param,
     )
 
 

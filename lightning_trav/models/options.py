@@ -15,6 +15,8 @@ from lightning_trav import InputError
 
 Decoder = Literal["bilinear", "unet"]
 DECODERS: tuple[str, ...] = get_args(Decoder)
+TParam = Literal["free", "residual_prior"]
+T_PARAMS: tuple[str, ...] = get_args(TParam)
 WHERE = "model.network"  # the config path named in error messages
 
 
@@ -38,6 +40,10 @@ class NetworkOptions:
         decoder: "bilinear" predicts at the fusion grid and resizes the logits; "unet" upsamples F,
             joins the full-resolution LiDAR features and predicts both heads at the LiDAR grid.
         decoder_width: channels of the full-resolution decoder and heads ("unet" only).
+        t_param: how T's logit is made. "free": the T head's output. "residual_prior":
+            logit(clamp(P)) + the T head's output, P the LiDAR priors' blend computed inside the
+            network and the head's last layer zero-initialised, so an untrained network's T is
+            the priors map (models/prior_logit.py).
     """
 
     image_encoder: str = "small_cnn"
@@ -54,6 +60,7 @@ class NetworkOptions:
     trav_coupling: bool = True
     decoder: Decoder = "unet"
     decoder_width: int = 32
+    t_param: TParam = "free"
 
     def __post_init__(self) -> None:
         """Refuse a value of the wrong type or range, naming the key (a YAML string is not a bool)."""
@@ -77,6 +84,8 @@ class NetworkOptions:
             _bad("encoder_kwargs", self.encoder_kwargs, "a mapping or null")
         if self.decoder not in DECODERS:
             _bad("decoder", self.decoder, f"one of {list(DECODERS)}")
+        if self.t_param not in T_PARAMS:
+            _bad("t_param", self.t_param, f"one of {list(T_PARAMS)}")
 
     @classmethod
     def from_dict(cls, options: NetworkOptions | dict[str, Any] | None) -> NetworkOptions:

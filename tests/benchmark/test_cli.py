@@ -48,7 +48,8 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
         assert (out / "routes" / f"{sid}.geojson").is_file() and (out / "figures" / f"{sid}.png").stat().st_size > 1000
     doc = json.loads((out / "table.json").read_text())
     assert doc["scenes"] == test_ids
-    assert [m["method"] for m in doc["methods"]] == ["geometric", "height", "uniform", "tool"]
+    # the priors row is always scored: it is what the loss's LiDAR priors give before any learning
+    assert [m["method"] for m in doc["methods"]] == ["geometric", "height", "uniform", "priors", "tool"]
     assert doc["best_baseline"] in ("geometric", "height", "tool")
     assert set(doc["geometric_weights"]) == set(test_ids)
     w = doc["geometric_weights"][test_ids[0]]["weights"]
@@ -58,7 +59,7 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
     rows = _read_csv(out / "rows.csv")
     assert list(rows[0]) == list(ROW_COLUMNS)
     n_traj = sum(len(load_scene(prepared_scenes / s, with_rgb=False).trajectories) for s in test_ids)
-    assert len(rows) == 4 * n_traj
+    assert len(rows) == 5 * n_traj
     assert all(r["status"] == "ok" for r in rows)
     # Anyone can recompute d_F from the GeoJSON: driven path vs the flagged candidate.
     sid = test_ids[0]

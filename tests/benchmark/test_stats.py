@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import wilcoxon
 
 from lightning_trav.benchmark.protocol import TrajectoryResult
-from lightning_trav.benchmark.stats import best_baseline, paired_wilcoxon, summarize, win_rates
+from lightning_trav.benchmark.stats import best_baseline, gap_closed, paired_wilcoxon, summarize, win_rates
 
 
 def _rows(d: dict[str, list[float]], status: dict[tuple[str, int], str] | None = None) -> list[TrajectoryResult]:
@@ -75,3 +75,31 @@ def test_ablation_and_oracle_rows_never_become_the_reference():
     kinds = {"geometric": "baseline", "height": "baseline", "priors": "ablation", "truth": "oracle"}
     assert best_baseline(rows, kinds) == "geometric"
     assert best_baseline(rows, {**kinds, "priors": "baseline"}) == "priors"
+
+
+def test_gap_closed_from_the_rows_of_a_table():
+    table = [  # d_F means as table.csv holds them (strings) and as summarize returns them (floats)
+        {"method": "learned", "kind": "learned", "d_frechet_1_m_mean": "38.4", "d_frechet_m_mean": 20.0},
+        {"method": "priors", "kind": "ablation", "d_frechet_1_m_mean": "32.6", "d_frechet_m_mean": 18.0},
+        {"method": "geometric", "kind": "baseline", "d_frechet_1_m_mean": "29.2", "d_frechet_m_mean": 16.0},
+        {"method": "truth", "kind": "oracle", "d_frechet_1_m_mean": "19.2", "d_frechet_m_mean": 12.0},
+    ]
+    at1 = gap_closed(table, "d_frechet_1_m")
+    assert at1["geometric"] == 0.0 and at1["truth"] == 1.0
+    assert at1["learned"] == pytest.approx((29.2 - 38.4) / (29.2 - 19.2))  # -0.92: worse than geometric
+    assert at1["priors"] == pytest.approx(-0.34)
+    atk = gap_closed(table)
+    assert atk["learned"] == pytest.approx(-1.0) and atk["priors"] == pytest.approx(-0.5)
+    # no oracle row, no geometric row, or no gap: undefined, never a division by zero
+    assert all(math.isnan(v) for v in gap_closed(table[:3]).values())
+    assert all(math.isnan(v) for v in gap_closed([table[0], table[3]]).values())
+    flat = [dict(r, d_frechet_m_mean=16.0) for r in table]
+    assert all(math.isnan(v) for v in gap_closed(flat).values())
+
+
+def test_summary_has_the_gap_closed_columns():
+    rows = _rows({"learned": [2.0, 4.0], "geometric": [4.0, 6.0], "truth": [1.0, 2.0]})
+    summary, _ = summarize(rows, {"learned": "learned", "geometric": "baseline", "truth": "oracle"})
+    by = {s["method"]: s for s in summary}
+    assert by["learned"]["gap_closed"] == pytest.approx((5.0 - 3.0) / (5.0 - 1.5))
+    assert by["truth"]["gap_closed"] == 1.0 and by["geometric"]["gap_closed"] == 0.0
