@@ -41,6 +41,10 @@ model:
       fusion_stride: 4
       trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
       decoder: unet  # heads at the LiDAR grid with a full-resolution LiDAR skip; bilinear: at 1/fusion_stride, resized
+      # T = sigmoid(logit(P) + delta): starts as the LiDAR priors' map P, learns the correction
+      # (models/prior_logit.py); free: T's logit is the head's output (configs/t_param_free.yaml).
+      # Measured better on an unseen world: docs/results.md, "Learning must improve the map".
+      t_param: residual_prior
     loss:
       variant: D
       warmup_epochs: 3

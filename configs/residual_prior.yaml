@@ -1,7 +1,7 @@
-# T starts as the LiDAR priors' map and training learns a correction (models/prior_logit.py):
+# T starts as the LiDAR priors' map and training learns a correction (models/prior_logit.py).
+# Now the default (configs/default.yaml); kept as the overlay the measurement against t_param: free
+# was made with (docs/results.md, "Learning must improve the map"):
 #   python -m lightning_trav fit --config configs/default.yaml --config configs/residual_prior.yaml
-# Measured against the default (t_param: free) on an unseen world: docs/results.md,
-# "Learning must improve the map".
 model:
   init_args:
     network:

@@ -10,9 +10,9 @@ drives). For each of the two:
 * Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of paired d_F against the best
   baseline of that figure = the baseline or external method with the smallest mean, over
   trajectories both methods planned;
-* gap closed (``gap_closed``): (geometric - method) / (geometric - oracle) of the mean, from the
-  rows of the table: 0 = no better than the hand-tuned geometric costmap, 1 = as good as the
-  true cost, < 0 = worse than geometric.
+* gap closed (``gap_closed``): (geometric - method) / (geometric - oracle) of the mean over the
+  trajectories all three planned: 0 = no better than the hand-tuned geometric costmap, 1 = as
+  good as the true cost, < 0 = worse than geometric.
 """
 
 from __future__ import annotations
@@ -108,23 +108,29 @@ def _paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float]:
     return len(pairs), paired_wilcoxon(np.asarray([p[0] for p in pairs]), np.asarray([p[1] for p in pairs]))
 
 
-def gap_closed(summary: list[dict], metric: str = "d_frechet_m", reference: str = GEOMETRIC) -> dict[str, float]:
+def gap_closed(
+    rows: list[TrajectoryResult], kinds: dict[str, str], metric: str = "d_frechet_m", reference: str = GEOMETRIC
+) -> dict[str, float]:
     """Per method: the share of the geometric -> oracle gap of mean ``metric`` it closes.
 
-    (geometric - method) / (geometric - oracle) of ``{metric}_mean`` over the table's rows
-    (``summarize``'s dicts, or table.csv read back): 1 = as close to the driven routes as the true
-    cost, 0 = as the geometric costmap, negative = farther. The oracle is the first row of kind
-    "oracle". NaN for every method when the table has no ``reference`` or oracle row, or when the
-    two means are equal (no gap to close).
+    (geometric - method) / (geometric - oracle) of the mean ``metric`` over the trajectories the
+    method, ``reference`` and the oracle (the first method of kind "oracle") all planned: the
+    oracle plans on the unconstrained true cost and may plan queries the others cannot, so the
+    table's per-method means are not comparable for this. 1 = as close to the driven routes as
+    the true cost, 0 = as the geometric costmap, negative = farther. NaN when there is no
+    ``reference`` or oracle, no common trajectory, or no gap (equal means).
     """
-    key = f"{metric}_mean"
-    by = {r["method"]: float(r[key]) for r in summary}
-    oracle = next((r["method"] for r in summary if r["kind"] == "oracle"), None)
-    geo = by.get(reference, math.nan)
-    den = geo - by[oracle] if oracle is not None else math.nan
-    if not (math.isfinite(den) and abs(den) > 1e-12):
-        return dict.fromkeys(by, math.nan)
-    return {m: (geo - v) / den for m, v in by.items()}
+    table = d_frechet_table(rows, metric)
+    oracle = next((m for m, k in kinds.items() if k == "oracle"), None)
+    out = {}
+    for m in kinds:
+        common = [per for per in table.values() if m in per and reference in per and oracle in per]
+        if not common:
+            out[m] = math.nan
+            continue
+        mine, geo, ora = (float(np.mean([per[k] for per in common])) for k in (m, reference, oracle))
+        out[m] = (geo - mine) / (geo - ora) if abs(geo - ora) > 1e-12 else math.nan
+    return out
 
 
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
@@ -163,6 +169,6 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
             tables["d_frechet_1_m"], m, refs["d_frechet_1_m"])
         out.append(row)
     for metric, col in (("d_frechet_1_m", "gap_closed_1"), ("d_frechet_m", "gap_closed")):
-        for row, g in zip(out, gap_closed(out, metric).values(), strict=True):
+        for row, g in zip(out, gap_closed(rows, kinds, metric).values(), strict=True):
             row[col] = g
     return out, refs["d_frechet_m"]

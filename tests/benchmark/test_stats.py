@@ -77,29 +77,38 @@ def test_ablation_and_oracle_rows_never_become_the_reference():
     assert best_baseline(rows, {**kinds, "priors": "baseline"}) == "priors"
 
 
-def test_gap_closed_from_the_rows_of_a_table():
-    table = [  # d_F means as table.csv holds them (strings) and as summarize returns them (floats)
-        {"method": "learned", "kind": "learned", "d_frechet_1_m_mean": "38.4", "d_frechet_m_mean": 20.0},
-        {"method": "priors", "kind": "ablation", "d_frechet_1_m_mean": "32.6", "d_frechet_m_mean": 18.0},
-        {"method": "geometric", "kind": "baseline", "d_frechet_1_m_mean": "29.2", "d_frechet_m_mean": 16.0},
-        {"method": "truth", "kind": "oracle", "d_frechet_1_m_mean": "19.2", "d_frechet_m_mean": 12.0},
-    ]
-    at1 = gap_closed(table, "d_frechet_1_m")
-    assert at1["geometric"] == 0.0 and at1["truth"] == 1.0
-    assert at1["learned"] == pytest.approx((29.2 - 38.4) / (29.2 - 19.2))  # -0.92: worse than geometric
-    assert at1["priors"] == pytest.approx(-0.34)
-    atk = gap_closed(table)
-    assert atk["learned"] == pytest.approx(-1.0) and atk["priors"] == pytest.approx(-0.5)
-    # no oracle row, no geometric row, or no gap: undefined, never a division by zero
-    assert all(math.isnan(v) for v in gap_closed(table[:3]).values())
-    assert all(math.isnan(v) for v in gap_closed([table[0], table[3]]).values())
-    flat = [dict(r, d_frechet_m_mean=16.0) for r in table]
-    assert all(math.isnan(v) for v in gap_closed(flat).values())
+def _rows_1(d: dict[str, list[float]]) -> list[TrajectoryResult]:
+    """Rows with d_F@1 = d_F@K = the given value (NaN: not planned)."""
+    return [TrajectoryResult("s", f"t{i}", m, "ok" if math.isfinite(v) else "unreachable", d_frechet_m=v,
+                             d_frechet_1_m=v, r_cost=1.0, r_dist=1.0, planning_time_s=0.01)
+            for m, vals in d.items() for i, v in enumerate(vals)]
+
+
+KINDS = {"learned": "learned", "priors": "ablation", "geometric": "baseline", "truth": "oracle"}
+
+
+def test_gap_closed_from_given_rows():
+    nan = math.nan
+    rows = _rows_1({  # the oracle also plans t3, which the constrained methods cannot: left out
+        "learned": [40.0, 36.8, 38.4, nan], "priors": [32.6, 32.6, 32.6, nan],
+        "geometric": [29.2, 29.2, 29.2, nan], "truth": [19.2, 19.2, 19.2, 5.0],
+    })
+    for metric in ("d_frechet_1_m", "d_frechet_m"):
+        g = gap_closed(rows, KINDS, metric)
+        assert g["geometric"] == 0.0 and g["truth"] == 1.0
+        assert g["learned"] == pytest.approx((29.2 - 38.4) / (29.2 - 19.2))  # -0.92: worse than geometric
+        assert g["priors"] == pytest.approx(-0.34)
+    # no oracle, or no gap: undefined, never a division by zero
+    assert all(math.isnan(v) for v in gap_closed(rows, {**KINDS, "truth": "baseline"}).values())
+    flat = _rows_1({"learned": [1.0, 2.0], "geometric": [3.0, 3.0], "truth": [3.0, 3.0]})
+    assert all(math.isnan(v) for v in gap_closed(flat, {"learned": "learned", "geometric": "baseline",
+                                                         "truth": "oracle"}).values())
 
 
 def test_summary_has_the_gap_closed_columns():
-    rows = _rows({"learned": [2.0, 4.0], "geometric": [4.0, 6.0], "truth": [1.0, 2.0]})
+    rows = _rows_1({"learned": [2.0, 4.0], "geometric": [4.0, 6.0], "truth": [1.0, 2.0]})
     summary, _ = summarize(rows, {"learned": "learned", "geometric": "baseline", "truth": "oracle"})
     by = {s["method"]: s for s in summary}
     assert by["learned"]["gap_closed"] == pytest.approx((5.0 - 3.0) / (5.0 - 1.5))
+    assert by["learned"]["gap_closed_1"] == pytest.approx((5.0 - 3.0) / (5.0 - 1.5))
     assert by["truth"]["gap_closed"] == 1.0 and by["geometric"]["gap_closed"] == 0.0
