@@ -71,7 +71,7 @@ def test_benchmark_writes_every_output(tmp_path, prepared_scenes, capsys):
     driven = {f["properties"]["trajectory_id"]: np.array(f["geometry"]["coordinates"])
               for f in gj["features"] if f["properties"]["role"] == "driven"}
     chosen = [f for f in gj["features"] if f["properties"]["role"] == "candidate" and f["properties"]["chosen"]]
-    assert len(chosen) == 4 * len(driven)
+    assert len(chosen) == 5 * len(driven)  # one per method
     by_row = {(r["trajectory_id"], r["method"]): r for r in rows if r["scene"] == sid}
     for f in chosen:
         p = f["properties"]
