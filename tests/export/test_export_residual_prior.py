@@ -35,7 +35,25 @@ def test_residual_prior_exports_with_parity(tmp_path) -> None:
     flat[:, 0] = 0.0
     flat[:, 1] = 0.0
     assert np.abs(sess.run(image, flat, zeros, zeros)["traversability"] - t).mean() > 0.01
+
+
+def test_an_untrained_residual_export_returns_the_priors_map(tmp_path) -> None:
+    import lightning as L
     import torch
 
-    p = PriorLogit()(torch.from_numpy(lidar)).numpy()
-    assert np.corrcoef(p.ravel(), np.log(t / (1 - t)).ravel())[0, 1] > 0.2
+    from lightning_trav.module import TravTask
+
+    torch.manual_seed(0)
+    trainer = L.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, accelerator="cpu")
+    trainer.strategy.connect(TravTask(network=RESID_NET))
+    ckpt = tmp_path / "untrained.ckpt"
+    trainer.save_checkpoint(ckpt)
+    out = tmp_path / "untrained.onnx"
+    assert cli(["--ckpt", str(ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0"]) == 0
+    image, lidar = (t.numpy() for t in probe_inputs(48, 80, 2, seed=6))
+    lidar[:, 0] *= 150.0  # surface-model relief: the height term varies
+    zeros = np.zeros((1, 1, 48, 80), np.float32)
+    t = ModelSession(out).run(image, lidar, zeros, zeros)["traversability"]
+    p = PriorLogit().prior(torch.from_numpy(lidar)).numpy()
+    assert p.std() > 0.05
+    assert np.abs(t - p).max() <= 1e-5, float(np.abs(t - p).max())
