@@ -12,6 +12,9 @@ drives). For each of the two:
   figures depend on its own rows and the reference's only, so adding a row changes no other
   row's (unless the added row is a baseline that becomes the reference);
 * Wilcoxon signed-rank (two-sided, scipy.stats.wilcoxon) of the same paired d_F.
+* gap closed (``gap_closed``): (geometric - method) / (geometric - oracle) of the mean over the
+  trajectories all three planned: 0 = no better than the hand-tuned geometric costmap, 1 = as
+  good as the true cost, < 0 = worse than geometric.
 """
 
 from __future__ import annotations
@@ -32,8 +35,9 @@ SUMMARY_COLUMNS = (
     "n_distinct_mean", "d_frechet_m_mean", "d_frechet_m_std", "d_frechet_m_median", "d_frechet_1_m_mean",
     "d_frechet_1_m_std", "d_frechet_1_m_median", "r_cost_mean", "r_cost_std", "r_dist_mean", "r_dist_std",
     "planning_time_s_mean", "win_rate", "n_paired", "wilcoxon_p_vs_best_baseline", "win_rate_1", "n_paired_1",
-    "wilcoxon_p_1_vs_best_baseline",
+    "wilcoxon_p_1_vs_best_baseline", "gap_closed_1", "gap_closed",
 )
+GEOMETRIC = "geometric"  # the reference of the gap: the per-site tuned geometric costmap
 # Kinds that compete for "best baseline"; learned models, the sanity and ablation rows (the
 # loss's priors as a costmap) and oracles do not.
 BASELINE_KINDS = ("baseline", "external")
@@ -104,6 +108,31 @@ def paired_vs(table: dict, m: str, ref: str | None) -> tuple[int, float, float]:
     return len(pairs), win_rate(pairs[:, 0], pairs[:, 1]), paired_wilcoxon(pairs[:, 0], pairs[:, 1])
 
 
+def gap_closed(
+    rows: list[TrajectoryResult], kinds: dict[str, str], metric: str = "d_frechet_m", reference: str = GEOMETRIC
+) -> dict[str, float]:
+    """Per method: the share of the geometric -> oracle gap of mean ``metric`` it closes.
+
+    (geometric - method) / (geometric - oracle) of the mean ``metric`` over the trajectories the
+    method, ``reference`` and the oracle (the first method of kind "oracle") all planned: the
+    oracle plans on the unconstrained true cost and may plan queries the others cannot, so the
+    table's per-method means are not comparable for this. 1 = as close to the driven routes as
+    the true cost, 0 = as the geometric costmap, negative = farther. NaN when there is no
+    ``reference`` or oracle, no common trajectory, or no gap (equal means).
+    """
+    table = d_frechet_table(rows, metric)
+    oracle = next((m for m, k in kinds.items() if k == "oracle"), None)
+    out = {}
+    for m in kinds:
+        common = [per for per in table.values() if m in per and reference in per and oracle in per]
+        if not common:
+            out[m] = math.nan
+            continue
+        mine, geo, ora = (float(np.mean([per[k] for per in common])) for k in (m, reference, oracle))
+        out[m] = (geo - mine) / (geo - ora) if abs(geo - ora) > 1e-12 else math.nan
+    return out
+
+
 def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list[dict], str | None]:
     """One summary dict per method (SUMMARY_COLUMNS) and the name of the best baseline by d_F@K.
 
@@ -137,4 +166,7 @@ def summarize(rows: list[TrajectoryResult], kinds: dict[str, str]) -> tuple[list
         row["n_paired_1"], row["win_rate_1"], row["wilcoxon_p_1_vs_best_baseline"] = paired_vs(
             tables["d_frechet_1_m"], m, refs["d_frechet_1_m"])
         out.append(row)
+    for metric, col in (("d_frechet_1_m", "gap_closed_1"), ("d_frechet_m", "gap_closed")):
+        for row, g in zip(out, gap_closed(rows, kinds, metric).values(), strict=True):
+            row[col] = g
     return out, refs["d_frechet_m"]

@@ -16,6 +16,8 @@ from lightning_trav.data.channels import LIDAR_CHANNELS, OPTIONAL_CHANNELS, chec
 
 Decoder = Literal["bilinear", "unet"]
 DECODERS: tuple[str, ...] = get_args(Decoder)
+TParam = Literal["free", "residual_prior"]
+T_PARAMS: tuple[str, ...] = get_args(TParam)
 WHERE = "model.network"  # the config path named in error messages
 
 
@@ -42,6 +44,10 @@ class NetworkOptions:
         lidar_channels: the LiDAR input channels in order: the default stack
             (``data.channels.LIDAR_CHANNELS``), then any ground rasters (``OPTIONAL_CHANNELS``, e.g.
             configs/ground.yaml); null: the default stack. Scenes must hold every raster named.
+        t_param: how T's logit is made. "free": the T head's output. "residual_prior":
+            logit(clamp(P)) + the T head's output, P the LiDAR priors' blend computed inside the
+            network and the head's last layer zero-initialised, so an untrained network's T is
+            the priors map (models/prior_logit.py).
     """
 
     image_encoder: str = "small_cnn"
@@ -59,6 +65,7 @@ class NetworkOptions:
     decoder: Decoder = "unet"
     decoder_width: int = 32
     lidar_channels: list[str] | None = None
+    t_param: TParam = "free"
 
     def __post_init__(self) -> None:
         """Refuse a value of the wrong type or range, naming the key (a YAML string is not a bool)."""
@@ -88,6 +95,8 @@ class NetworkOptions:
             _bad("lidar_channels", self.lidar_channels, f"a list of channel names ({list(OPTIONAL_CHANNELS)} extra)")
         else:
             self.lidar_channels = list(check_lidar_channels(self.lidar_channels, f"{WHERE}.lidar_channels"))
+        if self.t_param not in T_PARAMS:
+            _bad("t_param", self.t_param, f"one of {list(T_PARAMS)}")
 
     @classmethod
     def from_dict(cls, options: NetworkOptions | dict[str, Any] | None) -> NetworkOptions:
