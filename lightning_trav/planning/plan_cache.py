@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from lightning_trav.planning.bucket_field import canonical_parents, goal_field
 from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
 
 
@@ -83,30 +84,6 @@ def _seed(field, w, cells, mark, height, width, length_weight):
     return seeds[:n]
 
 
-@njit(cache=True, nogil=True)
-def _canonical_parents(field, w, tree, cells, height, width, length_weight):
-    """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
-    for v in cells:
-        gv = field[v]
-        if not (gv < np.inf):
-            continue
-        vr = v // width
-        vc = v - vr * width
-        best_g = np.inf
-        best_u = -1
-        for d in range(8):
-            ur = vr + _DR[d]
-            uc = vc + _DC[d]
-            if 0 <= ur < height and 0 <= uc < width:
-                u = ur * width + uc
-                gu = field[u]
-                gives = gu < np.inf and w[u] < np.inf and gu + (0.5 * (w[u] + w[v]) + length_weight) * _STEP[d] == gv
-                if gives and (gu < best_g or (gu == best_g and u < best_u)):
-                    best_g = gu
-                    best_u = u
-        tree[v] = best_u
-
-
 class PlanCache:
     """Cost-to-go field of the last goal (with its weights and bound) and reusable search arrays.
 
@@ -160,8 +137,7 @@ class PlanCache:
                 return self._field, self._tree, min(hmax, MAX_FINITE)
         self.misses += 1
         wider = bound_factor * (1.0 + self.margin)
-        field, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=start,
-                                    bound_factor=wider)
+        field, tree = goal_field(w, shape, goal, start, wider, length_weight)
         self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
         self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
         return field, tree, min(field[start] * bound_factor, MAX_FINITE)
@@ -183,6 +159,6 @@ class PlanCache:
         run_search(w, shape, goal, -1, length_weight=length_weight, space=self.space, seeds=seeds,
                    gcap=self._bound, g=self._field)
         self.space.reset()
-        _canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
+        canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
         self._w = w.copy()
         self.repairs += 1

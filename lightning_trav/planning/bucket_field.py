@@ -1,0 +1,169 @@
+"""The goal's cost-to-go field by a bucketed Dijkstra (Dial), bit for bit the heap search's field and tree.
+
+The distinct mode starts from one bounded Dijkstra from the goal over most of the map; the 4-ary
+heap of :func:`grid_search._search` costs a log factor per cell there. Buckets of width half the
+cheapest edge make every relaxation land at least one bucket further on, so the cells of one
+bucket are all final when it is reached and can be settled in any order (label-setting, exact).
+
+Why the result is the heap search's, bit for bit: a cell's g is the least ``g_u + edge`` over
+the neighbours settled before it, and those are exactly the neighbours with ``g_u < g_v`` in
+either search (an edge dearer than rounding can absorb never gives a neighbour with
+``g_u >= g_v`` a candidate ``<= g_v``), with the same float expression, so the fields agree by
+induction. The heap search's parent is the first settled neighbour giving the final g, i.e.
+the one of least (g, id) (its total order pops equal g by id): :func:`canonical_parents`
+applies that rule afterwards. Where its precondition fails (an edge of cost 0, a field so large
+that rounding could absorb the cheapest edge, a bound factor below 1) the heap search runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, run_search
+
+_ABSORB = 2.0**-40  # an edge this small relative to g could vanish in the sum's rounding
+
+
+@njit(cache=True, nogil=True)
+def canonical_parents(field, w, tree, cells, height, width, length_weight):
+    """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
+    for v in cells:
+        gv = field[v]
+        if not (gv < np.inf):
+            continue
+        vr = v // width
+        vc = v - vr * width
+        best_g = np.inf
+        best_u = -1
+        for d in range(8):
+            ur = vr + _DR[d]
+            uc = vc + _DC[d]
+            if 0 <= ur < height and 0 <= uc < width:
+                u = ur * width + uc
+                gu = field[u]
+                gives = gu < np.inf and w[u] < np.inf and gu + (0.5 * (w[u] + w[v]) + length_weight) * _STEP[d] == gv
+                if gives and (gu < best_g or (gu == best_g and u < best_u)):
+                    best_g = gu
+                    best_u = u
+        tree[v] = best_u
+
+
+@njit(cache=True, nogil=True)
+def _bucket_search(w, height, width, length_weight, source, bound_node, bound_factor, e_min, e_max, dr, dc, step):
+    """Dijkstra from ``source`` with the bound of ``_search``: (g, parent, max settled g).
+
+    Buckets of width ``e_min / 2`` (``e_min`` the cheapest edge, > 0) in a ring long enough for
+    the dearest edge ``e_max``; entries are lazy (a cell may sit in several buckets, only its
+    first pop counts) and recycled through a free list, so memory follows the frontier. A cell's
+    parent is its neighbour of least (g, id) giving its final g (the rule of
+    :func:`canonical_parents`, kept as candidates arrive: all of them are settled before it).
+    """
+    n = height * width
+    g = np.full(n, np.inf)
+    done = np.zeros(n, dtype=np.uint8)
+    parent = np.full(n, -1, dtype=np.int32)
+    inv = 2.0 / e_min
+    nb = int(e_max * inv) + 3
+    head = np.full(nb, -1, dtype=np.int64)
+    cap = 1 << 16
+    node = np.empty(cap, dtype=np.int32)
+    nxt = np.empty(cap, dtype=np.int64)
+    free = -1
+    used = 0
+    g[source] = 0.0
+    node[0] = source
+    nxt[0] = -1
+    head[0] = 0
+    used = 1
+    pending = 1
+    gmax = np.inf
+    top = 0.0
+    cur = 0
+    while pending > 0:
+        if (cur - 1) / inv > gmax:  # every entry left holds a cell dearer than the bound
+            break
+        b = cur % nb
+        while head[b] != -1:
+            e = head[b]
+            head[b] = nxt[e]
+            u = node[e]
+            nxt[e] = free
+            free = e
+            pending -= 1
+            if done[u] or g[u] > gmax:
+                continue
+            done[u] = 1
+            gu = g[u]
+            top = gu
+            if u == bound_node:
+                gmax = min(gmax, gu * bound_factor)
+            ur = u // width
+            uc = u - ur * width
+            wu = w[u]
+            for d in range(8):
+                vr = ur + dr[d]
+                vc = uc + dc[d]
+                if vr < 0 or vr >= height or vc < 0 or vc >= width:
+                    continue
+                v = vr * width + vc
+                if done[v]:
+                    continue
+                wv = w[v]
+                if not (wv < np.inf):
+                    continue
+                ng = gu + (0.5 * (wu + wv) + length_weight) * step[d]  # the heap search's expression
+                if ng == g[v] and (gu < g[parent[v]] or (gu == g[parent[v]] and u < parent[v])):
+                    parent[v] = u  # a tie: the heap search's first settled of equal g has the least id
+                elif ng < g[v]:
+                    g[v] = ng
+                    parent[v] = u
+                    if free != -1:
+                        f = free
+                        free = nxt[f]
+                    else:
+                        if used == cap:
+                            cap *= 2
+                            node2 = np.empty(cap, dtype=np.int32)
+                            nxt2 = np.empty(cap, dtype=np.int64)
+                            node2[:used] = node[:used]
+                            nxt2[:used] = nxt[:used]
+                            node = node2
+                            nxt = nxt2
+                        f = used
+                        used += 1
+                    k = int(ng * inv) % nb
+                    node[f] = v
+                    nxt[f] = head[k]
+                    head[k] = f
+                    pending += 1
+        cur += 1
+    for v in range(n):
+        if not done[v]:
+            g[v] = np.inf  # reached but unsettled: only an upper bound, as in the heap search
+            parent[v] = -1
+    return g, parent, top
+
+
+def goal_field(
+    w: np.ndarray, shape: tuple[int, int], goal: int, bound_node: int, bound_factor: float, length_weight: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(g, parent) of ``run_search(w, shape, goal, -1, bound_node=..., bound_factor=...)`` on its settled cells.
+
+    Cells left at ``inf`` have parent -1 here (the heap search may leave a stale id there; no
+    reader follows a parent out of an ``inf`` cell).
+    """
+    finite = w[np.isfinite(w)]
+    e_min = float(finite.min()) + length_weight if finite.size else 0.0
+    e_max = (float(finite.max()) + length_weight) * math.sqrt(2.0) if finite.size else 0.0
+    h, wd = int(shape[0]), int(shape[1])
+    if e_min > 0 and bound_factor >= 1.0 and w[goal] < np.inf and e_max / e_min < 1e6:
+        g, tree, top = _bucket_search(w, h, wd, float(length_weight), int(goal), int(bound_node),
+                                      float(bound_factor), e_min, e_max, _DR, _DC, _STEP)
+        if e_min > top * _ABSORB:
+            return g, tree
+    g, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=bound_node,
+                            bound_factor=bound_factor)
+    return g, tree
