@@ -9,7 +9,13 @@ within ``1 + max_stretch`` of the optimum; a too-similar route doubles the penal
 
 Every search is A* guided by the exact cost-to-go of the unpenalised costmap (one Dijkstra
 from the goal, kept in a :class:`PlanCache` across replans): penalties only raise edge costs,
-so that field is a consistent heuristic.
+so that field is a consistent heuristic. The penalised searches then sharpen it as Adaptive A*
+does (Koenig & Likhachev 2005): a search that settles cell v at g(v) and the goal at C proves
+that v's penalised cost-to-go is at least C - g(v) (else the route through v would be cheaper
+than C); penalties only grow from one penalised search to the next (the bump is stamped by
+max, the strength only doubles), so that bound holds for every later one and, maxed with the
+field, stays consistent. The searches' cost-to-go cut (cells that cannot reach the goal within
+the stretch bound even unpenalised) keeps reading the unpenalised field.
 """
 
 from __future__ import annotations
@@ -109,6 +115,15 @@ def _clear_around(buf, rows, cols, radius):
         buf[ra:rb, ca:cb] = 0.0
 
 
+@njit(cache=True, nogil=True)
+def _tighten(h, g, pos, touched, nt, total):
+    """h[v] = max(h[v], total - g[v]) on the cells the last search settled (Adaptive A*)."""
+    for i in range(nt):
+        v = touched[i]
+        if pos[v] == -2:
+            h[v] = max(h[v], total - g[v])
+
+
 def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray:
     """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``."""
     if radius <= 0:
@@ -181,14 +196,17 @@ def distinct_alternatives(
     strength = penalty
     left = tries
     space = cache.space
+    sharp = to_goal.copy()  # the penalised searches' heuristic, sharpened after each
     try:
         while len(kept) < k and left > 0:
             g, parent, _ = run_search(  # weights w + strength * bump: inf stays inf
-                w, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
-                bump=cache.bump, strength=strength, space=space,
+                w, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=sharp, hskip=to_goal,
+                hmax=hmax, bump=cache.bump, strength=strength, space=space,
             )
             found = np.isfinite(g[ti])
             raw = cells_of(_trace(parent, si, ti), width) if found else None
+            if found:
+                _tighten(sharp, g, space.pos, space.touched, space.n_touched, g[ti])
             space.reset()
             if not found:
                 break

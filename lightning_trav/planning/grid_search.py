@@ -95,7 +95,7 @@ def _sift_down(i, size, f, gv, node, hkey, hg, hnode, pos):
 
 @njit(cache=True, nogil=True)  # nogil: searches can run in threads side by side
 def _search(
-    w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, hmax, dr, dc, step,
+    w, height, width, length_weight, source, source_banned, goal, hmode, hscale, hfield, hskip, hmax, dr, dc, step,
     g, parent, pos, hkey, hg, hnode, touched, bound_node, bound_factor, bump, strength, allow, seeds, gcap,
 ):
     """Best-first search from ``source``; stops at ``goal`` (or exhausts the graph if goal < 0).
@@ -103,7 +103,8 @@ def _search(
     ``source_banned``: bit mask of directions whose edges out of the source are removed (Yen).
     ``hmode``: 0 none (Dijkstra), 1 octile distance x ``hscale``, 2 ``hfield`` (a cost-to-go on
     a graph whose edges are never dearer than this one's); cells whose field value exceeds
-    ``hmax`` (always those at ``inf``: unreachable or beyond the field's bound) are skipped.
+    ``hmax`` (always those at ``inf``: unreachable or beyond the field's bound) are skipped;
+    ``hskip`` (when it has a cell per node) is the field that rule reads instead of ``hfield``.
     Cell weights are ``w + strength * bump`` when ``bump`` has a cell per node (a penalty,
     added here so that no penalised copy of the grid is built), and cells with ``allow <= 0``
     are impassable when ``allow`` has a cell per node (a corridor); size-1 arrays mean none.
@@ -123,6 +124,7 @@ def _search(
     gc = goal % width if goal >= 0 else 0
     use_bump = bump.shape[0] > 1
     use_allow = allow.shape[0] > 1
+    use_hskip = hskip.shape[0] > 1
     expanded = 0
     gmax = gcap
     if seeds.shape[0] > 0:
@@ -184,7 +186,7 @@ def _search(
             if ng < g[v]:
                 if hmode == 2:
                     h = hfield[v]
-                    if not (h <= hmax):
+                    if not ((hskip[v] if use_hskip else h) <= hmax):
                         continue  # cannot reach the goal within the bound even without the extra costs
                 elif hmode == 1:
                     ar = abs(vr - gr)
@@ -267,6 +269,7 @@ def run_search(
     hmode: int = H_NONE,
     hscale: float = 0.0,
     hfield: np.ndarray | None = None,
+    hskip: np.ndarray | None = None,
     hmax: float = MAX_FINITE,
     source_banned: int = 0,
     space: SearchSpace | None = None,
@@ -282,7 +285,7 @@ def run_search(
     """One search: (g, parent, expanded) as flat arrays (those of ``space`` when given: reset it after).
 
     ``bump``/``strength``: weights ``w + strength * bump``; ``allow``: cells with ``allow <= 0``
-    impassable; ``hmax``: cells with ``hfield > hmax`` skipped; ``seeds``, ``gcap``: see
+    impassable; ``hmax``: cells with ``hfield > hmax`` (``hskip > hmax`` when given) skipped; ``seeds``, ``gcap``: see
     :func:`_search`, with ``g`` (a field to repair in place) instead of the space's own.
     """
     sp = SearchSpace(shape) if space is None else space
@@ -291,7 +294,7 @@ def run_search(
     hf = hfield if hfield is not None else _NONE
     expanded, sp.n_touched = _search(
         w, int(shape[0]), int(shape[1]), float(length_weight), int(source), int(source_banned), int(goal),
-        int(hmode), float(hscale), hf, float(hmax), _DR, _DC, _STEP,
+        int(hmode), float(hscale), hf, _NONE if hskip is None else hskip, float(hmax), _DR, _DC, _STEP,
         sp.g if g is None else g, sp.parent, sp.pos, sp.hkey, sp.hg, sp.hnode, sp.touched, int(bound_node),
         float(bound_factor), _NONE if bump is None else bump.ravel(), float(strength),
         _NONE if allow is None else allow.ravel(), _NO_SEEDS if seeds is None else seeds, float(gcap),
