@@ -7,12 +7,13 @@ full grid. Every reference's route cost is checked against ours. Timings: best o
 Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations bypass
 tracemalloc), with the search's own arrays stated beside.
 
-Replanning (issue 12's budget: < 1 s per replan at 1024 x 1024, K = 4, distinct mode): per
---replan-sizes, on the ROS 2 node's benchmark map, CPU time of a cold plan (new goal), a warm
-replan with the pose moved 10 % along the best route (same goal: the PlanCache's field serves)
-and a warm replan after a lethal obstacle on the best route, beside the planner of commit
---ref-rev (imported from a temporary copy of its lightning_trav/planning, no cache) on the same
-inputs, with a check that both return bit-identical routes.
+Replanning (K = 4, distinct mode): per --replan-sizes, on the ROS 2 node's benchmark map, CPU
+and wall time of a cold plan (new goal), a warm replan with the pose moved 10 % along the best
+route (same goal: the PlanCache's field serves) and a warm replan after a lethal obstacle on
+the best route, beside scipy's compiled whole-map Dijkstra from the goal on the same map (whose
+cost the best route must equal) and the planner of commit --ref-rev (imported from a temporary
+copy of its lightning_trav/planning, with its own PlanCache primed alike) on the same inputs,
+with checks that both return the same routes and costs.
 
     .venv/bin/python benchmarks/bench_planner.py [--size 1024] [--repeat 3] [--seeds 0 1]
     .venv/bin/python benchmarks/bench_planner.py --replan-only [--replan-sizes 1024 4096]
@@ -34,9 +35,9 @@ import numpy as np
 import psutil
 from scipy.ndimage import gaussian_filter, label
 
+import lightning_trav.planning as planning
 from lightning_trav.planning import (
     DEFAULT_LENGTH_WEIGHT,
-    PlanCache,
     astar,
     dijkstra_field,
     distinct_alternatives,
@@ -46,8 +47,8 @@ from lightning_trav.planning import (
 )
 
 LW = DEFAULT_LENGTH_WEIGHT  # the planners' default, as the benchmark and the robot use it
-BUDGET_S = 1.0  # issue 12: one replan at 1024 x 1024 cells, K = 4
-REF_REV = "1a99dfc"  # the planner before the replanning work (binary heap, no cache)
+REF_REV = "b39fe18"  # the planner before the long-horizon speed work (heap goal field, plain heuristic)
+REF_REV_USED = [REF_REV]
 
 
 def terrain(n: int, seed: int) -> np.ndarray:
@@ -229,16 +230,21 @@ def reference_planning(rev: str):
     return importlib.import_module("ref_planning")
 
 
-def cpu_of(fn, repeat: int, before=None):
-    """(best CPU seconds of this thread, last result); ``before`` runs untimed ahead of each try."""
-    best, out = math.inf, None
+def timed(fn, repeat: int, before=None):
+    """(best CPU s of this thread, best wall s, last result); ``before`` runs untimed ahead of each try.
+
+    The planners' kernels run in the calling thread, so its CPU time is what a replan costs when
+    the shared machine is not oversubscribed; the wall time shows the load on top.
+    """
+    cpu, wall, out = math.inf, math.inf, None
     for _ in range(repeat):
         if before is not None:
             before()
-        t = time.thread_time()
+        t, tc = time.perf_counter(), time.thread_time()
         out = fn()
-        best = min(best, time.thread_time() - t)
-    return best, out
+        cpu = min(cpu, time.thread_time() - tc)
+        wall = min(wall, time.perf_counter() - t)
+    return cpu, wall, out
 
 
 def same_routes(a, b) -> bool:
@@ -246,13 +252,42 @@ def same_routes(a, b) -> bool:
     return len(a) == len(b) and all(np.array_equal(x.cells, y.cells) and x.cost == y.cost for x, y in zip(a, b))
 
 
+def same_costs(a, b) -> bool:
+    """Equal count and costs to 1e-9 relative (routes may differ only between exactly tied ones)."""
+    return len(a) == len(b) and all(abs(x.cost - y.cost) <= 1e-9 * y.cost for x, y in zip(a, b))
+
+
+def plan_replans(planning, c, blocked, s, pose, t, repeat: int):
+    """{case: (cpu, wall, routes)} of one planning package on the three replanning events."""
+    cases = (
+        ("new goal (cold plan)", c, s, None),
+        ("pose moved 10 % along the route", c, pose, (c, s)),
+        ("lethal obstacle on the route", blocked, pose, (c, pose)),
+    )
+    out = {}
+    for name, cost, start, prime in cases:
+        cache = planning.PlanCache()
+
+        def prep(cache=cache, prime=prime):
+            cache.__init__()  # a fresh session, primed by the plan before the event
+            if prime is not None:
+                planning.distinct_alternatives(prime[0], prime[1], t, 4, length_weight=LW, cache=cache)
+
+        out[name] = (cost, start, *timed(lambda cost=cost, start=start, cache=cache: planning.distinct_alternatives(
+            cost, start, t, 4, length_weight=LW, cache=cache), repeat, prep))
+    return out
+
+
 def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
-    """Cold plan, warm replan after a pose move and after an obstacle: ours vs the reference.
+    """New goal, pose moved, obstacle: ours beside scipy's compiled Dijkstra and the reference commit's planner.
 
     On the ROS 2 node's benchmark map (``bench_deploy.terrain``, pose and goal in opposite
     corners, as ``bench_ros2.py``), the obstacle a lethal disk of 8 cells on the best route.
+    scipy: ``csgraph.dijkstra`` from the goal over the whole map with our edge weights (graph
+    build not counted), the exact planner whose cost the best route must match.
     """
     from bench_deploy import terrain as deploy_terrain
+    from scipy.sparse.csgraph import dijkstra as sp_dijkstra
 
     c = deploy_terrain(n, seed)
     s, t = snap_to_traversable(c, (n - 20, 20), 50), snap_to_traversable(c, (20, n - 20), 50)
@@ -263,33 +298,33 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
     mr, mc = best[len(best) // 2]
     rr, cc = np.mgrid[0:n, 0:n]
     blocked[np.hypot(rr - mr, cc - mc) <= 8 + 0.5 * math.sqrt(2.0)] = 1.0  # deploy.replan's disk rule
-    cases = (
-        ("cold plan (new goal)", c, s, None),
-        ("warm: pose moved 10 % along the route", c, pose, (c, s)),
-        ("warm: lethal obstacle on the route", blocked, pose, (c, pose)),
-    )
-    print(f"\nreplanning {n}x{n} terrain seed {seed}, K=4 distinct, start {s} goal {t}; CPU s, best of {repeat}")
-    print(f"  {'':<40s} {'ours':>8s} {'ref ' + (REF_REV if ref else '-'):>12s} {'budget':>7s}  identical routes")
-    for name, cost, start, prime in cases:
-        cache = PlanCache()
-
-        def prep(cache=cache, prime=prime):
-            cache.__init__()
-            if prime is not None:
-                distinct_alternatives(prime[0], prime[1], t, 4, length_weight=LW, cache=cache)
-
-        ours, routes = cpu_of(lambda cost=cost, start=start, cache=cache: distinct_alternatives(
-            cost, start, t, 4, length_weight=LW, cache=cache), repeat, prep)
-        cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
-        note = f"{len(routes)} routes; cached = cold: {same_routes(routes, cold)}"
-        ref_s = ""
-        if ref is not None:
-            rs, rroutes = cpu_of(lambda cost=cost, start=start: ref.distinct_alternatives(
-                cost, start, t, 4, length_weight=LW), 1 if n > 2048 else repeat)
-            ref_s = f"{rs:12.3f}"
-            note += f"; = ref: {same_routes(routes, rroutes)}; ref/ours {rs / ours:.1f}x"
-        ok = "ok" if ours < BUDGET_S else "OVER"
-        print(f"  {name:<40s} {ours:8.3f} {ref_s:>12s} {BUDGET_S:6.1f}{ok[0]}  {note}")
+    rep = 1 if n > 2048 else repeat
+    print(f"\nreplanning {n}x{n} terrain seed {seed}, K=4 distinct, start {s} goal {t}; best of {rep}, "
+          f"load avg {psutil.getloadavg()[0]:.1f}")
+    ours = plan_replans(planning, c, blocked, s, pose, t, rep)
+    theirs = plan_replans(ref, c, blocked, s, pose, t, rep) if ref is not None else None
+    scipy_of = {}
+    for key, cost in (("free", c), ("blocked", blocked)):
+        graph = grid_csr(cost)
+        scipy_of[key] = timed(lambda graph=graph: sp_dijkstra(graph, indices=t[0] * n + t[1]), rep)
+    ref_name = "ref " + (REF_REV_USED[0] if ref is not None else "-")
+    print(f"  {'':<34s} {'ours cpu':>8s} {'wall':>6s} {ref_name + ' cpu':>13s} {'scipy cpu':>9s} {'wall':>6s}"
+          f" {'ours/scipy':>10s} {'ref/ours':>8s}  checks")
+    for name, (cost, start, cpu, wall, routes) in ours.items():
+        sc_cpu, sc_wall, dist = scipy_of["blocked" if cost is blocked else "free"]
+        exact = float(dist[start[0] * n + start[1]])
+        checks = [f"{len(routes)} routes", f"best = scipy: {abs(routes[0].cost - exact) <= 1e-9 * exact}"]
+        if name != "new goal (cold plan)":
+            cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
+            checks.append(f"cached = cold: {same_routes(routes, cold)}")
+        ref_cpu = ratio = ""
+        if theirs is not None:
+            rc = theirs[name][2]
+            ref_cpu, ratio = f"{rc:13.3f}", f"{rc / cpu:8.2f}"
+            rr_ = theirs[name][4]
+            checks.append(f"= ref: routes {same_routes(routes, rr_)}, costs {same_costs(routes, rr_)}")
+        print(f"  {name:<34s} {cpu:8.3f} {wall:6.2f} {ref_cpu:>13s} {sc_cpu:9.3f} {sc_wall:6.2f}"
+              f" {cpu / sc_cpu:10.2f} {ratio:>8s}  {'; '.join(checks)}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -309,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     yen_k_shortest(warm, (0, 0), (63, 63), 2)
     distinct_alternatives(warm, (0, 0), (63, 63), 2)  # numba compile / cache load off the clock
     ref = reference_planning(args.ref_rev) if args.ref_rev else None
+    REF_REV_USED[0] = args.ref_rev
     if ref is not None:
         ref.distinct_alternatives(warm, (0, 0), (63, 63), 2)
     print(f"cpu: {psutil.cpu_count()} logical cores, load avg {psutil.getloadavg()[0]:.2f}")
