@@ -22,8 +22,9 @@ import math
 import numpy as np
 from numba import njit
 
-from lightning_trav.planning.grid_search import _DC, _DR, _STEP, run_search
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, SearchSpace, run_search
 
+_NO_SEEDS = np.zeros(0, dtype=np.int64)
 _ABSORB = 2.0**-40  # an edge this small relative to g could vanish in the sum's rounding
 
 
@@ -52,19 +53,24 @@ def canonical_parents(field, w, tree, cells, height, width, length_weight):
 
 
 @njit(cache=True, nogil=True)
-def _bucket_search(w, height, width, length_weight, source, bound_node, bound_factor, e_min, e_max, dr, dc, step):
-    """Dijkstra from ``source`` with the bound of ``_search``: (g, parent, max settled g).
+def _bucket_search(
+    w, height, width, length_weight, source, bound_node, bound_factor, e_min, e_max, dr, dc, step, g, parent, seeds,
+    gcap,
+):
+    """Dijkstra from ``source`` with the bound of ``_search``, into ``g``/``parent``: the largest settled g.
 
-    Buckets of width ``e_min / 2`` (``e_min`` the cheapest edge, > 0) in a ring long enough for
-    the dearest edge ``e_max``; entries are lazy (a cell may sit in several buckets, only its
-    first pop counts) and recycled through a free list, so memory follows the frontier. A cell's
-    parent is its neighbour of least (g, id) giving its final g (the rule of
-    :func:`canonical_parents`, kept as candidates arrive: all of them are settled before it).
+    ``g`` comes in inf except where ``seeds`` (when not empty: they replace ``source``) hold
+    their costs and, in a field repair, the cells outside the repaired region hold final ones;
+    ``gcap`` caps the settled costs as ``_search``'s. Buckets of width ``e_min / 2`` (``e_min``
+    the cheapest edge, > 0) in a ring long enough for the dearest edge ``e_max``; seeds enter
+    (in cost order) when their bucket comes up, so the ring always spans the pending entries.
+    Entries are lazy (a cell may sit in several buckets, only its first pop counts) and
+    recycled through a free list, so memory follows the frontier. A cell's parent is its
+    neighbour of least (g, id) giving its final g (the rule of :func:`canonical_parents`, kept
+    as candidates arrive: all of them are settled before it).
     """
     n = height * width
-    g = np.full(n, np.inf)
-    done = np.zeros(n, dtype=np.uint8)
-    parent = np.full(n, -1, dtype=np.int32)
+    state = np.zeros(n, dtype=np.uint8)  # 0 untouched, 1 reached, 2 settled
     inv = 2.0 / e_min
     nb = int(e_max * inv) + 3
     head = np.full(nb, -1, dtype=np.int64)
@@ -73,19 +79,44 @@ def _bucket_search(w, height, width, length_weight, source, bound_node, bound_fa
     nxt = np.empty(cap, dtype=np.int64)
     free = -1
     used = 0
-    g[source] = 0.0
-    node[0] = source
-    nxt[0] = -1
-    head[0] = 0
-    used = 1
-    pending = 1
-    gmax = np.inf
+    if seeds.shape[0] == 0:
+        seeds = np.array([source], dtype=np.int64)
+        g[source] = 0.0
+    seeds = seeds[np.argsort(g[seeds], kind="mergesort")]
+    for v in seeds:
+        state[v] = 1
+    nseed = seeds.shape[0]
+    si = 0
+    pending = 0
+    gmax = gcap
     top = 0.0
-    cur = 0
-    while pending > 0:
+    cur = int(g[seeds[0]] * inv)
+    while pending > 0 or si < nseed:
+        if pending == 0:
+            cur = max(cur, int(g[seeds[si]] * inv))  # skip the empty buckets up to the next seed
         if (cur - 1) / inv > gmax:  # every entry left holds a cell dearer than the bound
             break
         b = cur % nb
+        while si < nseed and int(g[seeds[si]] * inv) <= cur:
+            if free != -1:
+                f = free
+                free = nxt[f]
+            else:
+                if used == cap:
+                    cap *= 2
+                    node2 = np.empty(cap, dtype=np.int32)
+                    nxt2 = np.empty(cap, dtype=np.int64)
+                    node2[:used] = node[:used]
+                    nxt2[:used] = nxt[:used]
+                    node = node2
+                    nxt = nxt2
+                f = used
+                used += 1
+            node[f] = seeds[si]
+            nxt[f] = head[b]
+            head[b] = f
+            pending += 1
+            si += 1
         while head[b] != -1:
             e = head[b]
             head[b] = nxt[e]
@@ -93,9 +124,9 @@ def _bucket_search(w, height, width, length_weight, source, bound_node, bound_fa
             nxt[e] = free
             free = e
             pending -= 1
-            if done[u] or g[u] > gmax:
+            if state[u] == 2 or g[u] > gmax:
                 continue
-            done[u] = 1
+            state[u] = 2
             gu = g[u]
             top = gu
             if u == bound_node:
@@ -109,17 +140,18 @@ def _bucket_search(w, height, width, length_weight, source, bound_node, bound_fa
                 if vr < 0 or vr >= height or vc < 0 or vc >= width:
                     continue
                 v = vr * width + vc
-                if done[v]:
+                if state[v] == 2:
                     continue
                 wv = w[v]
                 if not (wv < np.inf):
                     continue
                 ng = gu + (0.5 * (wu + wv) + length_weight) * step[d]  # the heap search's expression
-                if ng == g[v] and (gu < g[parent[v]] or (gu == g[parent[v]] and u < parent[v])):
+                if ng == g[v] and state[v] == 1 and (gu < g[parent[v]] or (gu == g[parent[v]] and u < parent[v])):
                     parent[v] = u  # a tie: the heap search's first settled of equal g has the least id
                 elif ng < g[v]:
                     g[v] = ng
                     parent[v] = u
+                    state[v] = 1
                     if free != -1:
                         f = free
                         free = nxt[f]
@@ -141,10 +173,10 @@ def _bucket_search(w, height, width, length_weight, source, bound_node, bound_fa
                     pending += 1
         cur += 1
     for v in range(n):
-        if not done[v]:
+        if state[v] == 1:
             g[v] = np.inf  # reached but unsettled: only an upper bound, as in the heap search
             parent[v] = -1
-    return g, parent, top
+    return top
 
 
 def goal_field(
@@ -155,15 +187,45 @@ def goal_field(
     Cells left at ``inf`` have parent -1 here (the heap search may leave a stale id there; no
     reader follows a parent out of an ``inf`` cell).
     """
-    finite = w[np.isfinite(w)]
-    e_min = float(finite.min()) + length_weight if finite.size else 0.0
-    e_max = (float(finite.max()) + length_weight) * math.sqrt(2.0) if finite.size else 0.0
+    e_min, e_max = _edge_range(w, length_weight)
     h, wd = int(shape[0]), int(shape[1])
     if e_min > 0 and bound_factor >= 1.0 and w[goal] < np.inf and e_max / e_min < 1e6:
-        g, tree, top = _bucket_search(w, h, wd, float(length_weight), int(goal), int(bound_node),
-                                      float(bound_factor), e_min, e_max, _DR, _DC, _STEP)
+        g = np.full(h * wd, np.inf)
+        tree = np.full(h * wd, -1, dtype=np.int32)
+        top = _bucket_search(w, h, wd, float(length_weight), int(goal), int(bound_node), float(bound_factor),
+                             e_min, e_max, _DR, _DC, _STEP, g, tree, _NO_SEEDS, math.inf)
         if e_min > top * _ABSORB:
             return g, tree
     g, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=bound_node,
                             bound_factor=bound_factor)
     return g, tree
+
+
+def repair_field(
+    w: np.ndarray, shape: tuple[int, int], field: np.ndarray, seeds: np.ndarray, gcap: float, length_weight: float,
+    space: SearchSpace,
+) -> None:
+    """Settle again, in ``field`` in place, the cleared cells from ``seeds`` (their costs set), up to ``gcap``.
+
+    The field values of ``run_search(..., seeds=seeds, gcap=gcap, g=field)``; parents are left
+    to :func:`canonical_parents` (``space`` serves the heap search where it runs instead).
+    """
+    e_min, e_max = _edge_range(w, length_weight)
+    h, wd = int(shape[0]), int(shape[1])
+    if seeds.size == 0:
+        return
+    if e_min > 0 and e_max / e_min < 1e6:
+        scratch = np.full(h * wd, -1, dtype=np.int32)
+        _bucket_search(w, h, wd, float(length_weight), -1, -1, math.inf, e_min, e_max, _DR, _DC, _STEP, field,
+                       scratch, seeds, float(gcap))
+        return
+    run_search(w, shape, int(seeds[0]), -1, length_weight=length_weight, space=space, seeds=seeds, gcap=gcap, g=field)
+    space.reset()
+
+
+def _edge_range(w: np.ndarray, length_weight: float) -> tuple[float, float]:
+    """(cheapest, dearest) edge of the graph: 0, 0 when every cell is impassable."""
+    finite = w[np.isfinite(w)]
+    if not finite.size:
+        return 0.0, 0.0
+    return float(finite.min()) + length_weight, (float(finite.max()) + length_weight) * math.sqrt(2.0)

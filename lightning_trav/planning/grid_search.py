@@ -104,7 +104,8 @@ def _search(
     ``hmode``: 0 none (Dijkstra), 1 octile distance x ``hscale``, 2 ``hfield`` (a cost-to-go on
     a graph whose edges are never dearer than this one's); cells whose field value exceeds
     ``hmax`` (always those at ``inf``: unreachable or beyond the field's bound) are skipped;
-    ``hskip`` (when it has a cell per node) is the field that rule reads instead of ``hfield``.
+    ``hskip`` (when it has a cell per node, never above ``hfield``) is the field that rule reads
+    instead of ``hfield``.
     Cell weights are ``w + strength * bump`` when ``bump`` has a cell per node (a penalty,
     added here so that no penalised copy of the grid is built), and cells with ``allow <= 0``
     are impassable when ``allow`` has a cell per node (a corridor); size-1 arrays mean none.
@@ -186,7 +187,8 @@ def _search(
             if ng < g[v]:
                 if hmode == 2:
                     h = hfield[v]
-                    if not ((hskip[v] if use_hskip else h) <= hmax):
+                    # hskip <= hfield: read it only where hfield alone would skip
+                    if not (h <= hmax) and not (use_hskip and hskip[v] <= hmax):
                         continue  # cannot reach the goal within the bound even without the extra costs
                 elif hmode == 1:
                     ar = abs(vr - gr)

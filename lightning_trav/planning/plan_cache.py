@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from lightning_trav.planning.bucket_field import canonical_parents, goal_field
-from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
+from lightning_trav.planning.bucket_field import canonical_parents, goal_field, repair_field
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace
 
 
 @njit(cache=True, nogil=True)
@@ -156,9 +156,7 @@ class PlanCache:
         h, wd = shape
         cells, mark = _subtrees(self._field, self._tree, changed, h, wd)
         seeds = _seed(self._field, w, cells, mark, h, wd, float(length_weight))
-        run_search(w, shape, goal, -1, length_weight=length_weight, space=self.space, seeds=seeds,
-                   gcap=self._bound, g=self._field)
-        self.space.reset()
+        repair_field(w, shape, self._field, seeds, self._bound, float(length_weight), self.space)
         canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
         self._w = w.copy()
         self.repairs += 1
