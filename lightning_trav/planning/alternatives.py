@@ -196,7 +196,8 @@ def distinct_alternatives(
     strength = penalty
     left = tries
     space = cache.space
-    sharp = to_goal.copy()  # the penalised searches' heuristic, sharpened after each
+    sharp = cache.sharp  # the penalised searches' heuristic, sharpened after each
+    np.copyto(sharp, to_goal)
     try:
         while len(kept) < k and left > 0:
             g, parent, _ = run_search(  # weights w + strength * bump: inf stays inf

@@ -46,7 +46,7 @@ def path_cost(
     cells = np.asarray(cells, dtype=np.int64)
     if len(cells) < 2:
         return 0.0
-    c = np.asarray(cost, dtype=np.float64)[cells[:, 0], cells[:, 1]]
+    c = np.asarray(cost)[cells[:, 0], cells[:, 1]].astype(np.float64)  # gather first: no float64 copy of the map
     c = np.where(c < lethal, c, np.inf)
     d = np.abs(np.diff(cells, axis=0))
     if np.any(d.max(axis=1) != 1):

@@ -101,6 +101,7 @@ class PlanCache:
         self.space: SearchSpace | None = None
         self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
         self.corridor: np.ndarray | None = None  # refinement corridor, all 0 between plans
+        self.sharp: np.ndarray | None = None  # the penalised searches' sharpened heuristic, scratch
         self._key: tuple | None = None
         self._w: np.ndarray | None = None
         self._field: np.ndarray | None = None
@@ -111,12 +112,13 @@ class PlanCache:
         self.repairs = 0
 
     def buffers(self, shape: tuple[int, int]) -> None:
-        """Make ``space``, ``bump`` and ``corridor`` fit ``shape`` (a new shape drops the field)."""
+        """Make ``space``, ``bump``, ``corridor`` and ``sharp`` fit ``shape`` (a new shape drops the field)."""
         if self.shape != shape:
             self.shape = shape
             self.space = SearchSpace(shape)
             self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
             self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
             self._key = self._w = self._field = self._tree = None
 
     def goal_field(
