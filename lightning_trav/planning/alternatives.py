@@ -85,6 +85,12 @@ def _stamp_penalty(bump, rows, cols, radius):
     """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
     height, width = bump.shape
     k = math.ceil(radius)
+    disk = np.zeros((2 * k + 1, 2 * k + 1))  # the stamp, computed once (the same expression per cell)
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            d = math.sqrt(dr * dr + dc * dc)
+            if d < radius:
+                disk[dr + k, dc + k] = 1.0 - d / radius
     for i in range(rows.shape[0]):
         r0 = rows[i]
         c0 = cols[i]
@@ -96,10 +102,9 @@ def _stamp_penalty(bump, rows, cols, radius):
                 q = c0 + dc
                 if q < 0 or q >= width:
                     continue
-                d = math.sqrt(dr * dr + dc * dc)
-                if d < radius:
-                    v = 1.0 - d / radius
-                    bump[r, q] = max(bump[r, q], v)
+                v = disk[dr + k, dc + k]
+                if v > bump[r, q]:
+                    bump[r, q] = v
 
 
 @njit(cache=True, nogil=True)

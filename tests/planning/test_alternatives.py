@@ -107,3 +107,19 @@ def test_distinct_trivial_cases():
     assert len(distinct_alternatives(c, (0, 0), (19, 19), k=1)) == 1
     c[5, 5] = 1.0
     assert distinct_alternatives(c, (5, 5), (0, 0)) == []
+
+
+@pytest.mark.parametrize("radius", [16.0, 5.0, 2.5])
+def test_stamp_penalty_is_the_max_of_the_cones_around_the_route(radius):
+    from lightning_trav.planning.alternatives import _stamp_penalty
+
+    rng = np.random.default_rng(int(radius * 10))
+    bump = rng.random((40, 50)) * 0.5
+    route = np.cumsum(rng.integers(-1, 2, size=(30, 2)), axis=0) + [20, 25]
+    want = bump.copy()
+    rr, cc = np.mgrid[0:40, 0:50]
+    for r0, c0 in route:
+        d = np.sqrt((rr - r0) ** 2.0 + (cc - c0) ** 2.0)
+        want = np.where(d < radius, np.maximum(want, 1.0 - d / radius), want)
+    _stamp_penalty(bump, route[:, 0].astype(np.int64), route[:, 1].astype(np.int64), radius)
+    assert np.array_equal(bump, want)
