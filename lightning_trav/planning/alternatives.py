@@ -9,7 +9,13 @@ within ``1 + max_stretch`` of the optimum; a too-similar route doubles the penal
 
 Every search is A* guided by the exact cost-to-go of the unpenalised costmap (one Dijkstra
 from the goal, kept in a :class:`PlanCache` across replans): penalties only raise edge costs,
-so that field is a consistent heuristic.
+so that field is a consistent heuristic. The penalised searches then sharpen it as Adaptive A*
+does (Koenig & Likhachev 2005): a search that settles cell v at g(v) and the goal at C proves
+that v's penalised cost-to-go is at least C - g(v) (else the route through v would be cheaper
+than C); penalties only grow from one penalised search to the next (the bump is stamped by
+max, the strength only doubles), so that bound holds for every later one and, maxed with the
+field, stays consistent. The searches' cost-to-go cut (cells that cannot reach the goal within
+the stretch bound even unpenalised) keeps reading the unpenalised field.
 """
 
 from __future__ import annotations
@@ -79,6 +85,12 @@ def _stamp_penalty(bump, rows, cols, radius):
     """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
     height, width = bump.shape
     k = math.ceil(radius)
+    disk = np.zeros((2 * k + 1, 2 * k + 1))  # the stamp, computed once (the same expression per cell)
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            d = math.sqrt(dr * dr + dc * dc)
+            if d < radius:
+                disk[dr + k, dc + k] = 1.0 - d / radius
     for i in range(rows.shape[0]):
         r0 = rows[i]
         c0 = cols[i]
@@ -90,10 +102,9 @@ def _stamp_penalty(bump, rows, cols, radius):
                 q = c0 + dc
                 if q < 0 or q >= width:
                     continue
-                d = math.sqrt(dr * dr + dc * dc)
-                if d < radius:
-                    v = 1.0 - d / radius
-                    bump[r, q] = max(bump[r, q], v)
+                v = disk[dr + k, dc + k]
+                if v > bump[r, q]:
+                    bump[r, q] = v
 
 
 @njit(cache=True, nogil=True)
@@ -107,6 +118,15 @@ def _clear_around(buf, rows, cols, radius):
         ca = max(0, cols[i] - k)
         cb = min(width, cols[i] + k + 1)
         buf[ra:rb, ca:cb] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _tighten(h, g, pos, touched, nt, total):
+    """h[v] = max(h[v], total - g[v]) on the cells the last search settled (Adaptive A*)."""
+    for i in range(nt):
+        v = touched[i]
+        if pos[v] == -2:
+            h[v] = max(h[v], total - g[v])
 
 
 def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray:
@@ -181,14 +201,18 @@ def distinct_alternatives(
     strength = penalty
     left = tries
     space = cache.space
+    sharp = cache.sharp  # the penalised searches' heuristic, sharpened after each
+    np.copyto(sharp, to_goal)
     try:
         while len(kept) < k and left > 0:
             g, parent, _ = run_search(  # weights w + strength * bump: inf stays inf
-                w, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
-                bump=cache.bump, strength=strength, space=space,
+                w, c.shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=sharp, hskip=to_goal,
+                hmax=hmax, bump=cache.bump, strength=strength, space=space,
             )
             found = np.isfinite(g[ti])
             raw = cells_of(_trace(parent, si, ti), width) if found else None
+            if found:
+                _tighten(sharp, g, space.pos, space.touched, space.n_touched, g[ti])
             space.reset()
             if not found:
                 break

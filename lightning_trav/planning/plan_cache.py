@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace, run_search
+from lightning_trav.planning.bucket_field import canonical_parents, goal_field, repair_field
+from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, SearchSpace
 
 
 @njit(cache=True, nogil=True)
@@ -83,30 +84,6 @@ def _seed(field, w, cells, mark, height, width, length_weight):
     return seeds[:n]
 
 
-@njit(cache=True, nogil=True)
-def _canonical_parents(field, w, tree, cells, height, width, length_weight):
-    """tree[v] = the neighbour of least (cost, id) whose cost plus the edge gives v's cost."""
-    for v in cells:
-        gv = field[v]
-        if not (gv < np.inf):
-            continue
-        vr = v // width
-        vc = v - vr * width
-        best_g = np.inf
-        best_u = -1
-        for d in range(8):
-            ur = vr + _DR[d]
-            uc = vc + _DC[d]
-            if 0 <= ur < height and 0 <= uc < width:
-                u = ur * width + uc
-                gu = field[u]
-                gives = gu < np.inf and w[u] < np.inf and gu + (0.5 * (w[u] + w[v]) + length_weight) * _STEP[d] == gv
-                if gives and (gu < best_g or (gu == best_g and u < best_u)):
-                    best_g = gu
-                    best_u = u
-        tree[v] = best_u
-
-
 class PlanCache:
     """Cost-to-go field of the last goal (with its weights and bound) and reusable search arrays.
 
@@ -124,6 +101,7 @@ class PlanCache:
         self.space: SearchSpace | None = None
         self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
         self.corridor: np.ndarray | None = None  # refinement corridor, all 0 between plans
+        self.sharp: np.ndarray | None = None  # the penalised searches' sharpened heuristic, scratch
         self._key: tuple | None = None
         self._w: np.ndarray | None = None
         self._field: np.ndarray | None = None
@@ -134,12 +112,13 @@ class PlanCache:
         self.repairs = 0
 
     def buffers(self, shape: tuple[int, int]) -> None:
-        """Make ``space``, ``bump`` and ``corridor`` fit ``shape`` (a new shape drops the field)."""
+        """Make ``space``, ``bump``, ``corridor`` and ``sharp`` fit ``shape`` (a new shape drops the field)."""
         if self.shape != shape:
             self.shape = shape
             self.space = SearchSpace(shape)
             self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
             self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
             self._key = self._w = self._field = self._tree = None
 
     def goal_field(
@@ -160,8 +139,7 @@ class PlanCache:
                 return self._field, self._tree, min(hmax, MAX_FINITE)
         self.misses += 1
         wider = bound_factor * (1.0 + self.margin)
-        field, tree, _ = run_search(w, shape, goal, -1, length_weight=length_weight, bound_node=start,
-                                    bound_factor=wider)
+        field, tree = goal_field(w, shape, goal, start, wider, length_weight)
         self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
         self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
         return field, tree, min(field[start] * bound_factor, MAX_FINITE)
@@ -180,9 +158,7 @@ class PlanCache:
         h, wd = shape
         cells, mark = _subtrees(self._field, self._tree, changed, h, wd)
         seeds = _seed(self._field, w, cells, mark, h, wd, float(length_weight))
-        run_search(w, shape, goal, -1, length_weight=length_weight, space=self.space, seeds=seeds,
-                   gcap=self._bound, g=self._field)
-        self.space.reset()
-        _canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
+        repair_field(w, shape, self._field, seeds, self._bound, float(length_weight), self.space)
+        canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
         self._w = w.copy()
         self.repairs += 1
