@@ -22,7 +22,7 @@ COMPILE := -q --strip-extras --allow-unsafe --no-emit-index-url --no-emit-find-l
 # rclpy in tests and benchmarks: loopback discovery only (each test picks its own domain id).
 ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST LIGHTNING_TRAV_REQUIRE_ROS=1
 
-.PHONY: demo test test-slow test-deploy install lint bench clean lock
+.PHONY: demo test test-isa test-slow test-deploy install lint bench clean lock
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -55,6 +55,14 @@ test-deploy:
 	$(DEPLOY_VENV)/bin/python -I -c "import importlib.util as u, sys; bad = [m for m in ('export', 'deploy') if u.find_spec(m)]; print('generic top-level packages:', bad or 'none'); sys.exit(bool(bad))"
 	$(DEPLOY_VENV)/bin/lightning-trav --help
 	$(DEPLOY_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/deploy
+
+# The suite with torch (ATen, oneDNN) capped at AVX2 and numpy's AVX-512 kernels off: the numeric
+# bounds must hold on CPUs without AVX-512 too (onnxruntime's kernels per ISA are measured under
+# qemu by benchmarks/bench_numerics_isa.py, which cannot be capped by environment).
+ISA_CAP := ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 \
+	NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR"
+test-isa: $(STAMP)
+	$(ISA_CAP) $(ROS_ENV) $(BIN)/python -m pytest -q
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
