@@ -18,6 +18,7 @@ from rasterio.crs import CRS
 
 import lightning_trav
 from lightning_trav.geo.crs import to_wgs84, transformer, utm_crs_for
+from lightning_trav.geo.geojson import line_geometry
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import chord_stations, drop_repeated_points, point_at
 from lightning_trav.geo.raster_io import atomic_path
@@ -109,12 +110,8 @@ def write_routes_geojson(path: str | Path, routes: list[dict], chosen: Waypoints
     feats = []
     for r in routes:
         props = {k: v for k, v in r.items() if k != "lonlat"}
-        coords = np.asarray(r["lonlat"], dtype=np.float64).reshape(-1, 2).tolist()
-        if len(coords) >= 2:
-            geom = {"type": "LineString", "coordinates": coords}
-        else:
-            geom = {"type": "Point", "coordinates": coords[0]}
-        feats.append({"type": "Feature", "properties": {"kind": "route", **props}, "geometry": geom})
+        feats.append({"type": "Feature", "properties": {"kind": "route", **props},
+                      "geometry": line_geometry(r["lonlat"])})
     for i in range(len(chosen)):
         feats.append({"type": "Feature",
                       "properties": {"kind": "waypoint", "index": i, "easting": float(chosen.easting[i]),

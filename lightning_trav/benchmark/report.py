@@ -31,7 +31,7 @@ import numpy as np
 
 from lightning_trav.benchmark.protocol import ROW_COLUMNS, TrajectoryResult
 from lightning_trav.benchmark.stats import SUMMARY_COLUMNS
-from lightning_trav.geo.geojson import write_geojson_lonlat
+from lightning_trav.geo.geojson import line_geometry, write_geojson_lonlat
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.planning import cells_to_world
@@ -235,14 +235,14 @@ def routes_geojson(scene_id: str, grid: SceneGrid, trajectories: list[dict], row
         xy = np.asarray(t["xy"], np.float64)
         feats.append({
             "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": xy.tolist()},
+            "geometry": line_geometry(xy),
             "properties": {"role": "driven", "scene": scene_id, "trajectory_id": str(t.get("id", ""))},
         })
     for r in rows:
         for i, cells in enumerate(r.candidates):
             feats.append({
                 "type": "Feature",
-                "geometry": {"type": "LineString", "coordinates": cells_to_world(grid, cells).tolist()},
+                "geometry": line_geometry(cells_to_world(grid, cells)),  # a one-cell candidate is a Point
                 "properties": {
                     "role": "candidate", "scene": scene_id, "trajectory_id": r.trajectory_id,
                     "method": r.method, "candidate_index": i, "chosen": i == r.chosen_index,

@@ -28,6 +28,14 @@ def projected_sibling(path: str | Path) -> Path:
     return path.with_name(f"{path.stem}_utm{path.suffix}")
 
 
+def line_geometry(coords: Any) -> dict:
+    """A route's geometry: a LineString, or a Point for a one-position route (RFC 7946 LineStrings need two)."""
+    pts = np.asarray(coords, dtype=np.float64).reshape(-1, 2).tolist()
+    if not pts:
+        raise ValueError("line_geometry: a route without positions")
+    return {"type": "LineString", "coordinates": pts} if len(pts) >= 2 else {"type": "Point", "coordinates": pts[0]}
+
+
 def crs_member(crs: CRS | str | int) -> dict:
     """The pre-RFC 7946 ``crs`` member (QGIS and GDAL place projected coordinates by it)."""
     crs = CRS.from_user_input(crs)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
+from rasterio.crs import CRS
 
 from lightning_trav.data.scene import load_trajectories
 from lightning_trav.geo.crs import from_wgs84
@@ -57,3 +59,26 @@ def test_load_trajectories_reads_the_scene_crs_sibling(tmp_path) -> None:
     projected_sibling(path).unlink()  # an older scene: trajectories.geojson alone, in the scene CRS
     (tmp_path / "trajectories.geojson").write_text(json.dumps(gj))
     assert np.array_equal(load_trajectories(path)[0]["xy"], back[0]["xy"])
+
+
+def test_a_one_position_route_is_a_point_and_longer_ones_are_linestrings() -> None:
+    from lightning_trav.geo.geojson import line_geometry
+
+    assert line_geometry([[1.5, 2.5]]) == {"type": "Point", "coordinates": [1.5, 2.5]}
+    assert line_geometry(np.array([[0, 0], [1, 1]])) == {"type": "LineString", "coordinates": [[0.0, 0.0], [1.0, 1.0]]}
+    with pytest.raises(ValueError, match="without positions"):
+        line_geometry(np.zeros((0, 2)))
+
+
+def test_benchmark_routes_geojson_writes_a_one_cell_candidate_as_a_point() -> None:
+    from lightning_trav.benchmark.protocol import TrajectoryResult
+    from lightning_trav.benchmark.report import routes_geojson
+    from lightning_trav.geo.grid import SceneGrid
+
+    grid = SceneGrid(crs=CRS.from_epsg(32610), x0=500000.0, y0=4100000.0, res=1.0, width=8, height=8)
+    row = TrajectoryResult(scene="s", trajectory_id="t0", method="m", status="ok",
+                           candidates=[np.array([[3, 3]]), np.array([[1, 1], [2, 2]])], chosen_index=0,
+                           candidate_d_frechet_m=[1.0, 2.0], candidate_plan_cost=[0.0, 1.0])
+    fc = routes_geojson("s", grid, [{"id": "t0", "xy": [[500000.5, 4099999.5], [500001.5, 4099998.5]]}], [row])
+    kinds = [f["geometry"]["type"] for f in fc["features"]]
+    assert kinds == ["LineString", "Point", "LineString"]
