@@ -128,6 +128,9 @@ TABLE_LEGEND = (
     "It depends on this row and the reference only, so adding a row leaves the others unchanged.",
     "- **p@1**, **p@K**: two-sided paired Wilcoxon signed-rank p-value of d_F against the reference over the "
     "same queries.",
+    "- **gap@1**, **gap@K**: gap closed, (geometric - method) / (geometric - oracle) of the mean d_F over the "
+    "queries the method, geometric and the oracle all planned: 100 % = as close as the true cost, 0 % = as "
+    "the tuned geometric costmap, < 0 = worse; `-` without a geometric or an oracle row.",
     "- **r_c**: mean cost along the d_F@K route / mean cost along the driven path, on the method's own "
     "costmap (< 1: the planner finds a route cheaper than the drive).",
     "- **r_d**: length of the d_F@K route / driven length (an 8-connected grid copy of the drive scores up "
@@ -148,8 +151,9 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
         f"Reference (win rates and Wilcoxon, the best baseline): d_F@1 {best_1 or '-'}, d_F@K {best or '-'}."),
         *([constraints_line(constraints)] if constraints else []),
         "",
-        "| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | d_F@K (m) | win@K | p@K | r_c | r_d |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ("| method | kind | n ok / n | K (distinct) | d_F@1 (m) | win@1 | p@1 | gap@1 | d_F@K (m) | win@K | p@K | "
+         "gap@K | r_c | r_d |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         pm = {m: f"{_fmt(s[f'{m}_mean'], 3)} ± {_fmt(s[f'{m}_std'], 3)}"
@@ -162,7 +166,8 @@ def summary_markdown(summary: list[dict], best: str | None, title: str = "Benchm
         lines.append(
             f"| {name} | {s['kind']} | {s['n_ok']} / {s['n_trajectories']} | "
             f"{_fmt(s['n_candidates_mean'], 2)} ({_fmt(s['n_distinct_mean'], 2)}) | {pm['d_frechet_1_m']} | "
-            f"{w1} | {p1} | {pm['d_frechet_m']} | {wk} | {pk} | "
+            f"{w1} | {p1} | {_percent(s.get('gap_closed_1'))} | {pm['d_frechet_m']} | {wk} | {pk} | "
+            f"{_percent(s.get('gap_closed'))} | "
             f"{pm['r_cost']} | {pm['r_dist']} |"
         )
     if any(s["kind"] == "optimistic" for s in summary):

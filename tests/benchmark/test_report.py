@@ -68,3 +68,19 @@ def test_scene_figure_names_each_route(saved_figures, tmp_path) -> None:
     (fig,) = saved_figures
     text = " ".join(_texts(fig))
     assert "d_F@1" in text and "d_F@K" in text and "chosen route" not in text
+
+
+def test_the_table_shows_the_gap_closed_computed_from_the_rows() -> None:
+    """d_F@K means: geometric 3.5, learned 2.5, truth 1.5 m -> learned closes 50 % of the gap; d_F@1 (+1 m) alike."""
+    d = {"geometric": [3.0, 4.0], "learned": [2.0, 3.0], "truth": [1.0, 2.0]}
+    rows = [TrajectoryResult("s", f"t{i}", m, "ok", d_frechet_m=v, d_frechet_1_m=v + 1)
+            for m, vs in d.items() for i, v in enumerate(vs)]
+    summary, best = summarize(rows, {"geometric": "baseline", "learned": "learned", "truth": "oracle"})
+    md = report.summary_markdown(summary, best, best_1=best)
+    lines = md.splitlines()
+    header = [c.strip() for c in next(ln for ln in lines if ln.startswith("| method")).strip("|").split("|")]
+    cells = {ln.split("|")[1].strip(): [c.strip() for c in ln.strip("|").split("|")]
+             for ln in lines if ln.startswith("| ") and not ln.startswith("| method")}
+    gap1, gapk = header.index("gap@1"), header.index("gap@K")
+    assert [cells[m][gap1] for m in d] == ["0 %", "50 %", "100 %"]
+    assert [cells[m][gapk] for m in d] == ["0 %", "50 %", "100 %"]
