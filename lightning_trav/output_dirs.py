@@ -141,8 +141,9 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
     final.parent.mkdir(parents=True, exist_ok=True)
     base = final.parent / f".{final.name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
     lock = base.with_name(base.name + ".lock")
-    fd = _owned_lock(lock)
-    try:
+    fd = None
+    try:  # the lock is taken inside: a signal between its creation and the folder still removes it
+        fd = _owned_lock(lock)
         if create:
             base.mkdir()
         yield base
@@ -150,8 +151,9 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
     finally:
         _rmtree(base)
         with contextlib.suppress(FileNotFoundError):
-            lock.unlink()
-        os.close(fd)
+            lock.unlink()  # our pid and a random token: no other run's lock has this name
+        if fd is not None:
+            os.close(fd)
 
 
 @contextlib.contextmanager
@@ -164,15 +166,17 @@ def scratch_dir(parent: str | Path, name: str) -> Iterator[Path]:
     parent = Path(parent)
     base = parent / f".{name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
     lock = base.with_name(base.name + ".lock")
-    fd = _owned_lock(lock)
-    try:
+    fd = None
+    try:  # the lock is taken inside: a signal between its creation and the folder still removes it
+        fd = _owned_lock(lock)
         base.mkdir(mode=0o700)
         yield base
     finally:
         _rmtree(base)
         with contextlib.suppress(FileNotFoundError):
-            lock.unlink()
-        os.close(fd)
+            lock.unlink()  # our pid and a random token: no other run's lock has this name
+        if fd is not None:
+            os.close(fd)
 
 
 def check_replaceable(folder: str | Path, marker: str) -> None:

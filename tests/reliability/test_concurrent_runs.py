@@ -155,3 +155,21 @@ def test_a_waiter_never_holds_a_lock_file_its_holder_removed(tmp_path, monkeypat
     with folder_lock(lock, tmp_path, "x", wait_s=30):
         assert raced and lock.exists() and _lock_busy(lock)  # the path names the file this run holds
     assert not lock.exists()
+
+
+@pytest.mark.parametrize("make", ["scratch_dir", "staged_dir"])
+def test_a_signal_while_the_staging_lock_is_taken_leaves_nothing(tmp_path, monkeypatch, make) -> None:
+    """SIGTERM (SystemExit in the main thread) right after the lock file is created: no lock file stays behind."""
+    import fcntl
+
+    from lightning_trav import output_dirs
+
+    def interrupted(fd, op):
+        raise SystemExit(143)
+
+    monkeypatch.setattr(fcntl, "flock", interrupted)
+    ctx = output_dirs.scratch_dir(tmp_path, "staging") if make == "scratch_dir" else output_dirs.staged_dir(
+        tmp_path / "result")
+    with pytest.raises(SystemExit), ctx:
+        pass
+    assert list(tmp_path.iterdir()) == []
