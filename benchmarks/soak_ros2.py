@@ -39,6 +39,7 @@ DOMAIN_ID = 1 + (os.getpid() + 50) % 100  # not bench_ros2's id for the same pid
 
 import rclpy  # noqa: E402 - after the environment above: rclpy reads it on import
 from bench_deploy import terrain  # noqa: E402
+from bench_ros2 import pose_msg  # noqa: E402 - its DOMAIN_ID is a constant of its own, not set here
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
@@ -59,14 +60,6 @@ POSE_HZ = 10.0
 POSE_STEP_M = 0.2
 MATCH_M = 1.5  # a Path answers the goal its last pose lies within this distance of
 FINAL_WAIT_S = 300.0  # after the traffic stops, the newest goal's Path is waited for this long at most
-
-
-def pose_msg(x: float, y: float) -> PoseStamped:
-    m = PoseStamped()
-    m.header.frame_id = "map"
-    m.pose.position.x, m.pose.position.y = float(x), float(y)
-    m.pose.orientation.w = 1.0
-    return m
 
 
 def cloud_msg(xy: np.ndarray) -> PointCloud2:

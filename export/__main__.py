@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import functools
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import ModuleType
 
 from lightning_trav import InputError
 from lightning_trav.cli.parsers import command_parser
@@ -51,15 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 @contextlib.contextmanager
-def stage_lines(module: ModuleType, stream=None, heartbeat_s: float = 15.0) -> Iterator[None]:
-    """Print ``export: <stage> ... [t s]`` on stderr as the export reaches each stage.
+def stage_lines(stream=None, heartbeat_s: float = 15.0) -> Iterator[Callable[[str], None]]:
+    """A ``stage(text)`` callback printing ``export: <stage> ... [t s]`` on stderr, and ``done`` at the end.
 
-    ``export_network`` reports only once parity is done (about 40 s for the default model, most
-    of it in torch.onnx), so the stages it goes through are marked here, from the functions it
-    calls: the graph export (tracing + conversion), onnx.checker (what runs between the export
-    and the parity check), the parity check, the reduced-precision variant. The first line comes
-    when the checkpoint has been read and checked, so a bad input still gets one line of error.
-    A stage function the module no longer has is not marked. A stage that runs longer than
+    ``export_network`` calls it as each step starts (graph export, onnx.checker, parity, the
+    reduced-precision variant); the first line comes once the checkpoint has been read and
+    checked, so a bad input still gets one line of error. A stage that runs longer than
     ``heartbeat_s`` gets a ``still ...`` line every ``heartbeat_s`` seconds.
     """
     stream = stream or sys.stderr
@@ -78,52 +73,19 @@ def stage_lines(module: ModuleType, stream=None, heartbeat_s: float = 15.0) -> I
             if current["stage"] and time.perf_counter() - current["said"] >= heartbeat_s:
                 say(f"still {current['stage']} ...", still=True)
 
-    def label(text, name: str, a: tuple, kw: dict) -> str:
-        try:
-            return text(*a, **kw)
-        except (TypeError, ValueError, KeyError):  # the function's arguments changed: the stage keeps its name
-            return f"{name} ..."
-
-    def marked(name: str, before, after=None):
-        fn = getattr(module, name)
-
-        @functools.wraps(fn)
-        def wrapper(*a, **kw):
-            say(label(before, name, a, kw))
-            out = fn(*a, **kw)
-            if after:
-                say(label(after, name, a, kw))
-            return out
-
-        return wrapper
-
-    stages = {
-        "torch_to_onnx": (lambda net, path, **kw: f"tracing and exporting the graph ({kw.get('exporter')}, opset "
-                          f"{kw.get('opset')}, {'dynamic H/W' if kw.get('dynamic') else 'fixed tile'}) ...",
-                          lambda *a, **kw: "checking the graph (onnx.checker, full check) ..."),
-        "parity_check": (lambda net, path, h, w, *a, **kw: f"parity vs torch on the CPU at {h}x{w} ...", None),
-        "write_reduced_precision": (lambda out, model, meta, precision, *a, **kw: f"writing the {precision} "
-                                    "variant and its error vs fp32 ...", None),
-    }
-    saved = {name: getattr(module, name) for name in stages if hasattr(module, name)}
     beat = threading.Thread(target=heartbeat, name="export-heartbeat", daemon=True)
+    beat.start()
     try:
-        for name in saved:
-            setattr(module, name, marked(name, *stages[name]))
-        beat.start()
-        yield
+        yield say
         stop.set()
         current["stage"] = ""
         say("done")
     finally:
         stop.set()
         beat.join()
-        for name, fn in saved.items():
-            setattr(module, name, fn)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from lightning_trav_export import onnx_export
     from lightning_trav_export.onnx_export import ExportError, export_checkpoint
 
     if not args.out.endswith(".onnx"):
@@ -132,10 +94,10 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.out}: --out names a folder; give the .onnx file to write")
     precision = "fp16" if args.fp16 else "int8" if args.int8 else None
     try:
-        with stage_lines(onnx_export):
+        with stage_lines() as stage:
             res = export_checkpoint(args.ckpt, args.out, trusted=args.trusted, opset=args.opset, tile=args.tile,
                                     exporter=args.exporter, g_res=args.g_res, precision=precision,
-                                    variant_max_error=args.max_variant_error)
+                                    variant_max_error=args.max_variant_error, stage=stage)
     except ExportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -227,8 +227,13 @@ def export_network(
     variant_max_error: float | None = None,
     parity_atol: float = PARITY_ATOL,
     log=print,
+    stage=lambda text: None,
 ) -> ExportResult:
-    """Export ``net`` to ``out`` atomically: checker, metadata, CPU parity vs torch (<= parity_atol)."""
+    """Export ``net`` to ``out`` atomically: checker, metadata, CPU parity vs torch (<= parity_atol).
+
+    ``stage(text)`` is called as each step starts (graph export, checker, parity, variant): the
+    CLI's progress lines, since the whole export can take a minute.
+    """
     net = net.eval()
     out = Path(out)
     m = size_multiple(net)
@@ -246,7 +251,10 @@ def export_network(
     meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res,
                       img_res=img_res, g_res_range=g_res_range)
     with atomic_path(out) as tmp:
+        stage(f"tracing and exporting the graph ({exporter}, opset {opset}, "
+              f"{'dynamic H/W' if dynamic else 'fixed tile'}) ...")
         torch_to_onnx(net, tmp, tile=ex_tile, dynamic=dynamic, opset=opset, exporter=exporter)
+        stage("checking the graph (onnx.checker, full check) ...")
         model = onnx.load(str(tmp))
         check_opset(model, opset, exporter, out)
         set_metadata(model, meta)
@@ -257,6 +265,7 @@ def export_network(
         onnx.save(model, str(tmp))
         # Parity at a shape the exporter never saw (non-square, larger) when shapes are dynamic.
         ph, pw = (tile, tile) if fixed else (ex_tile + 2 * m * max(1, 8 // m), ex_tile + 5 * m * max(1, 8 // m))
+        stage(f"parity vs torch on the CPU at {ph}x{pw} ...")
         d_t, d_p = parity_check(net, tmp, ph, pw)
         log(f"parity vs torch (CPU) at {ph}x{pw}: traversability max|diff| {d_t:.2e} (limit {parity_atol:.0e}), "
             f"path_logits {d_p:.2e}")
@@ -268,6 +277,7 @@ def export_network(
     result = ExportResult(out, meta, float(d_t), float(d_p), (ph, pw))
     if precision in ("fp16", "int8"):
         limit = variant_max_error if variant_max_error is not None else VARIANT_MAX_ERROR[precision]
+        stage(f"writing the {precision} variant and its error vs fp32 ...")
         result.variant_path, result.variant_max_abs_diff = write_reduced_precision(
             out, model, meta, precision, (ph, pw), log, max_error=limit
         )

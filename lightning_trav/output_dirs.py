@@ -131,23 +131,18 @@ def replace_dir(src: Path, final: Path, aside: Path) -> None:
 
 
 @contextlib.contextmanager
-def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
-    """A hidden staging folder beside ``final``; on success it replaces ``final`` as a whole.
+def _locked_partial(parent: Path, name: str) -> Iterator[Path]:
+    """``parent/.<name>.partial-<pid>-<rand>`` (not created), locked while in use; removed with its lock after.
 
-    On any exception the staging folder is removed and ``final`` is left as it was.
-    ``create=False`` leaves creating the folder to the caller (the path does not exist yet).
+    The lock (``<that>.lock``) tells ``remove_stale_partials`` a live run's folder from a killed one's.
+    It is taken inside the ``try``, so a signal between its creation and the folder still removes it.
     """
-    final = Path(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    base = final.parent / f".{final.name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
+    base = parent / f".{name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
     lock = base.with_name(base.name + ".lock")
     fd = None
-    try:  # the lock is taken inside: a signal between its creation and the folder still removes it
+    try:
         fd = _owned_lock(lock)
-        if create:
-            base.mkdir()
         yield base
-        replace_dir(base, final, base.with_name(base.name + ".old"))
     finally:
         _rmtree(base)
         with contextlib.suppress(FileNotFoundError):
@@ -157,26 +152,31 @@ def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
+def staged_dir(final: str | Path, create: bool = True) -> Iterator[Path]:
+    """A hidden staging folder beside ``final``; on success it replaces ``final`` as a whole.
+
+    On any exception the staging folder is removed and ``final`` is left as it was.
+    ``create=False`` leaves creating the folder to the caller (the path does not exist yet).
+    """
+    final = Path(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    with _locked_partial(final.parent, final.name) as base:
+        if create:
+            base.mkdir()
+        yield base
+        replace_dir(base, final, base.with_name(base.name + ".old"))
+
+
+@contextlib.contextmanager
 def scratch_dir(parent: str | Path, name: str) -> Iterator[Path]:
     """A fresh private ``.<name>.partial-<pid>-<rand>`` folder in ``parent``, removed with its contents after.
 
     Locked like a staging folder while in use, so ``remove_stale_partials(parent, name)`` removes
     the ones whose owner was killed (SIGKILL runs no cleanup) and keeps those of live runs.
     """
-    parent = Path(parent)
-    base = parent / f".{name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}"
-    lock = base.with_name(base.name + ".lock")
-    fd = None
-    try:  # the lock is taken inside: a signal between its creation and the folder still removes it
-        fd = _owned_lock(lock)
+    with _locked_partial(Path(parent), name) as base:
         base.mkdir(mode=0o700)
         yield base
-    finally:
-        _rmtree(base)
-        with contextlib.suppress(FileNotFoundError):
-            lock.unlink()  # our pid and a random token: no other run's lock has this name
-        if fd is not None:
-            os.close(fd)
 
 
 def check_replaceable(folder: str | Path, marker: str) -> None:

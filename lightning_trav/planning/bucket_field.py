@@ -52,6 +52,28 @@ def canonical_parents(field, w, tree, cells, height, width, length_weight):
         tree[v] = best_u
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _push(v, b, head, node, nxt, free, used):
+    """Cell ``v`` into bucket ``b``: an entry from the free list, else a new one (the pool doubles when full)."""
+    if free != -1:
+        f = free
+        free = nxt[f]
+    else:
+        if used == node.shape[0]:
+            node2 = np.empty(2 * used, dtype=np.int32)
+            nxt2 = np.empty(2 * used, dtype=np.int64)
+            node2[:used] = node[:used]
+            nxt2[:used] = nxt[:used]
+            node = node2
+            nxt = nxt2
+        f = used
+        used += 1
+    node[f] = v
+    nxt[f] = head[b]
+    head[b] = f
+    return node, nxt, free, used
+
+
 @njit(cache=True, nogil=True)
 def _bucket_search(
     w, height, width, length_weight, source, bound_node, bound_factor, e_min, e_max, dr, dc, step, g, parent, seeds,
@@ -74,9 +96,8 @@ def _bucket_search(
     inv = 2.0 / e_min
     nb = int(e_max * inv) + 3
     head = np.full(nb, -1, dtype=np.int64)
-    cap = 1 << 16
-    node = np.empty(cap, dtype=np.int32)
-    nxt = np.empty(cap, dtype=np.int64)
+    node = np.empty(1 << 16, dtype=np.int32)
+    nxt = np.empty(1 << 16, dtype=np.int64)
     free = -1
     used = 0
     if seeds.shape[0] == 0:
@@ -98,23 +119,7 @@ def _bucket_search(
             break
         b = cur % nb
         while si < nseed and int(g[seeds[si]] * inv) <= cur:
-            if free != -1:
-                f = free
-                free = nxt[f]
-            else:
-                if used == cap:
-                    cap *= 2
-                    node2 = np.empty(cap, dtype=np.int32)
-                    nxt2 = np.empty(cap, dtype=np.int64)
-                    node2[:used] = node[:used]
-                    nxt2[:used] = nxt[:used]
-                    node = node2
-                    nxt = nxt2
-                f = used
-                used += 1
-            node[f] = seeds[si]
-            nxt[f] = head[b]
-            head[b] = f
+            node, nxt, free, used = _push(seeds[si], b, head, node, nxt, free, used)
             pending += 1
             si += 1
         while head[b] != -1:
@@ -152,24 +157,7 @@ def _bucket_search(
                     g[v] = ng
                     parent[v] = u
                     state[v] = 1
-                    if free != -1:
-                        f = free
-                        free = nxt[f]
-                    else:
-                        if used == cap:
-                            cap *= 2
-                            node2 = np.empty(cap, dtype=np.int32)
-                            nxt2 = np.empty(cap, dtype=np.int64)
-                            node2[:used] = node[:used]
-                            nxt2[:used] = nxt[:used]
-                            node = node2
-                            nxt = nxt2
-                        f = used
-                        used += 1
-                    k = int(ng * inv) % nb
-                    node[f] = v
-                    nxt[f] = head[k]
-                    head[k] = f
+                    node, nxt, free, used = _push(v, int(ng * inv) % nb, head, node, nxt, free, used)
                     pending += 1
         cur += 1
     for v in range(n):

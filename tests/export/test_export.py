@@ -305,20 +305,15 @@ def test_export_reports_its_stages_on_stderr(small_ckpt, tmp_path, capsys) -> No
 def test_a_long_stage_gets_heartbeat_lines() -> None:
     import io
     import threading
-    import types
 
     from lightning_trav_export.__main__ import stage_lines
 
     release = threading.Event()
-    module = types.SimpleNamespace(torch_to_onnx=lambda net, path, **kw: release.wait(30))
     err = io.StringIO()
-    with stage_lines(module, err, heartbeat_s=0.0):
-        waiter = threading.Thread(target=lambda: module.torch_to_onnx(None, None, exporter="dynamo", opset=18))
-        waiter.start()
+    with stage_lines(err, heartbeat_s=0.0) as stage:
+        stage("tracing and exporting the graph (dynamo, opset 18, dynamic H/W) ...")
         while "still tracing" not in err.getvalue():  # ends once a heartbeat is printed
             release.wait(0.05)
-        release.set()
-        waiter.join()
     lines = err.getvalue().splitlines()
     assert lines[0].startswith("export: tracing and exporting the graph (dynamo, opset 18")
     assert any(ln.startswith("export: still tracing and exporting the graph") for ln in lines)
