@@ -22,9 +22,11 @@ def join_pair_values(argv: Sequence[str], options: Iterable[str]) -> list[str]:
     The value is the next token unless that is a long option (``--goal --out DIR`` stays
     argparse's "expected one argument"); a value typed with a space after its comma
     (``--goal -33.8, 151.2``) is joined with the token after it. ``OPT=VALUE`` and the tokens
-    after ``--`` are left as they are. Options must be given in full (not abbreviated).
+    after ``--`` are left as they are. An abbreviation (``--map-o``: a prefix of a pair option, as
+    argparse accepts) is joined too and keeps its spelling, so argparse still resolves it or
+    reports it ambiguous (``--go``: ``--goal`` or ``--goal-utm``) exactly as without the pre-pass.
     """
-    opts = set(options)
+    opts = tuple(options)
     argv = list(argv)
     out, i = [], 0
     while i < len(argv):
@@ -33,7 +35,8 @@ def join_pair_values(argv: Sequence[str], options: Iterable[str]) -> list[str]:
             out.extend(argv[i:])
             break
         nxt = argv[i + 1] if i + 1 < len(argv) else None
-        if tok in opts and nxt is not None and not nxt.startswith("--") and (nxt.startswith("-") or nxt.endswith(",")):
+        is_value = nxt is not None and not nxt.startswith("--") and (nxt.startswith("-") or nxt.endswith(","))
+        if is_value and _names_pair_option(tok, opts):
             value, i = nxt, i + 2
             if value.endswith(",") and i < len(argv) and not argv[i].startswith("--"):
                 value, i = value + argv[i], i + 1
@@ -42,6 +45,13 @@ def join_pair_values(argv: Sequence[str], options: Iterable[str]) -> list[str]:
         out.append(tok)
         i += 1
     return out
+
+
+def _names_pair_option(tok: str, opts: tuple[str, ...]) -> bool:
+    """``tok`` is one of ``opts`` or a long-option abbreviation of one (argparse's allow_abbrev)."""
+    if tok in opts:
+        return True
+    return tok.startswith("--") and len(tok) > 2 and "=" not in tok and any(o.startswith(tok) for o in opts)
 
 
 def parse_pair(text: str, what: str) -> tuple[float, float]:

@@ -33,6 +33,13 @@ def test_negative_pairs_are_values() -> None:
     assert parse_pair(parsed("--goal", "-33.8,151.2").goal, "--goal") == (-33.8, 151.2)
 
 
+def test_abbreviated_pair_options_take_negative_values() -> None:
+    assert parsed("--map-origin", "-10,-20").map_origin_utm == "-10,-20"  # argparse's unique-prefix abbreviation
+    assert parsed("--goal-u", "-1.5e3,-2.5").goal_utm == "-1.5e3,-2.5"
+    with pytest.raises(SystemExit):  # --go is --goal or --goal-utm: still argparse's "ambiguous option"
+        parsed("--go", "-33.8,151.2")
+
+
 def test_only_pair_values_are_joined() -> None:
     argv = ["--goal", "--out", "o", "--k", "-1", "--", "--goal", "-1,2"]
     assert join_pair_values(argv, PAIR_OPTIONS) == argv  # a missing value, another option, after --
