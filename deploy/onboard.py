@@ -11,7 +11,9 @@
   centre. Start and goal on lethal terrain are snapped to the nearest traversable cell within
   ``--snap-radius`` metres; beyond it, an error.
 * Inference is tiled (``lightning_trav.inference.tiled_predict``) at the model's tile unless
-  ``--tile`` says otherwise; cost C = 1 - T under the hard constraints
+  ``--tile`` says otherwise; cost C = 1 - T, or (1 - T)^gamma planned at the length weight of
+  the calibration the model's metadata records (``lightning-trav calibrate``;
+  ``--length-weight`` overrides its length weight, ``--no-calibration`` ignores it), under the hard constraints
   (``lightning_trav.runtime.constraints``: the thresholds in the model's metadata, the defaults
   for a model that records none, each overridable by a flag; docs/constraints.md), exactly as
   the benchmark builds it; routes from the shared planner (``lightning_trav.planning.plan_routes``).
@@ -34,6 +36,7 @@ import os
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,13 +65,14 @@ from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import tiled_predict
 from lightning_trav.output_dirs import remove_stale_partials, scratch_dir
 from lightning_trav.planning import DEFAULTS, MODES
+from lightning_trav.runtime.calibration import IDENTITY, Calibration
 from lightning_trav.runtime.constraints import (
     Constraints,
     add_constraint_args,
     constraints_from_args,
     learned_planner_cost,
 )
-from lightning_trav.runtime.costmap_io import write_costmaps
+from lightning_trav.runtime.costmap_io import CALIBRATION_TAG, write_costmaps
 from lightning_trav.runtime.session import ModelSession
 from lightning_trav.runtime.tiling import tile_and_overlap
 
@@ -143,13 +147,29 @@ def model_constraints(session: ModelSession, args: argparse.Namespace | None = N
     return c, source if c == base else f"{source}, overridden by flags"
 
 
+def model_calibration(session: ModelSession, args: argparse.Namespace | None = None) -> tuple[Calibration, str]:
+    """The T-to-cost calibration to apply and where it came from: the model's metadata, unless ``--no-calibration``."""
+    if args is not None and getattr(args, "no_calibration", False):
+        return IDENTITY, "none (--no-calibration)"
+    recorded = session.meta.calibration
+    if not recorded:
+        return IDENTITY, "none (the model records none)"
+    return Calibration.from_dict(recorded, f"{session.path}: metadata calibration"), "model metadata"
+
+
+def planner_length_weight(calibration: Calibration, given: float | None) -> float:
+    """The length weight to plan at: the flag's, else the calibration's, else the planner default."""
+    return calibration.planner_length_weight(DEFAULTS.length_weight, given)
+
+
 def scene_cost(session: ModelSession, scene: Scene, constraints: Constraints, tile: int | None = None,
-               overlap: int | None = None, progress: bool = False, allow_res_mismatch: bool = False) -> np.ndarray:
-    """The planner's cost of a scene: 1 - T of the model under the hard constraints (float64)."""
+               overlap: int | None = None, progress: bool = False, allow_res_mismatch: bool = False,
+               calibration: Calibration | None = None) -> np.ndarray:
+    """The planner's cost of a scene: calibrated 1 - T of the model under the hard constraints (float64)."""
     trav = predict_scene(session, scene, tile, overlap, progress=progress, allow_res_mismatch=allow_res_mismatch)
     # float64 like the benchmark's learned costmap, so both plan on the same values (the float32
     # GeoTIFF rounds cells with T < 6e-8 to 1.0 = lethal; a robot reading it sees them as such).
-    return learned_planner_cost(trav, scene.rasters, constraints, str(scene.path))
+    return learned_planner_cost(trav, scene.rasters, constraints, str(scene.path), calibration)
 
 
 def render_png(path: Path, scene: Scene, cost: np.ndarray, routes: list[Route], start, goal) -> Path:
@@ -209,7 +229,8 @@ def staged_outputs(out: Path) -> Iterator[Path]:
 
 def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: ModelSession, cost: np.ndarray,
                   planner: Replanner, routes: list[Route], start_cell, goal_cell, t_inf: float, t_plan: float,
-                  frame: MapFrame | None = None, constraints: tuple[Constraints, str] | None = None) -> None:
+                  frame: MapFrame | None = None, constraints: tuple[Constraints, str] | None = None,
+                  calibration: tuple[Calibration, str] | None = None) -> None:
     """Every output file of one onboard run into ``stage``.
 
     The Nav2 codes come from the constrained cost itself: lethal cells (cost 1) are 254 / 100,
@@ -218,8 +239,11 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
     chosen = routes[0].waypoints
     inscribed = args.inscribed_radius / planner.res_m
     c, c_source = constraints or (Constraints(), "defaults")
+    cal, cal_source = calibration or (IDENTITY, "none")
+    # replan and the ROS node read the length weight to plan this (already calibrated) cost at from the tag
+    planned = replace(cal, length_weight=planner.settings.length_weight)
     tags = {"model": Path(args.model).name, "config_hash": session.meta.training_config_hash,
-            "constraints": json.dumps(c.to_dict())}
+            "constraints": json.dumps(c.to_dict()), CALIBRATION_TAG: json.dumps(planned.to_dict())}
     write_costmaps(stage, cost, scene.grid, lethal=planner.lethal, inscribed_cells=inscribed, tags=tags)
     if frame is not None:
         write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal)
@@ -240,6 +264,7 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
         "start_cell": [int(v) for v in start_cell], "goal_cell": [int(v) for v in goal_cell],
         "inference_s": round(t_inf, 3), "planning_s": round(t_plan, 3), "routes": [r.summary() for r in routes],
         "constraints": c.to_dict(), "constraints_source": c_source, "planner": planner.settings.to_dict(),
+        "calibration": cal.to_dict(), "calibration_source": cal_source,
         "lethal_cells": int(np.count_nonzero(cost >= planner.lethal)), "unknown_cells": int(np.isnan(cost).sum()),
     }
     if frame is not None:
@@ -268,6 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--k", type=int, default=DEFAULTS.k, help="number of distinct alternatives")
     ap.add_argument("--mode", choices=MODES, default=DEFAULTS.mode)
+    ap.add_argument("--length-weight", type=float, default=None,
+                    help="planner length term per cell (default: the model's calibrated one, else "
+                    f"{DEFAULTS.length_weight:g})")
+    ap.add_argument("--no-calibration", action="store_true",
+                    help="plan on C = 1 - T, ignoring the T-to-cost calibration the model records")
     ap.add_argument("--spacing", type=float, default=DEFAULT_SPACING_M, help="waypoint spacing (m)")
     ap.add_argument("--tile", type=int, default=None, help="inference tile in LiDAR cells (default: model's)")
     ap.add_argument("--overlap", type=int, default=None, help="tile overlap in cells (default: min(64, tile/4))")
@@ -324,13 +354,15 @@ def run(args: argparse.Namespace) -> int:
     frame = nav2_frame(scene, args.map_origin_utm)
 
     constraints = model_constraints(session, args)
+    calibration = model_calibration(session, args)
     t0 = time.perf_counter()
     cost = scene_cost(session, scene, constraints[0], args.tile, args.overlap, progress=not args.jsonl,
-                      allow_res_mismatch=args.allow_res_mismatch)
+                      allow_res_mismatch=args.allow_res_mismatch, calibration=calibration[0])
     t_inf = time.perf_counter() - t0
 
     planner = Replanner(
-        cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius
+        cost, scene.grid, utm_crs=utm, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius,
+        length_weight=planner_length_weight(calibration[0], args.length_weight),
     )
     planner.set_goal_cell(goal_cell)
     planner.set_pose_cell(start_cell)
@@ -342,7 +374,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     with staged_outputs(out) as stage:
         write_outputs(stage, args, scene, session, cost, planner, routes, start_cell, goal_cell, t_inf, t_plan, frame,
-                      constraints)
+                      constraints, calibration)
     chosen = routes[0].waypoints
 
     print(f"scene {scene.scene_id}: {scene.grid.width}x{scene.grid.height} cells at {planner.res_m:.2f} m; "

@@ -197,12 +197,15 @@ def _quiet(stdout: IO) -> None:
 
 def cli(argv: list[str] | None = None) -> int:
     """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
-    from lightning_trav.runtime.costmap_io import read_costmap
+    from lightning_trav.runtime.costmap_io import costmap_calibration, read_costmap
 
     ap = command_parser("replan", description=cli.__doc__)
     ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by `lightning-trav onboard`")
     ap.add_argument("--k", type=arg_type(int, 1, "at least 1 route"), default=DEFAULTS.k)
     ap.add_argument("--mode", choices=MODES, default=DEFAULTS.mode)
+    ap.add_argument("--length-weight", type=arg_type(float, 0, ">= 0"), default=None,
+                    help="planner length term per cell (default: the one the costmap records from its model's "
+                    f"calibration, else {DEFAULTS.length_weight:g})")
     ap.add_argument("--spacing", type=arg_type(float, 0, "> 0 m", strict=True), default=DEFAULT_SPACING_M,
                     help="waypoint spacing (m)")
     ap.add_argument("--snap-radius", type=arg_type(float, 0, ">= 0 m"), default=DEFAULTS.snap_radius_m,
@@ -214,8 +217,12 @@ def cli(argv: list[str] | None = None) -> int:
             raise InputError("stdout: closed; replan writes its replies there (redirect it, e.g. > replies.jsonl)")
         cost, grid = read_costmap(args.costmap)
         check_projected(grid, args.costmap)
+        # the cost is already calibrated (onboard wrote it); its record says the length weight to plan it at
+        length_weight = costmap_calibration(args.costmap).planner_length_weight(DEFAULTS.length_weight,
+                                                                                 args.length_weight)
         planner = Replanner(
-            cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius
+            cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius,
+            length_weight=length_weight,
         )
         return serve(planner, sys.stdin, sys.stdout)
 

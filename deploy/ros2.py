@@ -59,6 +59,8 @@ PARAMETERS: dict[str, Any] = {  # name -> default; read once at start-up
     "mode": DEFAULTS.mode,
     "spacing": DEFAULT_SPACING_M,  # waypoint spacing along each Path (m)
     "lethal": DEFAULTS.lethal,  # cost at or above which a cell is impassable (and 100 in the OccupancyGrid)
+    # planner length term per cell; NaN = the calibrated one of the model (or costmap), else the planner default
+    "length_weight": float("nan"),
     "obstacle_cost": float("nan"),  # cost burnt in for obstacles; NaN = lethal
     "obstacle_radius": 1.0,  # (m) for PointCloud2 points without a 'radius' field
     "snap_radius": DEFAULTS.snap_radius_m,  # (m) max snap of pose/goal off lethal cells
@@ -129,13 +131,19 @@ class PlannerNode(Node):
     """Publishes the costmap (``map``) and routes (``~/path``, ``~/alternatives/path_<i>``, ``~/routes``)."""
 
     def __init__(self, cost: np.ndarray, grid: SceneGrid, *, unknown: np.ndarray | None = None,
-                 name: str = "lightning_trav_planner", **node_kw: Any) -> None:
+                 name: str = "lightning_trav_planner", length_weight: float = DEFAULTS.length_weight,
+                 **node_kw: Any) -> None:
+        """``length_weight``: the one the costmap's calibration asks for (the ROS parameter overrides it)."""
         super().__init__(name, **node_kw)
         try:
             p = {k: self._parameter(k, v) for k, v in PARAMETERS.items()}
             if p["k"] < 1 or not p["spacing"] > 0 or not p["lethal"] > 0 or p["mode"] not in MODES:
                 raise InputError(f"parameters: need k >= 1, spacing > 0, lethal > 0, mode in {MODES} "
                                  f"(got {p['k']}, {p['spacing']}, {p['lethal']}, {p['mode']!r})")
+            if math.isfinite(p["length_weight"]):
+                length_weight = float(p["length_weight"])
+            if not (math.isfinite(length_weight) and length_weight >= 0):
+                raise InputError(f"parameters: need length_weight >= 0 (got {length_weight})")
             if p["obstacle_cost"] < 0 or not p["obstacle_radius"] > 0:  # checked once, not per cloud
                 raise InputError(f"parameters: need obstacle_cost >= 0 (or NaN) and obstacle_radius > 0 "
                                  f"(got {p['obstacle_cost']}, {p['obstacle_radius']})")
@@ -149,7 +157,7 @@ class PlannerNode(Node):
         self.frame_id = p["frame_id"]
         self.planner = Replanner(cost, grid, utm_crs=self.frame.utm_crs, k=int(p["k"]), mode=str(p["mode"]),
                                  lethal=float(p["lethal"]), spacing_m=float(p["spacing"]),
-                                 snap_radius_m=float(p["snap_radius"]))
+                                 snap_radius_m=float(p["snap_radius"]), length_weight=length_weight)
         self.unknown = None if unknown is None else np.asarray(unknown, bool)
         self.obstacle_cost = None if math.isnan(p["obstacle_cost"]) else float(p["obstacle_cost"])
         self.obstacle_radius = float(p["obstacle_radius"])
@@ -374,18 +382,21 @@ class PlannerNode(Node):
         super().destroy_node()
 
 
-def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None]:
-    """(cost, grid, unknown) from ``--costmap`` or by running ``--model`` over ``--scene``.
+def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.ndarray | None, float]:
+    """(cost, grid, unknown, length weight) from ``--costmap`` or by running ``--model`` over ``--scene``.
 
     The model's cost is built as ``deploy.onboard`` builds it (the hard constraints of the
-    model's metadata, overridable by the constraint flags): unknown cells are its NaN cells.
+    model's metadata, overridable by the constraint flags, and its T-to-cost calibration):
+    unknown cells are its NaN cells. The length weight is the calibration's (a ``--costmap``'s:
+    the one onboard recorded in it), else the planner default.
     """
     if args.costmap:
-        from lightning_trav.runtime.costmap_io import read_costmap
+        from lightning_trav.runtime.costmap_io import costmap_calibration, read_costmap
 
         cost, grid = read_costmap(args.costmap)
-        return cost.astype(np.float64), grid, None
-    from lightning_trav_deploy.onboard import model_constraints, scene_cost
+        lw = costmap_calibration(args.costmap).planner_length_weight(DEFAULTS.length_weight)
+        return cost.astype(np.float64), grid, None, lw
+    from lightning_trav_deploy.onboard import model_calibration, model_constraints, planner_length_weight, scene_cost
 
     from lightning_trav.data.scene import load_scene
     from lightning_trav.runtime.session import ModelSession
@@ -394,8 +405,11 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
     scene = load_scene(args.scene)
     constraints, source = model_constraints(session, args)
     print(f"hard constraints ({source}): {constraints.to_dict()}", file=sys.stderr)
-    cost = scene_cost(session, scene, constraints, args.tile, None, allow_res_mismatch=args.allow_res_mismatch)
-    return cost, scene.grid, None
+    calibration, cal_source = model_calibration(session, args)
+    print(f"calibration ({cal_source}): {calibration.describe()}", file=sys.stderr)
+    cost = scene_cost(session, scene, constraints, args.tile, None, allow_res_mismatch=args.allow_res_mismatch,
+                      calibration=calibration)
+    return cost, scene.grid, None, planner_length_weight(calibration, None)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -412,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--allow-res-mismatch", action="store_true", help="run on a scene at another G_res than the model's"
     )
+    ap.add_argument("--no-calibration", action="store_true",
+                    help="with --model: plan on C = 1 - T, ignoring the model's T-to-cost calibration (the ROS "
+                    "parameter length_weight overrides the calibrated length weight either way)")
     add_constraint_args(ap, "the model's metadata (with --model); docs/constraints.md")
     return ap
 
@@ -427,10 +444,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _spin(args: argparse.Namespace, argv: list[str]) -> int:
     """Load the costmap, start the node and spin until shutdown; bad input raises before any ROS traffic."""
-    cost, grid, unknown = load_costmap(args)
+    cost, grid, unknown, length_weight = load_costmap(args)
     rclpy.init(args=argv)
     try:
-        node = PlannerNode(cost, grid, unknown=unknown)
+        node = PlannerNode(cost, grid, unknown=unknown, length_weight=length_weight)
     except (InputError, ParameterException) as exc:
         rclpy.try_shutdown()
         raise InputError(str(exc)) from exc

@@ -35,6 +35,8 @@ import lightning_trav
 from lightning_trav import InputError
 from lightning_trav.geo.raster_io import atomic_path
 from lightning_trav.inference import round_up
+from lightning_trav.runtime.calibration import CHECKPOINT_KEY as CALIBRATION_KEY
+from lightning_trav.runtime.calibration import Calibration
 from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 
@@ -157,14 +159,16 @@ def grid_from_checkpoint(grid: dict | None, net: nn.Module, g_res_flag: float | 
 
 def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset: int, exporter: str,
                g_res: float | None, img_res: float | None = None,
-               g_res_range: list[float] | None = None) -> ModelMeta:
+               g_res_range: list[float] | None = None, calibration: dict | None = None) -> ModelMeta:
     """The metadata of an export of ``net``.
 
     The hard constraints are the hparams' ``constraints`` (the defaults for a model trained
-    before they were recorded).
+    before they were recorded); ``calibration`` is the checkpoint's T-to-cost calibration
+    (``checkpoint["calibration"]``, written by ``lightning-trav calibrate``; None: none).
     """
     cfg = _jsonable(hparams)
     constraints = Constraints.from_dict(hparams.get("constraints") or None, "checkpoint hparams constraints")
+    cal = Calibration.from_dict(calibration, "checkpoint calibration")
     return ModelMeta(
         lidar_channels=list(net_lidar_channels(net)),
         image_mean=[float(v) for v in net.image_mean.flatten()],
@@ -172,7 +176,7 @@ def build_meta(net: nn.Module, hparams: dict, *, tile: int, dynamic: bool, opset
         image_scale=int(net.image_scale), g_res=g_res if g_res is not None else find_g_res(hparams),
         tile=int(tile), fixed_tile=not dynamic, multiple=size_multiple(net), opset=int(opset), exporter=exporter,
         training_config_hash=config_hash(cfg), training_config=cfg, version=lightning_trav.__version__,
-        img_res=img_res, g_res_range=g_res_range, constraints=constraints.to_dict(),
+        img_res=img_res, g_res_range=g_res_range, constraints=constraints.to_dict(), calibration=cal.to_dict(),
     )
 
 
@@ -223,6 +227,7 @@ def export_network(
     g_res: float | None = None,
     img_res: float | None = None,
     g_res_range: list[float] | None = None,
+    calibration: dict | None = None,
     precision: str | None = None,
     variant_max_error: float | None = None,
     parity_atol: float = PARITY_ATOL,
@@ -249,7 +254,7 @@ def export_network(
         tile = round_up(int(tile or DEFAULT_TILE), m)
     ex_tile = tile if fixed else min(tile, round_up(64, m))  # dynamic: small example, any size at runtime
     meta = build_meta(net, hparams or {}, tile=tile, dynamic=dynamic, opset=opset, exporter=exporter, g_res=g_res,
-                      img_res=img_res, g_res_range=g_res_range)
+                      img_res=img_res, g_res_range=g_res_range, calibration=calibration)
     with atomic_path(out) as tmp:
         stage(f"tracing and exporting the graph ({exporter}, opset {opset}, "
               f"{'dynamic H/W' if dynamic else 'fixed tile'}) ...")
@@ -322,15 +327,17 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = Fals
     """Rebuild the network of a TravTask checkpoint and export it (see ``export_network``).
 
     The cell size and imagery resolution come from the checkpoint's ``grid`` record (what
-    training saw); ``g_res`` (the ``--g-res`` flag) is for a checkpoint without one.
+    training saw); ``g_res`` (the ``--g-res`` flag) is for a checkpoint without one. The
+    checkpoint's T-to-cost calibration, if any, goes into the metadata as it is.
     """
     from lightning_trav.models.network import _load_checkpoint, network_from_checkpoint
 
     net, hparams = network_from_checkpoint(ckpt, trusted=trusted)
     raw = _load_checkpoint(Path(ckpt), trusted)  # the one checkpoint reader; the grid is not in the hparams
     grid = grid_from_checkpoint(raw.get("grid") if isinstance(raw, dict) else None, net, g_res, str(ckpt))
+    cal = raw.get(CALIBRATION_KEY) if isinstance(raw, dict) else None  # written by `lightning-trav calibrate`
     return export_network(net, out, hparams, g_res=grid["g_res"], img_res=grid["img_res"],
-                          g_res_range=grid["g_res_range"], **kw)
+                          g_res_range=grid["g_res_range"], calibration=cal, **kw)
 
 
 __all__ = ["DEFAULT_OPSET", "ExportError", "ExportResult", "export_checkpoint", "export_network"]

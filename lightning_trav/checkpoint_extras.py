@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -76,3 +76,38 @@ def grid_mismatch(pretrained: dict | None, training: dict | None) -> str:
             if pretrained.get(k) is not None and training.get(k) is not None
             and abs(float(pretrained[k]) - float(training[k])) > 1e-6 * abs(float(training[k]))]
     return ", ".join(diff)
+
+
+def training_split_of(ckpt: dict) -> dict:
+    """The data options a checkpoint's fit split its scenes with (``datamodule_hyper_parameters``), {} if none.
+
+    Keys: ``scenes_root``, ``split_file``, ``seed``, ``val_fraction``, ``test_fraction`` (those recorded).
+    """
+    dm = ckpt.get("datamodule_hyper_parameters") if isinstance(ckpt, dict) else None
+    if not isinstance(dm, Mapping):
+        return {}
+    return {k: dm[k] for k in ("scenes_root", "split_file", "seed", "val_fraction", "test_fraction") if k in dm}
+
+
+def write_calibration(path: str | Path, calibration, out: str | Path | None = None) -> Path:
+    """Record ``calibration`` (a ``runtime.calibration.Calibration``) in a checkpoint, atomically.
+
+    Reads ``path`` weights-only and writes it back (or to ``out``) with
+    ``checkpoint["calibration"]`` set: beside the hparams, not in them, because Lightning passes
+    the hparams to the module's ``__init__``. Nothing else in the file changes.
+    """
+    import torch
+
+    from lightning_trav.geo.raster_io import atomic_path
+    from lightning_trav.models.network import _load_checkpoint  # the one checkpoint reader
+    from lightning_trav.runtime.calibration import CHECKPOINT_KEY
+
+    path = Path(path)
+    ckpt = _load_checkpoint(path, trusted=False)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise InputError(f"{path}: not a Lightning checkpoint (no state_dict)")
+    ckpt[CHECKPOINT_KEY] = calibration.to_dict()
+    dest = Path(out) if out is not None else path
+    with atomic_path(dest) as tmp:
+        torch.save(ckpt, tmp)
+    return dest

@@ -1,6 +1,6 @@
 """``lightning-trav <command>`` (or ``python -m lightning_trav <command>``): the project's one command line.
 
-The commands (synth, prepare, fit, validate, test, predict, benchmark, export, onboard, replan,
+The commands (synth, prepare, fit, validate, test, predict, benchmark, calibrate, export, onboard, replan,
 ros2) are entry points registered in pyproject.toml and found by ``lightning_trav.cli.registry``;
 ``--help`` lists them without importing any. Every command runs inside the one error boundary,
 ``lightning_trav.cli_errors.run_cli``: bad input prints ``error: <file>: <problem>`` and exits 2,

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -251,27 +252,31 @@ class SweepResult:
         }
 
 
-def sweep_scores(
-    data: list[SiteTrajectories], weightings: np.ndarray, settings: PlannerSettings, tune_k: int = 1,
-    progress: bool = False, desc: str = "sweep",
+def route_scores(
+    cost_of: Callable[[int, SiteTrajectories], np.ndarray], n: int, data: list[SiteTrajectories],
+    settings_of: Callable[[int], PlannerSettings], tune_k: int = 1, progress: bool = False, desc: str = "sweep",
+    unit: str = "candidate",
 ) -> np.ndarray:
-    """(M, N) d_F (m) of each of M weightings on each of the N trajectories of ``data``, in order.
+    """(n, N) d_F (m) of each of ``n`` candidate costmaps on each of the N trajectories of ``data``, in order.
 
-    Each plans ``tune_k`` routes (1: the optimal route, the one a robot takes; K times cheaper
-    than the full protocol); a failed plan scores UNREACHABLE_PENALTY_M.
+    Candidate ``i`` plans on ``cost_of(i, d)`` (``d.masks`` applied) with ``settings_of(i)``, each
+    ``tune_k`` routes per trajectory (1: the optimal route, the one a robot takes; K times cheaper
+    than the full protocol); a failed plan scores UNREACHABLE_PENALTY_M. The one tuning loop of
+    the geometric weights and of a learned map's calibration (``benchmark/calibrate.py``).
     """
-    tune = replace(settings, k=tune_k, mode="exact" if tune_k == 1 else settings.mode)
     n_traj = sum(len(d.trajectories) for d in data)
-    scores = np.empty((len(weightings), n_traj))
-    it = range(len(weightings))
+    scores = np.empty((n, n_traj))
+    it = range(n)
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(it, desc=desc, unit="weighting", leave=False)
+        it = tqdm(it, desc=desc, unit=unit, leave=False)
     for i in it:
+        s = settings_of(i)
+        tune = replace(s, k=tune_k, mode="exact" if tune_k == 1 else s.mode)
         j = 0
         for d in data:
-            cost = blend(d.features, weightings[i])
+            cost = cost_of(i, d)
             if d.masks is not None:
                 cost = apply_masks(cost, d.masks)
             for t in d.trajectories:
@@ -279,6 +284,15 @@ def sweep_scores(
                 scores[i, j] = r.d_frechet_m if r.ok else UNREACHABLE_PENALTY_M
                 j += 1
     return scores
+
+
+def sweep_scores(
+    data: list[SiteTrajectories], weightings: np.ndarray, settings: PlannerSettings, tune_k: int = 1,
+    progress: bool = False, desc: str = "sweep",
+) -> np.ndarray:
+    """(M, N) d_F (m) of each of M geometric weightings on each of the N trajectories (:func:`route_scores`)."""
+    return route_scores(lambda i, d: blend(d.features, weightings[i]), len(weightings), data, lambda i: settings,
+                        tune_k, progress, desc, unit="weighting")
 
 
 def sweep_weights(

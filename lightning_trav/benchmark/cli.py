@@ -46,8 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     d = DEFAULTS
     p.add_argument("--k", type=int, default=d.k, help=f"candidate routes per trajectory (default {d.k})")
     p.add_argument("--mode", default=d.mode, choices=MODES, help=f"candidate planner (default {d.mode})")
-    p.add_argument("--length-weight", type=float, default=d.length_weight,
-                   help=f"planner length term per cell (default {d.length_weight})")
+    p.add_argument("--length-weight", type=float, default=None,
+                   help=f"planner length term per cell (default {d.length_weight}; a learned model recording a "
+                   "calibration plans at its calibrated one unless this is given)")
+    p.add_argument("--no-calibration", action="store_true",
+                   help="score learned models as C = 1 - T at --length-weight, ignoring the T-to-cost calibration "
+                   "they record (`lightning-trav calibrate`)")
     p.add_argument("--lethal", type=float, default=d.lethal,
                    help=f"cost at or above which a cell is impassable (default {d.lethal})")
     p.add_argument("--snap-radius", type=float, default=d.snap_radius_m,
@@ -115,7 +119,7 @@ def main(args: argparse.Namespace) -> int:
     if "learned" in methods:
         for spec in args.model:
             name, path = parse_model_spec(spec)
-            learned.append(LearnedCostmap(path, name=name, tile=args.tile))
+            learned.append(LearnedCostmap(path, name=name, tile=args.tile, calibrated=not args.no_calibration))
             learned[-1].load()  # a bad model fails now, not after the weight sweep
     externals = [parse_costmap_spec(s) for s in args.costmap]
     oracles = [parse_costmap_spec(s) for s in args.oracle_costmap]
@@ -135,13 +139,14 @@ def main(args: argparse.Namespace) -> int:
             base, source = lc.constraints, f"model {lc.path}"
             break
     constraints = constraints_from_args(args, base)
-    settings = PlannerSettings(k=args.k, mode=args.mode, length_weight=args.length_weight, lethal=args.lethal,
-                            snap_radius_m=args.snap_radius)
+    length_weight = args.length_weight if args.length_weight is not None else DEFAULTS.length_weight
+    settings = PlannerSettings(k=args.k, mode=args.mode, length_weight=length_weight, lethal=args.lethal,
+                               snap_radius_m=args.snap_radius)
     config = RunConfig(settings=settings, constraints=constraints, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,
                        endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,
                        corridor_min_dense=args.corridor_min_dense, leg_m=args.leg_m, min_directness=args.min_directness,
-                       tune_max_trajectories=args.tune_max_trajectories)
+                       tune_max_trajectories=args.tune_max_trajectories, length_weight_given=args.length_weight)
     run_info = {"scenes_root": str(args.scenes), "split": args.split, "tune_split": args.tune_split,
                 "tune_scenes": str(args.tune_scenes or args.scenes), "tune_in_sample": bool(args.tune_in_sample),
                 "split_file": str(args.split_file) if args.split_file else None, "seed": args.seed,
@@ -164,6 +169,10 @@ def main(args: argparse.Namespace) -> int:
     print(summary_markdown(result.summary, result.best_baseline, title=f"Benchmark ({args.split} split)",
                            best_1=result.best_baseline_1, constraints=result.constraints))
     print(weights_markdown({"geometric": result.weights, "geometric_insample": result.weights_in_sample}))
+    for name, cal in result.calibrations.items():
+        gamma = cal.get("gamma", 1.0)
+        print(f"{name}: C = {'1 - T' if gamma == 1.0 else f'(1 - T)^{gamma:g}'}, planned at length weight "
+              f"{cal['length_weight_planned']:g}{'' if cal.get('tuned_on') else ' (uncalibrated)'}")
     for extra in (corridor_markdown(result.corridor_summary), agreement_markdown(result.agreement_summary)):
         if extra:
             print(extra)

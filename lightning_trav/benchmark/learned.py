@@ -1,7 +1,9 @@
 """The learned costmap: a trained model (Lightning ``.ckpt`` or exported ``.onnx``) over a scene.
 
-Cost = 1 - traversability, predicted over the whole scene by the shared tiled inference
-(:func:`lightning_trav.inference.tiled_predict`) so the benchmark sees the map the robot would.
+Cost = 1 - traversability under the model's recorded calibration (``runtime/calibration.py``:
+(1 - T)^gamma, planned at its length weight; none recorded: 1 - T), predicted over the whole
+scene by the shared tiled inference (:func:`lightning_trav.inference.tiled_predict`) so the
+benchmark sees the map the robot would.
 A checkpoint runs under torch (imported here, lazily: the rest of the benchmark has no torch);
 an ONNX file runs under onnxruntime through ``lightning_trav.runtime.session.ModelSession``.
 """
@@ -17,6 +19,8 @@ from lightning_trav import InputError
 from lightning_trav.data.channels import build_lidar_stack
 from lightning_trav.data.scene import Scene
 from lightning_trav.inference import tiled_predict
+from lightning_trav.runtime.calibration import CHECKPOINT_KEY as CALIBRATION_KEY
+from lightning_trav.runtime.calibration import IDENTITY, Calibration
 from lightning_trav.runtime.constraints import Constraints, cost_from_traversability
 from lightning_trav.runtime.tiling import tile_and_overlap
 
@@ -49,7 +53,9 @@ class LearnedCostmap:
 
     kind = "learned"
 
-    def __init__(self, path: str | Path, name: str = "learned", tile: int | None = None, overlap: int | None = None):
+    def __init__(self, path: str | Path, name: str = "learned", tile: int | None = None, overlap: int | None = None,
+                 calibrated: bool = True):
+        """``calibrated`` False: score 1 - T at the run's length weight, whatever the model records."""
         self.path = Path(path)
         self.name = name
         if self.path.suffix not in (".ckpt", ".onnx"):
@@ -61,6 +67,8 @@ class LearnedCostmap:
         self._run: Callable | None = None
         self._info: dict = {}
         self._constraints: Constraints | None = None
+        self.calibrated = calibrated
+        self._calibration: Calibration = IDENTITY
 
     def load(self) -> None:
         """Load the model now (the CLI does, so a bad file fails before the long sweep)."""
@@ -80,15 +88,18 @@ class LearnedCostmap:
                           "lidar_channels": tuple(m.lidar_channels)}
             if m.constraints:
                 self._constraints = Constraints.from_dict(m.constraints, f"{self.path}: metadata constraints")
+            self._calibration = Calibration.from_dict(m.calibration, f"{self.path}: metadata calibration")
             return
         import torch
 
-        from lightning_trav.models.network import network_from_checkpoint
+        from lightning_trav.models.network import _load_checkpoint, network_from_checkpoint
 
         try:
             net, hparams = network_from_checkpoint(self.path)
         except (RuntimeError, KeyError, OSError, ValueError) as exc:
             raise InputError(f"{self.path}: cannot load the checkpoint ({str(exc).splitlines()[0][:160]})") from None
+        raw = _load_checkpoint(self.path, trusted=False)  # the calibration is beside the hparams, not in them
+        self._calibration = Calibration.from_dict(raw.get(CALIBRATION_KEY), f"{self.path}: checkpoint calibration")
         net = net.eval().cpu()
         if (hparams or {}).get("constraints"):
             self._constraints = Constraints.from_dict(hparams["constraints"], f"{self.path}: hparams constraints")
@@ -110,6 +121,16 @@ class LearnedCostmap:
         self._load()
         return self._constraints
 
+    @property
+    def calibration(self) -> Calibration:
+        """The T-to-cost calibration this row applies: the model's (identity if none, or not ``calibrated``)."""
+        self._load()
+        return self._calibration if self.calibrated else IDENTITY
+
+    def planner_settings(self, base, given_length_weight: float | None = None):
+        """``base`` planner settings at this model's calibrated length weight (``given_length_weight``: the flag's)."""
+        return self.calibration.settings(base, given_length_weight)
+
     def traversability(self, scene: Scene, progress: bool = False) -> np.ndarray:
         """Predicted traversability (H, W) float32 in [0, 1] on the scene grid."""
         self._load()
@@ -125,5 +146,5 @@ class LearnedCostmap:
         )
 
     def costmap(self, scene: Scene) -> np.ndarray:
-        """Cost = 1 - T as float64, before the hard constraints (the runner applies them to every method)."""
-        return cost_from_traversability(self.traversability(scene))
+        """Calibrated cost (1 - T)^gamma as float64, before the hard constraints (the runner applies them to all)."""
+        return cost_from_traversability(self.traversability(scene), self.calibration)

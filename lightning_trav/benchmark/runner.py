@@ -49,6 +49,9 @@ class Method:
     name: str
     kind: str  # learned | baseline | external | sanity | ablation | optimistic | oracle
     costmap: Callable[[Scene], np.ndarray]
+    # the planner settings of this method's routes (None: the run's); a learned model's calibration
+    # sets its length weight (runtime/calibration.py), like the robot plans on it
+    settings: PlannerSettings | None = None
 
 
 # A known true cost is scored as it is: the constraints are an estimate of what it already holds.
@@ -88,6 +91,8 @@ class RunConfig:
     # returns the direct route and d_F measures the loop, not the costmap).
     min_directness: float = 0.5
     tune_max_trajectories: int = 30  # per site; the sweep plans 126 x this many routes
+    # --length-weight as given (None: not given): it then overrides every learned model's calibrated one
+    length_weight_given: float | None = None
 
 
 @dataclass
@@ -104,6 +109,7 @@ class BenchmarkResult:
     best_baseline_1: str | None = None  # reference of the d_F@1 columns
     weights_in_sample: dict[str, dict] = field(default_factory=dict)
     constraints: dict = field(default_factory=dict)  # the thresholds applied (table.json "constraints")
+    calibrations: dict[str, dict] = field(default_factory=dict)  # learned rows: calibration + length weight planned
 
 
 def queries(scene: Scene, config: RunConfig) -> list[dict]:
@@ -247,7 +253,7 @@ def run_benchmark(
         w_in, how_in = tune_geometric(scenes, [], config, in_sample=True)
     tune_s = time.perf_counter() - t0
 
-    methods: list[Method] = [Method(m.name, m.kind, m.costmap) for m in learned]
+    methods: list[Method] = [Method(m.name, m.kind, m.costmap, _learned_settings(m, config)) for m in learned]
     methods += [builtin_method(b, weights, w_in) for b in builtins if b != "learned"]
     methods += [external_method(e) for e in externals]
     methods += [external_method(e, "oracle") for e in oracles]
@@ -275,7 +281,7 @@ def run_benchmark(
         scene_rows = []
         for t in per_scene[scene.scene_id]:
             for m in methods:
-                scene_rows.append(evaluate_trajectory(costmaps[m.name], scene.grid, t, config.settings,
+                scene_rows.append(evaluate_trajectory(costmaps[m.name], scene.grid, t, m.settings or config.settings,
                                                       scene=scene.scene_id, method=m.name))
             if bar is not None:
                 bar.update(1)
@@ -312,8 +318,12 @@ def run_benchmark(
     constraints_doc = {**config.constraints.to_dict(), "applied_to": "every method but oracles"}
     w_doc = {site: {**sw.to_dict(), "tuned_on_kind": tuned_how.get(site, "")} for site, sw in weights.items()}
     w_in_doc = {site: {**sw.to_dict(), "tuned_on_kind": how_in.get(site, "")} for site, sw in w_in.items()}
+    calibrations = {m.name: {**m.calibration.to_dict(),
+                             "length_weight_planned": (_learned_settings(m, config) or config.settings).length_weight}
+                    for m in learned if hasattr(m, "calibration")}
     extra = {
         "best_baseline_1": best_1,
+        "calibrations": calibrations,
         "settings": asdict(config.settings),
         "constraints": constraints_doc,
         "sweep": {"step": config.sweep_step, "tune_k": config.tune_k, "features": list(GEOMETRIC_FEATURES),
@@ -330,7 +340,15 @@ def run_benchmark(
         "status_counts": _status_counts(rows),
     }
     report.write_summary(out, summary, best, extra, best_1)
-    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary, best_1, w_in_doc, constraints_doc)
+    return BenchmarkResult(rows, summary, best, w_doc, c_rows, c_summary, a_summary, best_1, w_in_doc, constraints_doc,
+                           calibrations)
+
+
+def _learned_settings(m, config: RunConfig) -> PlannerSettings | None:
+    """A learned model's planner settings: its calibration's length weight unless --length-weight was given."""
+    if not hasattr(m, "planner_settings"):
+        return None
+    return m.planner_settings(config.settings, config.length_weight_given)
 
 
 def _status_counts(rows: list[TrajectoryResult]) -> dict[str, dict[str, int]]:

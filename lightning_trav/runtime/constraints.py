@@ -32,6 +32,7 @@ from scipy.ndimage import binary_dilation, maximum_filter, minimum_filter
 
 from lightning_trav import InputError
 from lightning_trav.planning.costs import LETHAL
+from lightning_trav.runtime.calibration import Calibration
 
 LETHAL_COST = LETHAL  # what a lethal cell costs: the planners' default ``lethal`` (planning/costs.py)
 UNKNOWN_POLICIES = ("free", "unknown", "lethal")
@@ -225,16 +226,23 @@ def apply_masks(cost: np.ndarray, m: ConstraintMasks) -> np.ndarray:
     return out
 
 
-def cost_from_traversability(trav: np.ndarray) -> np.ndarray:
-    """C = 1 - T as float64 in [0, 1] (a T of 1e-8 stays below lethal instead of rounding to 1)."""
-    return np.clip(1.0 - np.asarray(trav, dtype=np.float64), 0.0, 1.0)
+def cost_from_traversability(trav: np.ndarray, calibration: Calibration | None = None) -> np.ndarray:
+    """The planner's cost of a learned T before the constraints: float64 in [0, 1].
+
+    C = 1 - T (a T of 1e-8 stays below lethal instead of rounding to 1), then the model's
+    ``calibration`` (``runtime/calibration.py``: C = (1 - T)^gamma; None: the identity). The one
+    T-to-cost map of the benchmark, onboard, replan and the ROS 2 node.
+    """
+    cost = np.clip(1.0 - np.asarray(trav, dtype=np.float64), 0.0, 1.0)
+    return cost if calibration is None else calibration.apply(cost)
 
 
 def learned_planner_cost(
-    trav: np.ndarray, rasters: Mapping[str, np.ndarray], c: Constraints = Constraints(), source: str = "scene"
+    trav: np.ndarray, rasters: Mapping[str, np.ndarray], c: Constraints = Constraints(), source: str = "scene",
+    calibration: Calibration | None = None,
 ) -> np.ndarray:
-    """The planner's cost of a learned map: 1 - T under the hard constraints (benchmark and robot alike)."""
-    return constrained_cost(cost_from_traversability(trav), rasters, c, source)
+    """The planner's cost of a learned map: calibrated 1 - T under the hard constraints (benchmark and robot alike)."""
+    return constrained_cost(cost_from_traversability(trav, calibration), rasters, c, source)
 
 
 def constrained_cost(

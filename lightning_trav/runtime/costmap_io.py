@@ -86,3 +86,29 @@ def read_costmap(path: str | Path) -> tuple[np.ndarray, SceneGrid]:
     if arr.dtype == np.uint8:
         return nav2_to_cost(arr), grid
     return arr.astype(np.float32), grid
+
+
+CALIBRATION_TAG = "calibration"  # JSON of the T-to-cost calibration the cost was built with (onboard writes it)
+
+
+def costmap_calibration(path: str | Path):
+    """The calibration a costmap GeoTIFF records (``onboard`` tags it), the identity when it records none.
+
+    The cost in the file is already calibrated; what replan and the ROS node take from it is the
+    length weight to plan at (``Calibration.length_weight``).
+    """
+    import json
+
+    import rasterio
+
+    from lightning_trav.runtime.calibration import Calibration
+
+    with rasterio.open(path) as src:
+        raw = src.tags().get(CALIBRATION_TAG)
+    if not raw:
+        return Calibration()
+    try:
+        d = json.loads(raw)
+    except json.JSONDecodeError:
+        raise InputError(f"{path}: tag '{CALIBRATION_TAG}' is not valid JSON: {raw[:60]!r}") from None
+    return Calibration.from_dict(d, f"{path}: tag '{CALIBRATION_TAG}'")

@@ -38,6 +38,9 @@ class ModelMeta:
     # hard-constraint thresholds (lightning_trav.runtime.constraints.Constraints.to_dict); {}: the
     # defaults (a model exported before they were recorded)
     constraints: dict = field(default_factory=dict)
+    # the T-to-cost calibration for the planner (lightning_trav.runtime.calibration.Calibration.to_dict);
+    # {}: none (C = 1 - T at the planner's length weight; a model exported before calibrations)
+    calibration: dict = field(default_factory=dict)
     img_res: float | None = None  # imagery pixel size (m) at training (g_res / image_scale); None if unknown
     g_res_range: list[float] | None = None  # [min, max] training cell sizes (m); None: only g_res is known
     inputs: list[str] = field(default_factory=lambda: list(INPUT_NAMES))
