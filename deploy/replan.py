@@ -195,10 +195,8 @@ def _quiet(stdout: IO) -> None:
     os.close(devnull)
 
 
-def cli(argv: list[str] | None = None) -> int:
-    """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
-    from lightning_trav.runtime.costmap_io import costmap_calibration, read_costmap
-
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the replan CLI."""
     ap = command_parser("replan", description=cli.__doc__)
     ap.add_argument("--costmap", required=True, help="float32 costmap GeoTIFF written by `lightning-trav onboard`")
     ap.add_argument("--k", type=arg_type(int, 1, "at least 1 route"), default=DEFAULTS.k)
@@ -210,21 +208,29 @@ def cli(argv: list[str] | None = None) -> int:
                     help="waypoint spacing (m)")
     ap.add_argument("--snap-radius", type=arg_type(float, 0, ">= 0 m"), default=DEFAULTS.snap_radius_m,
                     help="max snap of pose/goal off lethal cells (m)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def costmap_planner(args: argparse.Namespace) -> Replanner:
+    """The Replanner of ``--costmap`` at its recorded calibrated length weight (``--length-weight`` over it)."""
+    from lightning_trav.runtime.costmap_io import costmap_calibration, read_costmap
+
+    cost, grid = read_costmap(args.costmap)
+    check_projected(grid, args.costmap)
+    # the cost is already calibrated (onboard wrote it); its record says the length weight to plan it at
+    length_weight = costmap_calibration(args.costmap).planner_length_weight(DEFAULTS.length_weight, args.length_weight)
+    return Replanner(cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius,
+                     length_weight=length_weight)
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Replan on a written costmap: JSON-lines pose, goal and obstacle messages in, routes out (no torch)."""
+    args = build_parser().parse_args(argv)
 
     def run() -> int:
         if sys.stdout is None:  # started with its stdout closed (`>&-`): no reply could be sent
             raise InputError("stdout: closed; replan writes its replies there (redirect it, e.g. > replies.jsonl)")
-        cost, grid = read_costmap(args.costmap)
-        check_projected(grid, args.costmap)
-        # the cost is already calibrated (onboard wrote it); its record says the length weight to plan it at
-        length_weight = costmap_calibration(args.costmap).planner_length_weight(DEFAULTS.length_weight,
-                                                                                 args.length_weight)
-        planner = Replanner(
-            cost, grid, k=args.k, mode=args.mode, spacing_m=args.spacing, snap_radius_m=args.snap_radius,
-            length_weight=length_weight,
-        )
-        return serve(planner, sys.stdin, sys.stdout)
+        return serve(costmap_planner(args), sys.stdin, sys.stdout)
 
     return run_cli(run)
 

@@ -26,6 +26,10 @@ from lightning_trav.runtime.constraints import cost_from_traversability
 # around the planner's default 0.05 (smaller: cost matters more against length; larger: less).
 GAMMAS = (1.0, 0.5, 0.75, 1.5, 2.0, 3.0)
 LENGTH_WEIGHTS = (0.05, 0.01, 0.02, 0.1, 0.2, 0.5)
+# Drives the tuning plans on (36 candidates: a 30-drive cap, the geometric sweep's for 126, was
+# too noisy here: on the route_quality training world it chose (0.5, 0.5) at 47.4 m, which scores
+# 54.6 m on all 116 drives, where (0.5, 0.1) wins at 45.2 m).
+MAX_DRIVES = 200
 
 
 def calibration_grid(gammas: Sequence[float], length_weights: Sequence[float],

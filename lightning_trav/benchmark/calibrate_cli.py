@@ -21,7 +21,7 @@ from lightning_trav.runtime.constraints import Constraints, add_constraint_args,
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the calibrate command."""
-    from lightning_trav.benchmark.calibrate import GAMMAS, LENGTH_WEIGHTS
+    from lightning_trav.benchmark.calibrate import GAMMAS, LENGTH_WEIGHTS, MAX_DRIVES
     from lightning_trav.planning import DEFAULTS
 
     p = command_parser(
@@ -41,8 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--length-weights", type=float, nargs="+", default=list(LENGTH_WEIGHTS),
                    help="planner length weights to try (the identity, gamma 1 at the planner default "
                    f"{DEFAULTS.length_weight:g}, is always tried first and kept on a tie)")
-    p.add_argument("--max-trajectories", type=int, default=30,
-                   help="drives planned on, drawn by seed (0: all; default 30, as the geometric sweep)")
+    p.add_argument("--max-trajectories", type=int, default=MAX_DRIVES,
+                   help=f"drives planned on, drawn by seed (0: all; default {MAX_DRIVES}: the grid is small, and on "
+                   "the route_quality world 30 drives picked another winner than all 116)")
     p.add_argument("--min-directness", type=float, default=0.5,
                    help="only goal-directed drives, as the benchmark (default 0.5)")
     p.add_argument("--snap-radius", type=float, default=DEFAULTS.snap_radius_m,
@@ -76,13 +77,13 @@ def _tuning_scenes(args: argparse.Namespace, recorded: dict) -> tuple[Path, list
 def main(args: argparse.Namespace) -> int:
     """Tune and record; prints the grid of mean d_F@1 and the choice."""
     from lightning_trav.benchmark.baselines import SiteTrajectories
-    from lightning_trav.benchmark.calibrate import tune_calibration
+    from lightning_trav.benchmark.calibrate import calibration_grid, tune_calibration
     from lightning_trav.benchmark.learned import LearnedCostmap
     from lightning_trav.benchmark.runner import RunConfig, cap_trajectories, queries
     from lightning_trav.checkpoint_extras import training_split_of, write_calibration
     from lightning_trav.data.scene import load_scene
     from lightning_trav.models.network import _load_checkpoint
-    from lightning_trav.planning import PlannerSettings
+    from lightning_trav.planning import DEFAULTS, PlannerSettings
     from lightning_trav.runtime.constraints import constraint_masks
 
     if args.ckpt.suffix != ".ckpt":
@@ -93,6 +94,7 @@ def main(args: argparse.Namespace) -> int:
         raise InputError(f"--snap-radius {args.snap_radius}: must be >= 0")
     if args.out is not None and args.out.is_dir():
         raise InputError(f"{args.out}: --out names a folder, not a checkpoint file")
+    calibration_grid(args.gammas, args.length_weights, DEFAULTS.length_weight)  # a bad grid fails before inference
     model = LearnedCostmap(args.ckpt, tile=args.tile, calibrated=False)  # T as the model gives it
     model.load()  # a bad checkpoint fails before the scenes are read
     root, dirs = _tuning_scenes(args, training_split_of(_load_checkpoint(args.ckpt, trusted=False)))

@@ -15,12 +15,13 @@ from lightning_trav.runtime.metadata import ModelMeta
 def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile: bool = False,
                    g_res: float | None = 1.0, seed: int = 0, opset: int = 18, lethal_water: bool = False,
                    lidar_channels: list[str] | None = None, constraints: dict | None = None,
-                   g_res_range: list[float] | None = None) -> Path:
+                   g_res_range: list[float] | None = None, calibration: dict | None = None) -> Path:
     """T = sigmoid(conv3x3(lidar) + conv_s(image)); path_logits = conv3x3(lidar) + start + goal.
 
     ``lethal_water``: T is exactly 0 (cost 1, lethal) on and next to OSM water cells.
     ``constraints``: the hard-constraint thresholds recorded in the metadata (None: none, as in
     a model exported before they were).
+    ``calibration``: the T-to-cost calibration recorded (None: none).
     """
     rng = np.random.default_rng(seed)
     c = len(lidar_channels or LIDAR_CHANNELS)
@@ -71,6 +72,7 @@ def make_tiny_onnx(path: Path, image_scale: int = 2, tile: int = 32, fixed_tile:
         training_config_hash="test",
         version="test",
         constraints=dict(constraints or {}),
+        calibration=dict(calibration or {}),
     )
     onnx.helper.set_model_props(model, meta.to_props())
     onnx.checker.check_model(model, full_check=True)
