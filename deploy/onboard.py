@@ -244,6 +244,8 @@ def write_outputs(stage: Path, args: argparse.Namespace, scene: Scene, session: 
     planned = replace(cal, length_weight=planner.settings.length_weight)
     tags = {"model": Path(args.model).name, "config_hash": session.meta.training_config_hash,
             "constraints": json.dumps(c.to_dict()), CALIBRATION_TAG: json.dumps(planned.to_dict())}
+    if cal.gamma != 1.0:
+        tags["encoding"] = f"cost in [0,1], C = (1 - traversability)^{cal.gamma:g} (tag calibration); NaN unknown"
     write_costmaps(stage, cost, scene.grid, lethal=planner.lethal, inscribed_cells=inscribed, tags=tags)
     if frame is not None:
         write_nav2_map(stage, cost, scene.grid, frame, lethal=planner.lethal)

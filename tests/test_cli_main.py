@@ -12,8 +12,8 @@ import pytest
 from lightning_trav.main import main
 from tests.helpers.installed import ROOT, write_install
 
-COMMANDS = ("synth", "prepare", "fit", "validate", "test", "predict", "benchmark", "export", "onboard", "replan",
-            "ros2")
+COMMANDS = ("synth", "prepare", "fit", "validate", "test", "predict", "benchmark", "calibrate", "export", "onboard",
+            "replan", "ros2")
 HEAVY = ("torch", "torchvision", "lightning", "numpy", "rasterio", "onnxruntime")
 
 
@@ -49,7 +49,7 @@ def test_help_lists_every_command_and_imports_no_torch(installed: Path) -> None:
     assert "lightning_trav" in imported and not imported & set(HEAVY), sorted(imported & set(HEAVY))
 
 
-@pytest.mark.parametrize("name", ["synth", "prepare", "benchmark", "export", "onboard", "replan"])
+@pytest.mark.parametrize("name", ["synth", "prepare", "benchmark", "calibrate", "export", "onboard", "replan"])
 def test_each_command_runs_its_own_parser(name: str, registered: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main([name, "--help"])
