@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lightning_trav import InputError
-from lightning_trav.benchmark.baselines import SiteTrajectories, route_scores
+from lightning_trav.benchmark.baselines import UNREACHABLE_PENALTY_M, SiteTrajectories, route_scores
 from lightning_trav.planning import PlannerSettings
 from lightning_trav.runtime.calibration import Calibration
 from lightning_trav.runtime.constraints import cost_from_traversability
@@ -53,8 +53,9 @@ class CalibrationTuning:
 
     calibration: Calibration
     grid: list[tuple[float, float]]  # (gamma, length_weight), the identity first
-    scores: np.ndarray  # (M,) mean d_F@1 (m) over the tuning drives
-    n_trajectories: int
+    scores: np.ndarray  # (M,) mean d_F@1 (m) over the tuning drives some candidate plans
+    n_trajectories: int  # drives scored
+    n_unplannable: int = 0  # drives no candidate plans (endpoint on a lethal cell...): left out of the means
 
     def table(self) -> str:
         """The grid's mean d_F@1 as a Markdown table (rows gamma, columns length weight)."""
@@ -91,10 +92,16 @@ def tune_calibration(
         raise InputError(f"{tuned_on or 'calibration'}: no goal-directed training drives to calibrate on")
     grid = calibration_grid(gammas, length_weights, settings.length_weight)
     cals = [Calibration(gamma=g, length_weight=w) for g, w in grid]
-    scores = route_scores(lambda i, d: cost_from_traversability(d.features[0], cals[i]), len(grid), data,
-                          lambda i: cals[i].settings(settings), tune_k, progress, desc="calibrate").mean(axis=1)
+    full = route_scores(lambda i, d: cost_from_traversability(d.features[0], cals[i]), len(grid), data,
+                        lambda i: cals[i].settings(settings), tune_k, progress, desc="calibrate")
+    # A drive no candidate plans says nothing about them; its penalty would only offset every mean.
+    dead = np.all(full >= UNREACHABLE_PENALTY_M, axis=0)
+    if dead.all():
+        raise InputError(f"{tuned_on or 'calibration'}: no candidate plans any of the {n_traj} drives")
+    scores = full[:, ~dead].mean(axis=1)
     best = int(np.argmin(scores))  # ties keep the first: the identity, then grid order
     g, w = grid[best]
-    cal = Calibration(gamma=g, length_weight=w, tuned_on=tuned_on, n_trajectories=n_traj,
+    n = int((~dead).sum())
+    cal = Calibration(gamma=g, length_weight=w, tuned_on=tuned_on, n_trajectories=n,
                       mean_d_frechet_m=float(scores[best]), identity_d_frechet_m=float(scores[0]))
-    return CalibrationTuning(cal, grid, scores, n_traj)
+    return CalibrationTuning(cal, grid, scores, n, int(dead.sum()))

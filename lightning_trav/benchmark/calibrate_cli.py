@@ -115,7 +115,8 @@ def main(args: argparse.Namespace) -> int:
     result = tune_calibration(data, settings, gammas=args.gammas, length_weights=args.length_weights,
                               tuned_on=tuned_on, progress=not args.no_progress)
     cal = result.calibration
-    print(f"calibrate {args.ckpt}: {result.n_trajectories} drives of {len(data)} scenes ({tuned_on}); "
+    dropped = f" ({result.n_unplannable} more planned by no candidate, left out)" if result.n_unplannable else ""
+    print(f"calibrate {args.ckpt}: {result.n_trajectories} drives{dropped} of {len(data)} scenes ({tuned_on}); "
           f"inference {t_inf:.1f} s, {len(result.grid)} candidates {time.perf_counter() - t0 - t_inf:.1f} s")
     print("mean d_F@1 (m) of the optimal route per candidate:")
     print(result.table())

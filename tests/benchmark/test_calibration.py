@@ -96,6 +96,17 @@ def test_the_tuner_recovers_the_calibration_the_drives_were_planned_with(true) -
     assert "| gamma" in res.table()
 
 
+def test_a_drive_no_candidate_plans_is_left_out_of_the_means() -> None:
+    true = Calibration(gamma=3.0, length_weight=0.02)
+    d = _scene(1, true)
+    off = np.array([[0.0, 0.0], [1.0, 1.0]])  # far off the grid: no candidate can plan it
+    d.trajectories.append({"id": "off", "xy": off})
+    res = tune_calibration([d], PlannerSettings(), gammas=(1.0, 3.0), length_weights=(0.02, 0.05))
+    assert res.n_unplannable == 1 and res.n_trajectories == 6 and res.calibration.n_trajectories == 6
+    assert (res.calibration.gamma, res.calibration.length_weight) == (3.0, 0.02)
+    assert res.calibration.mean_d_frechet_m == pytest.approx(0.0, abs=1e-9) and res.scores.max() < 100
+
+
 def test_drives_planned_on_one_minus_t_keep_the_identity() -> None:
     true = Calibration(length_weight=DEFAULTS.length_weight)
     res = tune_calibration([_scene(3, true)], PlannerSettings(), gammas=(1.0, 2.0), length_weights=(0.05, 0.2))
