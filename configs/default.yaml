@@ -12,6 +12,9 @@ trainer:
   devices: 1
   max_epochs: 6
   log_every_n_steps: 4
+  # The sanity check runs the whole validation before the first step: learning_curves.csv's
+  # row at initialisation (epoch -1), what the untrained T scores against the priors' start.
+  num_sanity_val_steps: -1
   default_root_dir: runs/default
   logger:
     class_path: lightning.pytorch.loggers.WandbLogger

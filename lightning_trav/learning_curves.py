@@ -3,8 +3,12 @@
 The default logger is wandb offline, which cannot be looked at without an account or its
 terminal UI; these two files can. One row per validation: the epoch, the step, the mean of each
 ``train_*`` value logged over the steps since the previous validation, and every ``val_*``
-value (each loss term, ``val_loss``, ``val_dfrechet_m``). Both files are rewritten atomically at
-every validation end and at the end of fit; a resumed fit keeps the rows of its earlier epochs.
+value (each loss term, ``val_loss``, the route metrics ``val_dfrechet_m`` / ``_k_m`` / ``_se_m``
+and, on synthetic scenes, the agreement with the true cost ``val_truth_*``). A fresh fit's
+sanity check, run over the whole validation set (``trainer.num_sanity_val_steps: -1``), is the
+row at initialisation: epoch -1, step 0, the untrained model's values. Both files are rewritten
+atomically at every validation end and at the end of fit; a resumed fit keeps the rows of its
+earlier epochs (the initialisation row included) and adds none at its own start.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ CSV_NAME = "learning_curves.csv"
 PNG_NAME = "learning_curves.png"
 STAGES = ("train_", "val_")
 COLORS = {"train": "tab:blue", "val": "tab:orange"}  # the same in every panel, val-only ones too
+INIT_EPOCH = -1  # the row before the first optimiser step
+ERROR_BARS = {"val_dfrechet_m": "val_dfrechet_se_m"}  # column -> its standard error, drawn as error bars
 
 
 def run_folder(trainer: Trainer) -> Path:
@@ -74,6 +80,8 @@ def panels(rows: list[dict[str, float]]) -> dict[str, list[str]]:
     """Metric name without its stage (``loss_path``, ``dfrechet_m``) -> the columns holding it (train, val)."""
     out: dict[str, list[str]] = {}
     for col in columns(rows)[2:]:
+        if col in ERROR_BARS.values():  # drawn on its metric's panel
+            continue
         stage = next((s for s in STAGES if col.startswith(s)), "")
         out.setdefault(col[len(stage):], []).append(col)
     # the total loss and the checkpoint's route metric first, then the loss terms and the rest
@@ -92,16 +100,19 @@ def plot(path: Path, rows: list[dict[str, float]]) -> Path:
         ax.axis("off")
     for ax, (name, cols) in zip(axes.flat, groups.items()):
         for col in cols:
-            pts = [(r["epoch"], r[col]) for r in rows if col in r]
+            pts = [(r["epoch"], r[col], r.get(ERROR_BARS.get(col, ""), 0.0)) for r in rows if col in r]
             if pts:
                 stage = col.split("_", 1)[0]
-                ax.plot(*zip(*pts), marker="o", ms=3, label=stage, color=COLORS.get(stage))
+                x, y, err = zip(*pts)
+                ax.errorbar(x, y, yerr=err if any(err) else None, marker="o", ms=3, capsize=2, label=stage,
+                            color=COLORS.get(stage))
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("epoch", fontsize=8)
         ax.xaxis.get_major_locator().set_params(integer=True)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=7)
-    fig.suptitle("learning curves (train: mean over the epoch's steps; val: per validation)", fontsize=10)
+    fig.suptitle("learning curves (train: mean over the epoch's steps; val: per validation, epoch -1 at "
+                 "initialisation; error bars: s.e. over the drives)", fontsize=10)
     fig.tight_layout()
     return save_png(fig, path)
 
@@ -114,9 +125,12 @@ class LearningCurves(Callback):
         self._sums: dict = {}  # name -> sum of the logged values (tensors stay on their device)
         self._counts: dict[str, int] = {}
 
+    def on_fit_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        """No rows yet: a fresh fit's come from its sanity check on, a resumed fit's are read at train start."""
+        self.rows, self._sums, self._counts = [], {}, {}
+
     def on_train_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
         """A resumed fit starts from the rows its earlier steps wrote (the step is restored by now)."""
-        self.rows = []
         if trainer.ckpt_path is not None:
             done = trainer.global_step
             self.rows = [r for r in read_rows(run_folder(trainer) / CSV_NAME) if r.get("step", 0) <= done]
@@ -132,8 +146,11 @@ class LearningCurves(Callback):
     def on_validation_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
         """One row: the train means since the last validation and this validation's values."""
         if trainer.sanity_checking:
-            return
-        row = self._take_train_means(trainer)
+            if trainer.ckpt_path is not None:  # a resumed fit's rows hold its initialisation already
+                return
+            row = {"epoch": float(INIT_EPOCH), "step": 0.0}
+        else:
+            row = self._take_train_means(trainer)
         for k, v in trainer.callback_metrics.items():
             x = _scalar(v) if k.startswith("val_") else None
             if x is not None:

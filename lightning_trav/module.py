@@ -50,6 +50,7 @@ class TravTask(LightningModule):
         val_routes: int = 16,
         val_maps: int = 2,
         init_weights: str | None = None,
+        val_truth: str | None = "auto",
     ) -> None:
         """Build the network and loss from their kwargs.
 
@@ -76,11 +77,17 @@ class TravTask(LightningModule):
             constraints: thresholds of the evidence-based lethal/unknown mask
                 (``lightning_trav.runtime.constraints.Constraints`` keys; None: its defaults). Stored
                 complete in the checkpoint, so export and deploy apply exactly these.
-            val_routes: trajectories of the validation scenes planned (K = 1) at the end of each
-                validation epoch to log ``val_dfrechet_m``; 0 turns route validation off.
+            val_routes: trajectories of the validation scenes planned (K = 4, the benchmark's) at the
+                end of each validation epoch to log ``val_dfrechet_m`` (d_F@1, what selects the
+                checkpoint), ``val_dfrechet_k_m`` (d_F@K) and ``val_dfrechet_se_m`` (the standard
+                error of d_F@1 over these drives); 0 turns route validation off.
             val_maps: validation scenes whose T map is logged as an image each epoch.
             init_weights: a TravTask checkpoint whose network weights (only: no optimiser, epoch
                 or schedule) initialise ``fit``, e.g. a synthetic-world pretraining to fine-tune.
+            val_truth: the true cost of the validation scenes, to log ``val_truth_spearman`` and
+                ``val_truth_cost_on_lethal`` of the planner's cost against it: ``auto`` (the
+                synthetic world's ``truth/<scene>_cost.tif`` when the scene was prepared from one),
+                a path pattern with ``{scene}``, or None.
         """
         super().__init__()
         network = NetworkOptions.from_dict(network).as_kwargs()  # hparams hold plain dicts (weights_only loading)
@@ -311,13 +318,16 @@ class TravTask(LightningModule):
     def on_validation_epoch_end(self) -> None:
         """``val_dfrechet_m``: mean d_F@1 (m) of routes planned on the constrained cost; T maps as images."""
         from lightning_trav.map_logging import log_maps
-        from lightning_trav.route_validation import METRIC, score_routes
+        from lightning_trav.route_validation import METRIC, METRIC_K, METRIC_SE, score_routes, standard_error
 
         trainer = self.trainer
-        if trainer.sanity_checking:
+        # A fresh fit's sanity check runs the whole validation before the first step: the
+        # learning curves' row at initialisation (not a monitored value: Lightning resets it).
+        at_init = trainer.sanity_checking
+        if at_init and (trainer.ckpt_path is not None or trainer.fast_dev_run):
             return
         routes = self._select_routes()
-        maps = self._map_dirs if trainer.is_global_zero and not trainer.fast_dev_run else []
+        maps = self._map_dirs if trainer.is_global_zero and not trainer.fast_dev_run and not at_init else []
         if trainer.fast_dev_run:
             routes = routes[:1]  # a smoke run checks that it works, not what it measures
         if not routes and not maps:
@@ -325,17 +335,27 @@ class TravTask(LightningModule):
         # Each process plans its share of the routes; sums and counts add up across processes.
         mine = routes[trainer.global_rank :: max(1, trainer.world_size)]
         with torch.no_grad():
-            scores = score_routes(self._predict_loaded_scene, mine, self.constraints, maps)
+            scores = score_routes(self._predict_loaded_scene, mine, self.constraints, maps,
+                                  truth=self.hparams.get("val_truth", "auto"))
         if maps:
             log_maps(trainer.loggers, scores.maps, self.current_epoch, self.global_step)
         if not routes:
             return
-        totals = torch.tensor([sum(scores.d_frechet_m), len(scores.d_frechet_m), scores.failed],
-                              dtype=torch.float64, device=self.device)
+        d1 = scores.d_frechet_m
+        spear = [a["spearman"] for a in scores.truth.values() if math.isfinite(a["spearman"])]
+        lethal = [a["cost_on_lethal"] for a in scores.truth.values() if math.isfinite(a["cost_on_lethal"])]
+        sums = [sum(d1), sum(x * x for x in d1), len(d1), scores.failed, sum(scores.d_frechet_k_m),
+                sum(spear), len(spear), sum(lethal), len(lethal)]
+        totals = torch.tensor(sums, dtype=torch.float64, device=self.device)
         totals = trainer.strategy.reduce(totals, reduce_op="sum") if trainer.world_size > 1 else totals
-        total, n, failed = (float(v) for v in totals)
+        total, total_sq, n, failed, total_k, s_sum, s_n, l_sum, l_n = (float(v) for v in totals)
         self.log(METRIC, total / n if n else math.nan, prog_bar=True)
+        self.log(METRIC_K, total_k / n if n else math.nan)
+        self.log(METRIC_SE, standard_error(total, total_sq, n))
         self.log("val_routes_failed", failed)
+        if s_n or l_n:  # scenes with a known true cost (synthetic worlds)
+            self.log("val_truth_spearman", s_sum / s_n if s_n else math.nan)
+            self.log("val_truth_cost_on_lethal", l_sum / l_n if l_n else math.nan)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """Record the training grid (``checkpoint["grid"]``: g_res, img_res, image_scale) for export."""
