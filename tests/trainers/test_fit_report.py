@@ -59,14 +59,18 @@ def test_fit_records_and_prints_the_selected_checkpoint(wandb_fit: dict) -> None
 def test_fit_writes_learning_curves_whatever_the_logger(wandb_fit: dict) -> None:
     ckpt_dir = wandb_fit["dir"] / "ckpt"
     rows = list(csv.DictReader((ckpt_dir / "learning_curves.csv").open()))
-    assert [int(r["epoch"]) for r in rows] == [0, 1]
+    assert [int(r["epoch"]) for r in rows] == [-1, 0, 1]  # -1: the validation at initialisation
+    trained = rows[1:]
     for term in ("path", "mass", "tv", "track", "traj", "intensity", "slope", "height"):
-        assert all(r[f"train_loss_{term}"] and r[f"val_loss_{term}"] for r in rows), term
+        assert all(r[f"train_loss_{term}"] and r[f"val_loss_{term}"] for r in trained), term
+        assert rows[0][f"val_loss_{term}"] and not rows[0][f"train_loss_{term}"], term  # no step trained yet
     for col in ("train_loss", "val_loss", "val_dfrechet_m"):
-        assert all(math.isfinite(float(r[col])) for r in rows), col
+        assert all(math.isfinite(float(r[col])) for r in trained), col
     saved = torch.load(ckpt_dir / "last.ckpt", map_location="cpu", weights_only=True)
     state = next(v for k, v in saved["callbacks"].items() if k.startswith("ModelCheckpoint"))
-    assert min(float(r["val_dfrechet_m"]) for r in rows) == pytest.approx(float(state["best_model_score"]), rel=1e-5)
+    # selection is over the trained epochs: the row at initialisation is never a checkpoint
+    best = min(float(r["val_dfrechet_m"]) for r in trained)
+    assert best == pytest.approx(float(state["best_model_score"]), rel=1e-5)
     assert (ckpt_dir / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(ckpt_dir.glob(".learning_curves*"))  # no temp file left behind
 
@@ -85,5 +89,6 @@ def test_learning_curves_keep_earlier_rows_on_resume(wandb_fit: dict, prepared_s
     ])
     assert rc == 0, err
     rows = read_rows(ckpt_dir / "learning_curves.csv")
-    assert [int(r["epoch"]) for r in rows] == [0, 1, 2]  # the two earlier epochs kept, the stale row dropped
-    assert [r["val_loss"] for r in rows[:2]] == pytest.approx([r["val_loss"] for r in first])
+    # the row at initialisation and the two earlier epochs kept (no second init row), the stale row dropped
+    assert [int(r["epoch"]) for r in rows] == [-1, 0, 1, 2]
+    assert [r["val_loss"] for r in rows[:3]] == pytest.approx([r["val_loss"] for r in first])
