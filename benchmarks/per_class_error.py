@@ -105,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = pc.read_rows(args.results / "rows.csv")
     paired = {m: pc.paired_queries(rows, m, args.reference) for m in learned}
     for sid in doc["scenes"]:
-        path = by_id[sid]
-        scene = load_scene(path if Path(path).is_absolute() else root / path, with_rgb=bool(learned))
+        scene = load_scene(by_id[sid], with_rgb=bool(learned))  # scene_entries' paths include the root
         tp = truth_of(doc, scene)
         truth = load_external_costmap(tp, scene.grid)
         masks = scene_classes(truth_dir_of(tp), sid, scene.grid)
