@@ -26,7 +26,7 @@ trainer:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         dirpath: null  # <default_root_dir>/checkpoints
-        # Selected by routes: mean d_F@1 (m) of K=1 routes planned on val trajectories each epoch
+        # Selected by routes: mean d_F@1 (m), the cheapest of K=4 routes planned on val trajectories each epoch
         # (model.init_args.val_routes); falls back to val_loss when no scene holds a route.
         monitor: val_dfrechet_m
         mode: min
