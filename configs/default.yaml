@@ -12,6 +12,9 @@ trainer:
   devices: 1
   max_epochs: 6
   log_every_n_steps: 4
+  # The sanity check runs the whole validation before the first step: learning_curves.csv's
+  # row at initialisation (epoch -1), what the untrained T scores against the priors' start.
+  num_sanity_val_steps: -1
   default_root_dir: runs/default
   logger:
     class_path: lightning.pytorch.loggers.WandbLogger
@@ -23,7 +26,7 @@ trainer:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
         dirpath: null  # <default_root_dir>/checkpoints
-        # Selected by routes: mean d_F@1 (m) of K=1 routes planned on val trajectories each epoch
+        # Selected by routes: mean d_F@1 (m), the cheapest of K=4 routes planned on val trajectories each epoch
         # (model.init_args.val_routes); falls back to val_loss when no scene holds a route.
         monitor: val_dfrechet_m
         mode: min
