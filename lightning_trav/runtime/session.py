@@ -34,6 +34,22 @@ def session_options(
     return so
 
 
+def _graph_with_outputs(path: Path, outputs: tuple[str, ...]) -> bytes:
+    """The serialised graph of ``path`` reduced to ``outputs`` (``subgraph.keep_outputs``)."""
+    import onnx  # only here: a session of the whole graph needs onnxruntime alone
+
+    from lightning_trav.runtime.subgraph import keep_outputs
+
+    try:
+        model = onnx.load(str(path))
+        return keep_outputs(model, outputs).SerializeToString()
+    except ValueError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - onnx raises DecodeError/... for corrupt files
+        msg = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: not a loadable ONNX model ({msg})") from None
+
+
 class ModelSession:
     """An exported traversability model under onnxruntime, with its metadata and input checks."""
 
@@ -45,7 +61,13 @@ class ModelSession:
         intra_threads: int | None = None,
         inter_threads: int = 1,
         graph_opt: str = "all",
+        outputs: tuple[str, ...] | None = None,
     ) -> None:
+        """Load ``path``; ``outputs`` (e.g. ``("traversability",)``) keeps only the nodes they need.
+
+        A map needs only T: without ``outputs`` onnxruntime also runs the goal branch for
+        ``path_logits`` on every tile, whatever ``run`` fetches (runtime/subgraph.py).
+        """
         self.path = Path(path)
         if not self.path.is_file():
             raise InputError(f"{self.path}: model file not found")
@@ -56,7 +78,7 @@ class ModelSession:
             )
         try:
             self.session = ort.InferenceSession(
-                str(self.path),
+                str(self.path) if outputs is None else _graph_with_outputs(self.path, outputs),
                 sess_options=session_options(intra_threads, inter_threads, graph_opt),
                 providers=list(providers),
             )
@@ -108,7 +130,7 @@ class ModelSession:
             if name in self.input_names:
                 feeds[name] = np.zeros((b, 1, h, w), np.float32) if hm is None else hm
         feeds = {k: np.ascontiguousarray(v, dtype=self._dtype[k]) for k, v in feeds.items()}
-        outs = self.session.run(None, feeds)
+        outs = self.session.run(None, feeds)  # every output the session's graph has
         return {k: np.asarray(v, dtype=np.float32) for k, v in zip(self.output_names, outs)}
 
     def traversability(self, image: np.ndarray, lidar: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 from scipy.ndimage import uniform_filter
 
 from lightning_trav import InputError
-from lightning_trav.inference import blend_window, tile_starts, tiled_predict
+from lightning_trav.inference import balanced_tile, blend_window, tile_starts, tiled_predict
 from lightning_trav.runtime.session import ModelSession
 
 
@@ -90,3 +90,36 @@ def test_bad_shapes() -> None:
         tiled_predict(run, np.zeros((3, 10, 10), np.float32), np.zeros((8, 10, 10), np.float32), 2)
     with pytest.raises(InputError, match="overlap"):
         tiled_predict(run, np.zeros((3, 20, 20), np.float32), np.zeros((8, 10, 10), np.float32), 2, tile=16, overlap=16)
+
+
+def test_dynamic_tiles_are_balanced_and_match_the_whole_image() -> None:
+    """An axis longer than the tile is cut into the fewest tiles of the shortest covering length, not full tiles.
+
+    300 cells, tile 128, overlap 32: 4 tiles per axis either way, 108 cells long instead of 128, and
+    the blended map still equals the whole-image run away from the borders.
+    """
+    rng = np.random.default_rng(3)
+    s, h, w = 2, 300, 300
+    image = rng.random((3, h * s, w * s), dtype=np.float32)
+    lidar = rng.random((8, h, w), dtype=np.float32)
+    box = box_model(s, radius=3)
+    shapes = []
+
+    def run(img, lid):
+        shapes.append(lid.shape[2:])
+        return box(img, lid)
+
+    tiled = tiled_predict(run, image, lidar, s, tile=128, overlap=32, multiple=4)
+    assert set(shapes) == {(108, 108)} and len(shapes) == len(tile_starts(300, 128, 32)) ** 2 == 16
+    assert balanced_tile(300, 128, 32, 4) == 108 and balanced_tile(4096, 512, 64, 4) == 476
+    whole = box(image[None], lidar[None])[0, 0]
+    assert np.abs(tiled - whole)[8:-8, 8:-8].max() < 1e-3
+
+
+def test_balanced_tile_covers_with_as_few_tiles() -> None:
+    for n, tile, overlap, multiple in ((4096, 512, 64, 4), (1000, 256, 64, 16), (257, 256, 64, 4), (999, 100, 10, 1)):
+        t = balanced_tile(n, tile, overlap, multiple)
+        starts = tile_starts(n, t, overlap)
+        assert t <= tile and t % multiple == 0 and len(starts) == len(tile_starts(n, tile, overlap))
+        assert starts[0] == -(overlap // 2) and starts[-1] + t == n + overlap // 2
+        assert all(b - a <= t - overlap for a, b in zip(starts, starts[1:]))  # neighbours overlap fully

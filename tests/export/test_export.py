@@ -318,3 +318,16 @@ def test_a_long_stage_gets_heartbeat_lines() -> None:
     assert lines[0].startswith("export: tracing and exporting the graph (dynamo, opset 18")
     assert any(ln.startswith("export: still tracing and exporting the graph") for ln in lines)
     assert lines[-1].startswith("export: done")
+
+
+def test_traversability_only_session_of_the_network(small_onnx) -> None:
+    """The exported network reduced to T: no goal encoder or path head left, T bit-identical to the full graph's."""
+    full, t_only = ModelSession(small_onnx), ModelSession(small_onnx, outputs=("traversability",))
+    n_full = len(onnx.load(str(small_onnx)).graph.node)
+    from lightning_trav.runtime.subgraph import keep_outputs
+
+    n_t = len(keep_outputs(onnx.load(str(small_onnx)), ["traversability"]).graph.node)
+    assert t_only.input_names == ["image", "lidar"] and n_t < n_full - 10  # goal encoder + path head
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(48, 112, 2, seed=3))
+    np.testing.assert_array_equal(t_only.traversability(image, lidar), full.run(image, lidar, start, goal)[
+        "traversability"])
