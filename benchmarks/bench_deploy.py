@@ -4,13 +4,24 @@
    eager, at 512 x 512 and 1024 x 1024 LiDAR cells (imagery x image_scale), best of --repeat.
 2. Replanning on a 1024 x 1024 costmap, K = 4 distinct routes: pose + goal, then obstacles
    injected on the current route, each replan timed (target < 1 s for 1 Hz replanning).
-3. Tiled inference (onnxruntime) over a --area x --area operating area (default 4096): wall
-   time, tiles, peak RSS (sampled every 5 ms) above the inputs held in memory.
+3. Tiled inference over a --area x --area operating area (default 4096), each run in a fresh
+   process without torch, as on the robot: wall and CPU time, tiles, cells computed, peak RSS
+   (sampled every 5 ms), and the CPU the rest of the machine used meanwhile (others' cores):
+   - previous: the deploy path before 2026-12-20: the whole graph (path_logits too), full
+     --tile tiles (the last one pushed back over its neighbour), overlap --tile // 8;
+   - fp32: deploy now: the traversability-only graph, balanced --new-tile tiles, deploy's overlap;
+   - int8: the same with the ``export --int8`` variant (static QDQ, u8 x s8);
+   - torch: eager torch, the whole network, on --torch-tiles tiles of the fp32 run's tiling,
+     extrapolated to its tile count (a whole 4096^2 torch run takes many minutes on 2 cores).
+   Beside them, max / mean |T difference| over the area: fp32 vs previous (the tiling changed
+   the seams only), int8 vs fp32 (the quantisation).
 
-    .venv/bin/python benchmarks/bench_deploy.py [--repeat 3] [--area 4096] [--tile 512] [--ckpt CKPT]
+    .venv/bin/python benchmarks/bench_deploy.py [--repeat 3] [--area 4096] [--tile 512] [--new-tile 768]
+        [--ckpt CKPT] [--skip latency replan tiled]
 
-Without --ckpt the network is the default config's (small CNN, image_scale 2), randomly
-initialised: latency does not depend on the weights.
+Without --ckpt the network is configs/default.yaml's (U-Net decoder, small CNN at image_scale
+2), randomly initialised: latency does not depend on the weights, the int8 error does (give the
+checkpoint of a fit for it).
 """
 
 from __future__ import annotations
@@ -166,44 +177,144 @@ def bench_replan(n: int = 1024, k: int = 4, n_obstacles: int = 4) -> None:
           f"cpu {np.median(cpus):.3f} / {max(cpus):.3f} s   target {REPLAN_TARGET_S:.1f} s")
 
 
-def bench_tiled(onnx_path: Path, area: int, tile: int) -> None:
-    from lightning_trav.inference import tile_starts, tiled_predict
+def machine_busy_cores() -> float:
+    """Busy CPU seconds of the whole machine so far (every process), from /proc/stat."""
+    t = psutil.cpu_times()
+    return t.user + t.nice + t.system + t.irq + t.softirq + getattr(t, "steal", 0.0)
+
+
+def tiled_inputs(area: int, s: int, channels: int) -> tuple[np.ndarray, np.ndarray]:
+    """The synthetic operating area: uint8 RGB (scaled per tile) and a float32 LiDAR stack."""
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (3, area * s, area * s), dtype=np.uint8)
+    lidar = rng.random((channels, area, area), dtype=np.float32)
+    return rgb, lidar
+
+
+def bench_tiled(onnx_path: Path, area: int, tile: int, overlap: int, outputs: tuple[str, ...] | None,
+                full_tiles: bool, out_path: Path, queue) -> None:
+    """One tiled run over the area in this (fresh, torch-free) process; figures go to ``queue``.
+
+    ``full_tiles`` runs every tile at exactly ``tile`` cells, the last one pushed back: the
+    dynamic-model tiling before balanced tiles (the fixed-tile rule is the same code).
+    """
+    from lightning_trav.inference import tiled_predict
     from lightning_trav.runtime.session import ModelSession
 
-    sess = ModelSession(onnx_path)
+    sess = ModelSession(onnx_path, outputs=outputs)
     m = sess.meta
-    s = m.image_scale
-    rng = np.random.default_rng(0)
-    rgb = rng.integers(0, 256, (3, area * s, area * s), dtype=np.uint8)  # uint8: scaled per tile
-    lidar = rng.random((8, area, area), dtype=np.float32)
-    overlap = tile // 8
-    n_tiles = len(tile_starts(area, tile, overlap)) ** 2
-    inputs_mb = (rgb.nbytes + lidar.nbytes) / 2**20
-    print(
-        f"\n[3] tiled inference (fresh process, torch not imported: {'torch' not in sys.modules}), onnxruntime, "
-        f"{area}x{area} cells ({area * s}x{area * s} px imagery), tile {tile}, "
-        f"overlap {overlap}: {n_tiles} tiles"
-    )
+    rgb, lidar = tiled_inputs(area, m.image_scale, len(m.lidar_channels))
+    shapes = []
+
+    def run(image: np.ndarray, lid: np.ndarray) -> np.ndarray:
+        shapes.append(lid.shape[2:])
+        return sess.traversability(image, lid)
+
+    busy0 = machine_busy_cores()
     with PeakRSS() as mem:
-        t = time.perf_counter()
-        out = tiled_predict(sess.traversability, rgb, lidar, s, tile=tile, overlap=overlap, fixed_tile=m.fixed_tile,
-                            multiple=m.multiple, progress=True)
-        dt = time.perf_counter() - t
-    work = (mem.peak - mem.base) / 2**20
-    whole = 2 * area * area * 4 / 2**20
-    print(f"{'wall time':>34} {dt:>10.1f} s   ({dt / n_tiles:.2f} s/tile, {area * area / dt / 1e6:.2f} Mcells/s)")
-    print(f"{'inputs held (uint8 RGB + f32 stack)':>34} {inputs_mb:>10.0f} MiB")
-    print(f"{'peak RSS above inputs':>34} {work:>10.0f} MiB   (output sum + weight maps {whole:.0f} MiB + one tile's "
-          f"activations; a whole-area pass would need the activations of {area}x{area})")
-    print(f"{'peak RSS total':>34} {mem.peak / 2**20:>10.0f} MiB   output finite: {bool(np.isfinite(out).all())}",
-          flush=True)
+        t, c = time.perf_counter(), time.process_time()
+        out = tiled_predict(run, rgb, lidar, m.image_scale, tile=tile, overlap=overlap, fixed_tile=full_tiles,
+                            multiple=m.multiple)
+        dt, dc = time.perf_counter() - t, time.process_time() - c
+    others = max(0.0, (machine_busy_cores() - busy0 - dc) / dt)
+    np.save(out_path, out)
+    queue.put({"wall": dt, "cpu": dc, "tiles": len(shapes), "tile": f"{shapes[0][0]}x{shapes[0][1]}",
+               "cells": int(sum(h * w for h, w in shapes)), "peak": mem.peak / 2**20,
+               "work": (mem.peak - mem.base) / 2**20, "others": others, "torch": "torch" in sys.modules,
+               "finite": bool(np.isfinite(out).all())})
+
+
+def run_fresh(target, *args) -> dict:
+    """``target(*args, queue)`` in a spawned interpreter (no torch, its own RSS); its figures."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=target, args=(*args, queue))
+    proc.start()
+    res = queue.get()
+    proc.join()
+    if proc.exitcode != 0:
+        raise RuntimeError(f"tiled inference stage failed (exit {proc.exitcode})")
+    return res
+
+
+def torch_tiles(net, n_tiles: int, tile: int, s: int, channels: int, count: int) -> dict:
+    """Eager torch over ``count`` tiles of ``tile`` cells, extrapolated to ``n_tiles``."""
+    import torch
+
+    rgb, lidar = tiled_inputs(tile, s, channels)
+    image = torch.from_numpy(rgb[None].astype(np.float32) / 255.0)
+    lid = torch.from_numpy(lidar[None])
+    with torch.inference_mode():
+        net(image, lid)  # warm-up
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(count):
+            net(image, lid)
+        dt, dc = (time.perf_counter() - t) / count, (time.process_time() - c) / count
+    return {"wall": dt * n_tiles, "cpu": dc * n_tiles, "tiles": n_tiles, "tile": f"{tile}x{tile}",
+            "cells": n_tiles * tile * tile, "measured": count}
+
+
+def bench_area(net, onnx_path: Path, args) -> None:
+    """Stage 3: the previous deploy path, deploy now (fp32, int8) and torch over one area, side by side."""
+    from lightning_trav_deploy.onboard import MAP_OUTPUTS
+    from lightning_trav_export.onnx_export import size_multiple
+    from lightning_trav_export.onnx_validate import reduced_precision_model
+
+    from lightning_trav.inference import balanced_tile, tile_starts
+    from lightning_trav.runtime.tiling import tile_and_overlap
+
+    area, s = args.area, int(net.image_scale)
+    int8_path = onnx_path.with_name("model.int8.onnx")
+    reduced_precision_model(onnx_path, int8_path, "int8", s)
+    new_tile, new_ov = tile_and_overlap(args.new_tile, False)
+    t_bal = balanced_tile(area, new_tile, new_ov, size_multiple(net))
+    n_new = len(tile_starts(area, t_bal, new_ov)) ** 2
+    print(f"\n[3] tiled inference over {area}x{area} cells ({area * s}x{area * s} px imagery), 2 cores shared "
+          f"(load average {os.getloadavg()[0]:.1f}); each onnxruntime run in a fresh process without torch")
+    runs = {}
+    work = onnx_path.parent
+    plan = {
+        "previous": (onnx_path, args.tile, args.tile // 8, None, True),
+        "fp32": (onnx_path, new_tile, new_ov, MAP_OUTPUTS, False),
+        "int8": (int8_path, new_tile, new_ov, MAP_OUTPUTS, False),
+    }
+    for name, (path, tile, ov, outputs, full) in plan.items():
+        runs[name] = run_fresh(bench_tiled, path, area, tile, ov, outputs, full, work / f"{name}.npy")
+        runs[name]["overlap"] = ov
+        print(f"   {name} done: {runs[name]['wall']:.1f} s wall, {runs[name]['cpu']:.1f} s CPU", flush=True)
+    runs["torch"] = torch_tiles(net, n_new, t_bal, s, len(net.lidar_channels), args.torch_tiles)
+    runs["torch"]["overlap"] = new_ov
+    label = {"previous": "onnxruntime, previous (whole graph, full tiles)",
+             "fp32": "onnxruntime fp32, T only, balanced tiles", "int8": "onnxruntime int8, T only, balanced",
+             "torch": f"torch eager (from {args.torch_tiles} tiles)"}
+    print(f"{'path':>48} {'wall s':>7} {'CPU s':>7} {'tiles':>10} {'overlap':>7} {'Mcells':>7} "
+          f"{'CPU us/cell':>11} {'peak MiB':>9} {'others':>7}")
+    for name, r in runs.items():
+        print(f"{label[name]:>48} {r['wall']:>7.1f} {r['cpu']:>7.1f} {str(r['tiles']) + ' ' + r['tile']:>10} "
+              f"{r['overlap']:>7} {r['cells'] / 1e6:>7.1f} {r['cpu'] / r['cells'] * 1e6:>11.2f} "
+              f"{r.get('peak', float('nan')):>9.0f} {r.get('others', float('nan')):>7.2f}")
+    print("   others = cores the rest of the machine kept busy during the run (2 = none left for it); "
+          "CPU s = this process's user + system time, all threads; peak = the run's whole RSS")
+    prev, fp32, int8 = (np.load(work / f"{n}.npy") for n in ("previous", "fp32", "int8"))
+    for what, a, b in (("fp32 vs previous (seams only)", fp32, prev), ("int8 vs fp32", int8, fp32)):
+        d = np.abs(a - b)
+        print(f"   |T difference| {what:>30}: max {d.max():.4f}, mean {d.mean():.2e}, p99.9 "
+              f"{np.quantile(d, 0.999):.4f} (T range {np.ptp(b):.3f})")
+    for name in ("fp32", "int8"):
+        r = runs[name]
+        print(f"   {name}: {runs['previous']['cpu'] / r['cpu']:.2f}x less CPU than previous, "
+              f"{runs['torch']['cpu'] / r['cpu']:.2f}x less than torch; wall on 2 free cores ~ CPU s / 2 = "
+              f"{r['cpu'] / 2:.1f} s (target 30 s)")
+    assert all(runs[n]["finite"] and not runs[n]["torch"] for n in ("previous", "fp32", "int8"))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--area", type=int, default=4096)
-    ap.add_argument("--tile", type=int, default=512)
+    ap.add_argument("--tile", type=int, default=512, help="the previous run's tile (and the latency export's)")
+    ap.add_argument("--new-tile", type=int, default=768, help="largest tile of the balanced runs")
+    ap.add_argument("--torch-tiles", type=int, default=2, help="tiles torch runs to extrapolate from")
     ap.add_argument("--ckpt", default=None)
     ap.add_argument("--skip", nargs="*", default=[], choices=("latency", "replan", "tiled"))
     args = ap.parse_args(argv)
@@ -222,8 +333,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.ckpt:
         net, hp = network_from_checkpoint(args.ckpt)
     else:
+        import yaml
+
         torch.manual_seed(0)
-        net, hp = build_network(image_encoder="small_cnn", image_scale=2, fusion_stride=4).eval(), {}
+        cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "default.yaml").read_text())
+        net, hp = build_network(**cfg["model"]["init_args"]["network"]).eval(), {}
     with tempfile.TemporaryDirectory() as tmp:
         onnx_path = Path(tmp) / "model.onnx"
         t = time.perf_counter()
@@ -234,14 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         if "replan" not in args.skip:
             bench_replan()
         if "tiled" not in args.skip:
-            # A fresh interpreter without torch, as on the robot: its RSS is deploy's alone.
-            ctx = multiprocessing.get_context("spawn")
-            proc = ctx.Process(target=bench_tiled, args=(onnx_path, args.area, args.tile))
-            proc.start()
-            proc.join()
-            if proc.exitcode != 0:
-                print(f"tiled inference stage failed (exit {proc.exitcode})")
-                return 1
+            bench_area(net, onnx_path, args)
     return 0
 
 

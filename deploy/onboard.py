@@ -72,6 +72,7 @@ from lightning_trav.runtime.costmap_io import write_costmaps
 from lightning_trav.runtime.session import ModelSession
 from lightning_trav.runtime.tiling import tile_and_overlap
 
+MAP_OUTPUTS = ("traversability",)  # what a costmap reads of the graph (runtime/subgraph.py)
 STAGING = "staging"  # staging folders are OUT/.staging.partial-<pid>-<random>
 
 RES_TOLERANCE = 0.01  # relative margin around the trained cell sizes
@@ -305,7 +306,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():  # found now, not after the (long) inference
         raise InputError(f"{out}: --out exists and is not a folder")
-    session = ModelSession(args.model, intra_threads=args.threads)
+    # The map needs T only: the goal branch (path_logits) would cost 19 % more per tile.
+    session = ModelSession(args.model, intra_threads=args.threads, outputs=MAP_OUTPUTS)
     scene = load_scene(args.scene)
     check_projected(scene.grid, str(args.scene))
     # Positions are checked before the (long) inference: a goal off the map fails at once.

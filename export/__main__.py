@@ -26,7 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output .onnx file (written atomically)")
     ap.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
     ap.add_argument("--tile", type=int, default=None,
-                    help="tile in LiDAR cells recorded for deploy (dynamic models) or required (fixed-tile encoders)")
+                    help="tile in LiDAR cells recorded for deploy: the largest it runs a dynamic model at (default "
+                         "768), or the one a fixed-tile encoder requires")
     ap.add_argument("--exporter", choices=("dynamo", "torchscript"), default="dynamo",
                     help="torch.onnx exporter (default dynamo: see export/onnx_export.py)")
     ap.add_argument(

@@ -39,7 +39,10 @@ from lightning_trav.runtime.constraints import Constraints
 from lightning_trav.runtime.metadata import INPUT_NAMES, OUTPUT_NAMES, ModelMeta, config_hash
 
 DEFAULT_OPSET = 18
-DEFAULT_TILE = 256  # LiDAR cells: the tile deploy runs a dynamic model at (~0.3 s on 2 cores)
+# LiDAR cells: the largest tile deploy runs a dynamic model at (tiles are balanced: 748 at 4096 cells).
+# Was 256: with the 64-cell overlap a 4096^2 area then computed 1.8x its cells; 768 computes 1.2x, at
+# ~1.4 GB peak RSS for the default network in fp32 (benchmarks/bench_deploy.py).
+DEFAULT_TILE = 768
 # max |ONNX - torch| on traversability, CPU. Measured worst 2.8e-5 at the export's own check shape (80x104,
 # trained-like small CNN; torch at AVX-512 / AVX2 / no vector ISA, onnxruntime on AVX-512-VNNI, qemu Haswell
 # and Nehalem; benchmarks/bench_numerics_isa.py, 2026-12-20): 3.6x margin.

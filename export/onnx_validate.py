@@ -84,9 +84,13 @@ def toposort(graph: onnx.GraphProto) -> None:
 #     (calibrated on mixed noise/smooth batches: 0.048 / 0.0048, the same under qemu Haswell)
 #   tests' trained-like net:    dynamic 0.346 / 0.026    static 0.559 / 0.028 (AVX-512-VNNI, SSE4.2)
 #                               on AVX2 without VNNI:    static 0.865 / 0.074 (dynamic unchanged)
-# (presumably that net's wide activations saturate the u8 x s8 int16 sums of non-VNNI AVX2 kernels;
-# the trained net's did not). Keeping FiLM, the logit convs and the sigmoid in float changed the
-# trained net's error by < 0.001. The bench prints the table per ISA.
+# Activations are uint8 and weights int8 in 7 bits (reduce_range), since 2026-12-20 (was int8 x int8
+# in 8 bits): onnxruntime's x86 kernels are u8 x s8, so int8 activations ran through a slower path
+# (default network, 512^2 tile, T only, CPU s on this AVX-512-VNNI EPYC: fp32 1.05, s8 x s8 0.78,
+# u8 x s8 0.35-0.38; max |T error| of the demo fit 0.021 s8 vs 0.0135 u8), and 7-bit weights keep
+# every pair sum of the non-VNNI AVX2/SSE kernels (2 x 255 x 64 = 32640) inside int16: nothing
+# saturates on any x86-64 CPU, so the integer part is exact everywhere (benchmarks/bench_deploy.py).
+# Keeping FiLM, the logit convs and the sigmoid in float changed the trained net's error by < 0.001.
 CALIBRATION_SEEDS = tuple(range(100, 108))  # none of the seeds the checks measure with
 CALIBRATION_TILE = 64
 
@@ -102,7 +106,10 @@ def calibration_batches(s: int, names: list[str]) -> list[dict]:
 
 
 def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
-    """Statically quantised int8 copy of ``src``: QDQ, per-channel S8S8, calibrated on ``calibration_batches``."""
+    """Statically quantised int8 copy of ``src``: QDQ, uint8 activations, per-channel 7-bit int8 weights.
+
+    Calibrated on ``calibration_batches``.
+    """
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
 
     class Batches(CalibrationDataReader):
@@ -114,7 +121,8 @@ def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
 
     names = [i.name for i in onnx.load(str(src)).graph.input]
     quantize_static(str(src), str(dst), Batches(calibration_batches(s, names)), quant_format=QuantFormat.QDQ,
-                    per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
+                    per_channel=True, reduce_range=True, activation_type=QuantType.QUInt8,
+                    weight_type=QuantType.QInt8)
 
 
 def reduced_precision_model(src: str | Path, dst: str | Path, precision: str, s: int = 2) -> None:

@@ -35,3 +35,22 @@ def test_keep_outputs_drops_the_goal_branch(tiny_model) -> None:
 def test_unknown_output_is_an_input_error(tiny_model) -> None:
     with pytest.raises(InputError, match="no output"):
         ModelSession(tiny_model, outputs=("costs",))
+
+
+def test_onboard_runs_only_the_traversability_graph(prepared_scenes, tmp_path) -> None:
+    """The onboard CLI never computes path_logits: a model whose goal branch cannot run still maps and plans."""
+    from lightning_trav_deploy.onboard import cli
+
+    from tests.deploy.onnx_models import make_tiny_onnx
+
+    model = onnx.load(str(make_tiny_onnx(tmp_path / "tiny.onnx")))
+    p1 = next(n for n in model.graph.node if n.output[0] == "p1")
+    p1.input[1] = "image"  # (1, 1, H, W) + (1, 3, 2H, 2W): fails at run time if this node runs
+    broken = tmp_path / "broken_goal_branch.onnx"
+    onnx.save(model, str(broken))
+    sc = prepared_scenes / "s00"
+    with pytest.raises(Exception, match="(?i)broadcast|shape|dimension"):
+        ModelSession(broken).run(np.zeros((1, 3, 64, 64), np.float32), np.zeros((1, 8, 32, 32), np.float32))
+    assert cli(["--model", str(broken), "--scene", str(sc), "--out", str(tmp_path / "out"), "--tile", "32",
+                "--no-png"]) == 0
+    assert (tmp_path / "out" / "costmap.tif").is_file()

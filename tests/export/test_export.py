@@ -155,6 +155,14 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     conv_w = [init[dq[n.input[1]].input[1]] for n in model.graph.node if n.op_type == "Conv" and n.input[1] in dq]
     assert len(conv_w) == ops["Conv"]  # every Conv runs on int8 weights, one scale per output channel
     assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
+    # uint8 activations (onnxruntime's fast x86 kernels are u8 x s8) and 7-bit weights, so that the int16
+    # pair sums of non-VNNI kernels cannot saturate (2 x 255 x 64 < 32767): the same integers on any x86-64
+    zp = {t.name: t for t in model.graph.initializer}
+    act_zp = [zp[n.input[2]] for n in model.graph.node if n.op_type == "QuantizeLinear" and len(n.input) > 2]
+    assert act_zp and all(t.data_type == onnx.TensorProto.UINT8 for t in act_zp)
+    weights = [onnx.numpy_helper.to_array(init[dq[n.input[1]].input[0]]) for n in model.graph.node
+               if n.op_type == "Conv" and n.input[1] in dq]
+    assert all(w.dtype == np.int8 and int(np.abs(w.astype(np.int16)).max()) <= 64 for w in weights)
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
     # Measured: see INT8_MEAN (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
