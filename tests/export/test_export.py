@@ -155,6 +155,14 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     conv_w = [init[dq[n.input[1]].input[1]] for n in model.graph.node if n.op_type == "Conv" and n.input[1] in dq]
     assert len(conv_w) == ops["Conv"]  # every Conv runs on int8 weights, one scale per output channel
     assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
+    # uint8 activations (onnxruntime's fast x86 kernels are u8 x s8) and 7-bit weights, so that the int16
+    # pair sums of non-VNNI kernels cannot saturate (2 x 255 x 64 < 32767): the same integers on any x86-64
+    zp = {t.name: t for t in model.graph.initializer}
+    act_zp = [zp[n.input[2]] for n in model.graph.node if n.op_type == "QuantizeLinear" and len(n.input) > 2]
+    assert act_zp and all(t.data_type == onnx.TensorProto.UINT8 for t in act_zp)
+    weights = [onnx.numpy_helper.to_array(init[dq[n.input[1]].input[0]]) for n in model.graph.node
+               if n.op_type == "Conv" and n.input[1] in dq]
+    assert all(w.dtype == np.int8 and int(np.abs(w.astype(np.int16)).max()) <= 64 for w in weights)
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
     # Measured: see INT8_MEAN (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
@@ -318,3 +326,16 @@ def test_a_long_stage_gets_heartbeat_lines() -> None:
     assert lines[0].startswith("export: tracing and exporting the graph (dynamo, opset 18")
     assert any(ln.startswith("export: still tracing and exporting the graph") for ln in lines)
     assert lines[-1].startswith("export: done")
+
+
+def test_traversability_only_session_of_the_network(small_onnx) -> None:
+    """The exported network reduced to T: no goal encoder or path head left, T bit-identical to the full graph's."""
+    full, t_only = ModelSession(small_onnx), ModelSession(small_onnx, outputs=("traversability",))
+    n_full = len(onnx.load(str(small_onnx)).graph.node)
+    from lightning_trav.runtime.subgraph import keep_outputs
+
+    n_t = len(keep_outputs(onnx.load(str(small_onnx)), ["traversability"]).graph.node)
+    assert t_only.input_names == ["image", "lidar"] and n_t < n_full - 10  # goal encoder + path head
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(48, 112, 2, seed=3))
+    np.testing.assert_array_equal(t_only.traversability(image, lidar), full.run(image, lidar, start, goal)[
+        "traversability"])
