@@ -15,7 +15,7 @@
      extrapolated to its tile count (a whole 4096^2 torch run takes many minutes on 2 cores).
    Beside them, max / mean |T difference| over the area: fp32 vs previous (the tiling changed
    the seams only), int8 vs fp32 (the quantisation). Stage 3 at 4096: ~21 min at load average 20
-   on 2 cores (161 + 99 + 34 CPU s, torch 2 tiles); FINDINGS.md holds the 2026-12-20 table.
+   on 2 cores (161 + 99 + 34 CPU s, torch 2 tiles); docs/inference_speed.md holds the 2026-12-20 table.
 
     .venv/bin/python benchmarks/bench_deploy.py [--repeat 3] [--area 4096] [--tile 512] [--new-tile 768]
         [--ckpt CKPT] [--skip latency replan tiled]
