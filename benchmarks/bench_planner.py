@@ -47,7 +47,7 @@ from lightning_trav.planning import (
 )
 
 LW = DEFAULT_LENGTH_WEIGHT  # the planners' default, as the benchmark and the robot use it
-REF_REV = "b39fe18"  # the planner before the long-horizon speed work (heap goal field, plain heuristic)
+REF_REV = "b0f448a"  # the planner of the last session (bucketed goal field, sharpened penalised searches)
 REF_REV_USED = [REF_REV]
 
 

@@ -8,7 +8,7 @@ obstacles burnt into the costmap and the goal's cost-to-go kept across replans.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from lightning_trav_deploy.obstacles import disk_cells
@@ -86,11 +86,16 @@ def position_to_cell(grid: SceneGrid, utm_crs: CRS, x: float, y: float, *, lonla
 
 @dataclass(frozen=True)
 class Burn:
-    """What one burn-in did: points burnt, points skipped (off the map or a bad radius), cells changed."""
+    """What one burn-in did: points burnt, points skipped (off the map or a bad radius), cells changed.
+
+    ``rows``/``cols``: the cells the disks covered (changed or not), what a map patch rewrites.
+    """
 
     burnt: int
     skipped: int
     changed: int
+    rows: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), compare=False, repr=False)
+    cols: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), compare=False, repr=False)
 
 
 class Replanner:
@@ -221,7 +226,8 @@ class Replanner:
         before = self.cost[hit]
         after = np.maximum(np.nan_to_num(before, nan=value), value)  # an obstacle never lowers a cost
         self.cost[hit] = after
-        burn = Burn(burnt=int(ok.sum()), skipped=int((~ok).sum()), changed=int((after != before).sum()))
+        burn = Burn(burnt=int(ok.sum()), skipped=int((~ok).sum()), changed=int((after != before).sum()),
+                    rows=hit[0], cols=hit[1])
         if burn.burnt:
             # One record per burn-in, not per point: a million-point cloud must not cost a million dicts.
             self.obstacles.append({"points": burn.burnt, "cells": int(hit[0].size), "cost": value})

@@ -159,6 +159,8 @@ class PlannerNode(Node):
         self._planner_thread = threading.Thread(target=self._plan_loop, name=f"{name}_planner", daemon=True)
 
         self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
+        self._map_msg: OccupancyGrid | None = None  # the last map published, patched in place (publish_map)
+        self._occ: np.ndarray | None = None
         self.path_pub = self.create_publisher(Path, "~/path", LATCHED)
         self.alt_pubs = [
             self.create_publisher(Path, f"~/alternatives/path_{i}", LATCHED) for i in range(1, self.planner.k)
@@ -261,9 +263,13 @@ class PlannerNode(Node):
                 self.get_logger().error(f"{'+'.join(snap.reasons)}: planning failed: {type(exc).__name__}: {exc}")
 
     def _plan_pass(self, snap: Snapshot) -> None:
-        """Apply a snapshot to the planner (clear, burn in, pose, goal), publish the map if it changed, replan."""
+        """Apply a snapshot to the planner (clear, burn in, pose, goal), replan, then publish the map if it changed.
+
+        The map goes out after the routes: the Path an obstacle asks for does not wait behind a
+        whole-grid message. Obstacles alone patch the kept map message on the cells they cover.
+        """
         reason = "+".join(snap.reasons)
-        changed = snap.cleared
+        patch: list[tuple[np.ndarray, np.ndarray]] = []
         if snap.cleared:
             self.planner.clear_obstacles()
         if snap.clouds:
@@ -272,16 +278,21 @@ class PlannerNode(Node):
             if burn.skipped:
                 self.get_logger().warning(
                     f"obstacles: skipped {burn.skipped} of {len(e)} points (off the map or bad radius)")
-            changed |= burn.burnt > 0
-            if not changed and snap.reasons == ("obstacles",):
+            if burn.burnt > 0:
+                patch.append((burn.rows, burn.cols))
+            elif not snap.cleared and snap.reasons == ("obstacles",):
                 return  # nothing burnt and nothing else new: the current routes stand
-        if changed:
-            self.publish_map()
-        if snap.pose is not None:
-            self.planner.set_pose_cell(snap.pose)
-        if snap.goal is not None:
-            self.planner.set_goal_cell(snap.goal)
-        self.replan(reason, snap)
+        try:
+            if snap.pose is not None:
+                self.planner.set_pose_cell(snap.pose)
+            if snap.goal is not None:
+                self.planner.set_goal_cell(snap.goal)
+            self.replan(reason, snap)
+        finally:  # a failed plan still leaves the map as the planner sees it
+            if snap.cleared:
+                self._map_msg = None  # rebuilt whole (the obstacles' cells are not recorded)
+            if snap.cleared or patch:
+                self.publish_map(patch)
 
     def replan(self, reason: str, snap: Snapshot) -> list[Route] | None:
         """Plan once pose and goal are known and publish every route unless a newer goal came meanwhile.
@@ -360,9 +371,24 @@ class PlannerNode(Node):
         msg.data = array.array("b", occ[::-1].tobytes())
         return msg
 
-    def publish_map(self) -> None:
-        """Publish the OccupancyGrid (transient local, like map_server)."""
-        self.map_pub.publish(self.occupancy_grid())
+    def publish_map(self, patch: list[tuple[np.ndarray, np.ndarray]] = ()) -> None:
+        """Publish the OccupancyGrid (transient local, like map_server), rewriting only ``patch``'s cells if kept.
+
+        The message is kept between publications with a view of its data in grid row order, so
+        an obstacle rewrites its own cells, not the whole grid (ROS still serialises it whole).
+        """
+        if self._map_msg is None:
+            self._map_msg = self.occupancy_grid()
+            h, w = self.planner.grid.shape
+            self._occ = np.frombuffer(self._map_msg.data, np.int8).reshape(h, w)[::-1]  # a writable view
+        else:
+            for rows, cols in patch:
+                unknown = None if self.unknown is None else self.unknown[rows, cols]
+                self._occ[rows, cols] = cost_to_occupancy(self.planner.cost[rows, cols], lethal=self.planner.lethal,
+                                                          unknown=unknown)
+            self._map_msg.header.stamp = self.get_clock().now().to_msg()
+            self._map_msg.info.map_load_time = self._map_msg.header.stamp
+        self.map_pub.publish(self._map_msg)
 
     def destroy_node(self) -> None:
         """Stop the planner thread (after the pass it is in, if any), then the node."""

@@ -211,9 +211,21 @@ def repair_field(
     space.reset()
 
 
+@njit(cache=True, nogil=True)
+def finite_range(w):
+    """(min, max) of the finite weights in one pass (no boolean copy of the map); (inf, -inf) when none."""
+    lo = np.inf
+    hi = -np.inf
+    for x in w:
+        if x < np.inf:  # inf and NaN alike are impassable
+            lo = min(lo, x)
+            hi = max(hi, x)
+    return lo, hi
+
+
 def _edge_range(w: np.ndarray, length_weight: float) -> tuple[float, float]:
     """(cheapest, dearest) edge of the graph: 0, 0 when every cell is impassable."""
-    finite = w[np.isfinite(w)]
-    if not finite.size:
+    lo, hi = finite_range(w)
+    if not lo < np.inf:
         return 0.0, 0.0
-    return float(finite.min()) + length_weight, (float(finite.max()) + length_weight) * math.sqrt(2.0)
+    return float(lo) + length_weight, (float(hi) + length_weight) * math.sqrt(2.0)

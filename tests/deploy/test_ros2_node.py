@@ -28,11 +28,13 @@ try:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import NavSatFix, PointCloud2, PointField
+    from std_msgs.msg import Empty
 except ImportError:
     if os.environ.get("LIGHTNING_TRAV_REQUIRE_ROS"):
         raise
     pytest.skip("rclpy not installed (the `ros` extra; `make test` installs it)", allow_module_level=True)
 
+from lightning_trav_deploy import ros2
 from lightning_trav_deploy.nav2_map import cost_to_occupancy
 from lightning_trav_deploy.ros2 import LATCHED, PlannerNode
 
@@ -200,6 +202,35 @@ def test_a_burst_of_goals_is_planned_once_for_the_newest(wire) -> None:
     assert planned_for == [cells[0], cells[-1]]  # the 18 goals between were never planned
     # the first goal's plan finished after the newer goals came: dropped, never published
     assert len(published) == 1 and np.allclose(xy_of(published[0])[-1], goals[-1])
+
+
+def test_an_obstacle_publishes_the_path_first_and_patches_only_its_cells_in_the_map(wire, monkeypatch) -> None:
+    node, probe, spin_until = wire
+    probe.pose.publish(pose_msg(10.5, 60.5))
+    spin_until(lambda: node.planner.pose is not None, "the pose")
+    send(probe, spin_until, probe.goal, pose_msg(110.5, 60.5))
+    order: list[str] = []
+    routes, maps = node.publish_routes, node.publish_map
+    monkeypatch.setattr(node, "publish_routes", lambda r: (order.append("path"), routes(r)))
+    monkeypatch.setattr(node, "publish_map", lambda *a: (order.append("map"), maps(*a)))
+    coded: list[int] = []  # cells coded to occupancy per call
+    whole = ros2.cost_to_occupancy
+    monkeypatch.setattr(ros2, "cost_to_occupancy", lambda c, **k: (coded.append(np.size(c)), whole(c, **k))[1])
+    send(probe, spin_until, probe.obstacles, cloud_msg([(60.5, 60.5, 8.0), (30.5, 20.5, 3.0)]))
+    spin_until(lambda: order == ["path", "map"], "the map after the Path")
+    assert 0 < sum(coded) < GRID.shape[0] * GRID.shape[1] // 10  # the disks' cells, not the grid
+    # the patched message is the map a whole rebuild gives
+    spin_until(lambda: bool(probe.maps) and bytes(probe.maps[-1].data) == bytes(node._map_msg.data), "the new map")
+    full = whole(node.planner.cost, lethal=node.planner.lethal)[::-1]
+    assert np.array_equal(np.frombuffer(bytes(probe.maps[-1].data), np.int8).reshape(GRID.shape), full)
+    assert (full[::-1] == 100).sum() > (whole(node.planner.base, lethal=node.planner.lethal) == 100).sum()
+    # clearing rebuilds the whole map: back to the network's costmap
+    clear = probe.create_publisher(Empty, f"{NODE}/clear_obstacles", 10)
+    spin_until(lambda: clear.get_subscription_count() > 0, "clear_obstacles to match")
+    clear.publish(Empty())
+    base = whole(node.planner.base, lethal=node.planner.lethal)[::-1]
+    spin_until(lambda: bool(probe.maps) and np.array_equal(
+        np.frombuffer(bytes(probe.maps[-1].data), np.int8).reshape(GRID.shape), base), "the cleared map")
 
 
 def test_a_million_point_cloud_is_burnt_in_and_the_next_goal_answered(wire) -> None:
