@@ -8,7 +8,8 @@ Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations by
 tracemalloc), with the search's own arrays stated beside.
 
 Replanning (K = 4, distinct mode): per --replan-sizes, on the ROS 2 node's benchmark map, CPU
-and wall time of a cold plan (new goal), a warm replan with the pose moved 10 % along the best
+and wall time of a cold plan (a fresh session), a new goal in a session that planned to another
+goal before (buffers kept, field new), a warm replan with the pose moved 10 % along the best
 route (same goal: the PlanCache's field serves) and a warm replan after a lethal obstacle on
 the best route, beside scipy's compiled whole-map Dijkstra from the goal on the same map (whose
 cost the best route must equal) and the planner of commit --ref-rev (imported from a temporary
@@ -257,12 +258,20 @@ def same_costs(a, b) -> bool:
     return len(a) == len(b) and all(abs(x.cost - y.cost) <= 1e-9 * y.cost for x, y in zip(a, b))
 
 
-def plan_replans(planning, c, blocked, s, pose, t, repeat: int):
-    """{case: (cpu, wall, routes)} of one planning package on the three replanning events."""
+COLD = "cold plan (fresh session)"
+
+
+def plan_replans(planning, c, blocked, s, pose, t, t_before, repeat: int):
+    """{case: (cpu, wall, routes)} of one planning package on a cold plan and the three replanning events.
+
+    A new goal is timed in a session that planned towards ``t_before`` first (the robot's case:
+    its buffers exist, the field is new), beside a cold plan in a fresh session.
+    """
     cases = (
-        ("new goal (cold plan)", c, s, None),
-        ("pose moved 10 % along the route", c, pose, (c, s)),
-        ("lethal obstacle on the route", blocked, pose, (c, pose)),
+        (COLD, c, s, None),
+        ("new goal (session planned before)", c, s, (c, s, t_before)),
+        ("pose moved 10 % along the route", c, pose, (c, s, t)),
+        ("lethal obstacle on the route", blocked, pose, (c, pose, t)),
     )
     out = {}
     for name, cost, start, prime in cases:
@@ -271,7 +280,7 @@ def plan_replans(planning, c, blocked, s, pose, t, repeat: int):
         def prep(cache=cache, prime=prime):
             cache.__init__()  # a fresh session, primed by the plan before the event
             if prime is not None:
-                planning.distinct_alternatives(prime[0], prime[1], t, 4, length_weight=LW, cache=cache)
+                planning.distinct_alternatives(*prime, 4, length_weight=LW, cache=cache)
 
         out[name] = (cost, start, *timed(lambda cost=cost, start=start, cache=cache: planning.distinct_alternatives(
             cost, start, t, 4, length_weight=LW, cache=cache), repeat, prep))
@@ -291,6 +300,7 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
 
     c = deploy_terrain(n, seed)
     s, t = snap_to_traversable(c, (n - 20, 20), 50), snap_to_traversable(c, (20, n - 20), 50)
+    t_before = snap_to_traversable(c, (20, n - 60), 50)  # bench_ros2's other goal
     first = distinct_alternatives(c, s, t, 4, length_weight=LW)
     best = first[0].cells
     pose = tuple(int(x) for x in best[len(best) // 10])
@@ -301,8 +311,8 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
     rep = 1 if n > 2048 else repeat
     print(f"\nreplanning {n}x{n} terrain seed {seed}, K=4 distinct, start {s} goal {t}; best of {rep}, "
           f"load avg {psutil.getloadavg()[0]:.1f}")
-    ours = plan_replans(planning, c, blocked, s, pose, t, rep)
-    theirs = plan_replans(ref, c, blocked, s, pose, t, rep) if ref is not None else None
+    ours = plan_replans(planning, c, blocked, s, pose, t, t_before, rep)
+    theirs = plan_replans(ref, c, blocked, s, pose, t, t_before, rep) if ref is not None else None
     scipy_of = {}
     for key, cost in (("free", c), ("blocked", blocked)):
         graph = grid_csr(cost)
@@ -314,7 +324,7 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
         sc_cpu, sc_wall, dist = scipy_of["blocked" if cost is blocked else "free"]
         exact = float(dist[start[0] * n + start[1]])
         checks = [f"{len(routes)} routes", f"best = scipy: {abs(routes[0].cost - exact) <= 1e-9 * exact}"]
-        if name != "new goal (cold plan)":
+        if name != COLD:
             cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
             checks.append(f"cached = cold: {same_routes(routes, cold)}")
         ref_cpu = ratio = ""

@@ -110,12 +110,14 @@ def test_distinct_trivial_cases():
 
 
 @pytest.mark.parametrize("radius", [16.0, 5.0, 2.5])
-def test_stamp_penalty_is_the_max_of_the_cones_around_the_route(radius):
+@pytest.mark.parametrize("jump, origin", [(1, (20, 25)), (3, (20, 25)), (1, (2, 47)), (2, (38, 1))])
+def test_stamp_penalty_is_the_max_of_the_cones_around_the_route(radius, jump, origin):
     from lightning_trav.planning.alternatives import _stamp_penalty
 
-    rng = np.random.default_rng(int(radius * 10))
+    rng = np.random.default_rng(int(radius * 10) + jump)
     bump = rng.random((40, 50)) * 0.5
-    route = np.cumsum(rng.integers(-1, 2, size=(30, 2)), axis=0) + [20, 25]
+    # steps of up to ``jump`` cells (repeats included), near the edges for some origins
+    route = np.clip(np.cumsum(rng.integers(-jump, jump + 1, size=(30, 2)), axis=0) + origin, [0, 0], [39, 49])
     want = bump.copy()
     rr, cc = np.mgrid[0:40, 0:50]
     for r0, c0 in route:
