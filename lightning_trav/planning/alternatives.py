@@ -16,6 +16,16 @@ than C); penalties only grow from one penalised search to the next (the bump is 
 max, the strength only doubles), so that bound holds for every later one and, maxed with the
 field, stays consistent. The searches' cost-to-go cut (cells that cannot reach the goal within
 the stretch bound even unpenalised) keeps reading the unpenalised field.
+
+Why no penalty-aware bound is added on top (measured on bench_deploy.terrain 1024^2, first
+penalised search): the penalised optimum pays 55 of penalty, mostly on the stretches it must
+share with the kept route next to the start and the goal, and expands 255 k cells (453 k cells
+have d(s, v) + d(v, t) below its cost). A lower bound of the penalty still to pay that is
+consistent and cheap, the exact penalised cost-to-go inside a region around the goal joined to
+the plain field outside by the least excess over the region's boundary, is only 0.80-0.85
+there for regions of 4 k to 250 k cells (a boundary cell beside the goal enters it across the
+band, paying the cone alone) and saves 3 % of the expansions. The shared stretch's penalty is a
+joint property of terrain and penalty that only a penalised field over the map would bound.
 """
 
 from __future__ import annotations
