@@ -92,48 +92,26 @@ def _distinct_from(kept: list[GridPath], cells: np.ndarray, buffer: float, max_o
 
 @njit(cache=True, nogil=True)
 def _stamp_penalty(bump, rows, cols, radius):
-    """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place.
-
-    After the first cell, each cell's cone is stamped only on the offsets nearer to it than to
-    the cell before (``|o|^2 < |o + s|^2`` for the step s, in integers): elsewhere the previous
-    cone, already stamped, is at least as high (1 - d / radius falls with d, also as rounded),
-    so the result is the same, at half the writes.
-    """
+    """bump[v] = max(bump[v], 1 - d(v, route) / radius) around the route cells, in place."""
     height, width = bump.shape
     k = math.ceil(radius)
     disk = np.zeros((2 * k + 1, 2 * k + 1))  # the stamp, computed once (the same expression per cell)
-    extent = np.full(2 * k + 1, -1, dtype=np.int64)  # per row offset, the largest |dc| inside the disk
     for dr in range(-k, k + 1):
         for dc in range(-k, k + 1):
             d = math.sqrt(dr * dr + dc * dc)
             if d < radius:
                 disk[dr + k, dc + k] = 1.0 - d / radius
-                extent[dr + k] = max(extent[dr + k], abs(dc))
     for i in range(rows.shape[0]):
         r0 = rows[i]
         c0 = cols[i]
-        sr = r0 - rows[i - 1] if i > 0 else 0
-        sc = c0 - cols[i - 1] if i > 0 else 0
-        s2 = sr * sr + sc * sc
-        if i > 0 and s2 == 0:
-            continue  # the same cell again
         for dr in range(-k, k + 1):
             r = r0 + dr
             if r < 0 or r >= height:
                 continue
-            lo = max(-extent[dr + k], -c0)
-            hi = min(extent[dr + k], width - 1 - c0)
-            if i > 0:  # keep the offsets with 2 (dr sr + dc sc) + s2 > 0
-                rest = 2 * dr * sr + s2
-                if sc == 0:
-                    if rest <= 0:
-                        continue
-                elif sc > 0:
-                    lo = max(lo, (-rest) // (2 * sc) + 1)  # dc > -rest / (2 sc)
-                else:
-                    hi = min(hi, -(rest // (2 * sc)) - 1)  # dc < -rest / (2 sc): below its ceiling
-            for dc in range(lo, hi + 1):
+            for dc in range(-k, k + 1):
                 q = c0 + dc
+                if q < 0 or q >= width:
+                    continue
                 v = disk[dr + k, dc + k]
                 if v > bump[r, q]:
                     bump[r, q] = v
