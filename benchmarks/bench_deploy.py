@@ -257,11 +257,11 @@ def torch_tiles(net, n_tiles: int, tile: int, s: int, channels: int, count: int)
 
 def bench_area(net, onnx_path: Path, args) -> None:
     """Stage 3: the previous deploy path, deploy now (fp32, int8) and torch over one area, side by side."""
-    from lightning_trav_deploy.onboard import MAP_OUTPUTS
     from lightning_trav_export.onnx_export import size_multiple
     from lightning_trav_export.onnx_validate import reduced_precision_model
 
     from lightning_trav.inference import balanced_tile, tile_starts
+    from lightning_trav.runtime.session import MAP_OUTPUTS
     from lightning_trav.runtime.tiling import tile_and_overlap
 
     area, s = args.area, int(net.image_scale)

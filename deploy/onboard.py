@@ -73,10 +73,9 @@ from lightning_trav.runtime.constraints import (
     learned_planner_cost,
 )
 from lightning_trav.runtime.costmap_io import CALIBRATION_TAG, write_costmaps
-from lightning_trav.runtime.session import ModelSession
+from lightning_trav.runtime.session import MAP_OUTPUTS, ModelSession
 from lightning_trav.runtime.tiling import tile_and_overlap
 
-MAP_OUTPUTS = ("traversability",)  # what a costmap reads of the graph (runtime/subgraph.py)
 STAGING = "staging"  # staging folders are OUT/.staging.partial-<pid>-<random>
 
 RES_TOLERANCE = 0.01  # relative margin around the trained cell sizes

@@ -425,9 +425,9 @@ def load_costmap(args: argparse.Namespace) -> tuple[np.ndarray, SceneGrid, np.nd
     from lightning_trav_deploy.onboard import model_calibration, model_constraints, planner_length_weight, scene_cost
 
     from lightning_trav.data.scene import load_scene
-    from lightning_trav.runtime.session import ModelSession
+    from lightning_trav.runtime.session import MAP_OUTPUTS, ModelSession
 
-    session = ModelSession(args.model, intra_threads=args.threads)
+    session = ModelSession(args.model, intra_threads=args.threads, outputs=MAP_OUTPUTS)
     scene = load_scene(args.scene)
     constraints, source = model_constraints(session, args)
     print(f"hard constraints ({source}): {constraints.to_dict()}", file=sys.stderr)

@@ -78,9 +78,9 @@ class LearnedCostmap:
         if self._run is not None:
             return
         if self.path.suffix == ".onnx":
-            from lightning_trav.runtime.session import ModelSession
+            from lightning_trav.runtime.session import MAP_OUTPUTS, ModelSession
 
-            sess = ModelSession(self.path)
+            sess = ModelSession(self.path, outputs=MAP_OUTPUTS)
             m = sess.meta
             self._run = sess.traversability
             self._info = {"image_scale": int(m.image_scale), "tile": int(m.tile),

@@ -50,6 +50,11 @@ def _graph_with_outputs(path: Path, outputs: tuple[str, ...]) -> bytes:
         raise InputError(f"{path}: not a loadable ONNX model ({msg})") from None
 
 
+# What a costmap reads of the graph: a session of only these outputs skips the goal branch
+# (runtime/subgraph.py; 19 % of the CPU per tile, docs/inference_speed.md).
+MAP_OUTPUTS = ("traversability",)
+
+
 class ModelSession:
     """An exported traversability model under onnxruntime, with its metadata and input checks."""
 
@@ -138,4 +143,4 @@ class ModelSession:
         return self.run(image, lidar)["traversability"]
 
 
-__all__ = ["INPUT_NAMES", "ModelSession", "session_options"]
+__all__ = ["INPUT_NAMES", "MAP_OUTPUTS", "ModelSession", "session_options"]
