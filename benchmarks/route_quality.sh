@@ -14,8 +14,9 @@
 # beside it for comparison, and the world's true cost is the oracle row.
 # Printed: per method the mean and standard error over training seeds of d_F@1 (the cheapest
 # route, what the robot drives) and d_F@K (the closest of K), each method's gap to the oracle as
-# a share of the geometric -> oracle gap, and the paired learned - geometric difference with its
-# Wilcoxon p-value (per-trajectory differences averaged over seeds; per seed in brackets).
+# a share of the geometric -> oracle gap, and the paired learned - geometric (and learned - priors,
+# learned - geometric_insample) difference with its Wilcoxon p-value (per-trajectory differences
+# averaged over seeds; per seed in brackets).
 #   bash benchmarks/route_quality.sh [--quick] [OUT]
 #   env: TRAIN_SCENES (default 10), UNSEEN (default 12), EPOCHS (default 4), SEEDS (default
 #        "0 1 2"), K (default 4), PY (interpreter, default .venv/bin/python)
@@ -28,6 +29,11 @@
 #        JOBS: fits run at once (default 1; each then gets 2/JOBS torch threads on this 2-core box)
 #        CKPT: which checkpoint of each fit of this run is scored: best (default: the one its
 #          checkpoint callback selected, by val_dfrechet_m in default.yaml) or last (last.ckpt)
+#        VARIANTS_ONLY=1: fit only the VARIANTS' models and stop before the benchmark (to train new
+#          recipes while another run on the same OUT trains the default's; a later run without it
+#          skips the finished fits and scores them all)
+#        BENCH: the benchmark's folder under OUT (default benchmark; its log is OUT/BENCH.log), so a
+#          second scoring of the same OUT keeps the first one's
 #   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
 # Deterministic per seed; a rerun skips the worlds and fits already in OUT and refuses fits made
 # with other settings. About 30 CPU-minutes with the defaults (69 min wall on 2 shared cores; README).
@@ -48,6 +54,10 @@ VARIANTS=${VARIANTS:-}
 CKPT=${CKPT:-best}
 case "$CKPT" in best|last) ;; *) echo "error: CKPT: '$CKPT' is not best or last" >&2; exit 2;; esac
 BEFORE_DIR=${BEFORE_DIR:-}
+VARIANTS_ONLY=${VARIANTS_ONLY:-0}
+case "$VARIANTS_ONLY" in 0|1) ;; *) echo "error: VARIANTS_ONLY: '$VARIANTS_ONLY' is not 0 or 1" >&2; exit 2;; esac
+BENCH=${BENCH:-benchmark}
+case "$BENCH" in ""|*[!A-Za-z0-9_.-]*|.*) echo "error: BENCH: '$BENCH' is not a plain folder name" >&2; exit 2;; esac
 mkdir -p "$OUT"
 T0=$(date +%s)
 
@@ -137,7 +147,7 @@ JOBS=${JOBS:-1}
 THREADS=$(( 2 / JOBS > 0 ? 2 / JOBS : 1 ))
 FITS=()
 for S in $SEEDS; do
-  FITS+=("$OUT/train_s$S $S")
+  [ "$VARIANTS_ONLY" = 1 ] || FITS+=("$OUT/train_s$S $S")
   for SPEC in $VARIANTS; do FITS+=("$OUT/${SPEC%%=*}_s$S $S ${SPEC#*=}"); done
 done
 RUNNING=0
@@ -148,6 +158,10 @@ for F in "${FITS[@]}"; do
   if [ "$RUNNING" -ge "$JOBS" ]; then wait -n; RUNNING=$((RUNNING - 1)); fi
 done
 while [ "$RUNNING" -gt 0 ]; do wait -n; RUNNING=$((RUNNING - 1)); done
+if [ "$VARIANTS_ONLY" = 1 ]; then
+  echo "fitted (VARIANTS_ONLY): ${FITS[*]}"
+  exit 0
+fi
 
 MODELS=()
 for S in $SEEDS; do
@@ -160,11 +174,11 @@ for S in $SEEDS; do
   fi
 done
 
-B="$OUT/benchmark"
+B="$OUT/$BENCH"
 $PY -m lightning_trav benchmark --scenes "$OUT/unseen/scenes" --split-file "$OUT/unseen_split.json" --split test \
   --tune-scenes "$OUT/train/scenes" --tune-split-file "$OUT/train_split.json" --tune-split train --tune-in-sample \
   "${MODELS[@]}" --oracle-costmap "truth=$OUT/unseen/raw/truth/{scene}_cost.tif" --k "$K" \
-  --no-figures --no-progress --out "$B" > "$OUT/benchmark.log"
+  --no-figures --no-progress --out "$B" > "$OUT/$BENCH.log"
 
 GROUPS_EXTRA="$GROUPS_EXTRA" $PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
 import csv, json, math, os, sys
@@ -209,7 +223,7 @@ for g, ms in groups.items():
         share.append(f"{(mean[g][j] - mean[ora][j]) / den:.2f}" if ora and abs(den) > 1e-9 else "-")
     kind = "learned" if g in seeded else kinds[g]
     print(f"| {g}{' (' + ', '.join(ms) + ')' if g in seeded else ''} | {kind} | {cells[0]} | {cells[1]} | {share[0]} | {share[1]} |")
-for ref in ("geometric", "geometric_insample"):
+for ref in ("geometric", "priors", "geometric_insample"):
     if ref not in arr:
         continue
     for g, ms in seeded.items():
@@ -225,4 +239,4 @@ for ref in ("geometric", "geometric_insample"):
                   f"differences (per seed {' '.join(f'{x:.2g}' for x in p_seed)}), {g} closer in {win:.2f} of queries")
 EOF
 echo "scored ($CKPT): ${MODELS[*]}"
-echo "results: $B (table.md, rows.csv); benchmark log: $OUT/benchmark.log"
+echo "results: $B (table.md, rows.csv); benchmark log: $OUT/$BENCH.log"

@@ -1,0 +1,51 @@
+"""The recipe levers' overlays (docs/results.md, "Levers tried"): each changes only its own keys of default.yaml."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import yaml
+
+from lightning_trav.models.network import build_network
+from tests.helpers.trained_like import probe_inputs
+from tests.trainers.conftest import CONFIGS, run_main
+
+# overlay -> (network keys, loss keys) it changes on top of default.yaml
+LEVERS = {
+    "decoupled": ({"trav_coupling": False}, {}),
+    "decoupled_w0": ({"trav_coupling": False}, {"warmup_epochs": 0.0}),
+}
+
+
+def _merged(capsys, *configs: str) -> dict:
+    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
+    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
+    assert rc == 0, err
+    return yaml.safe_load(out)
+
+
+@pytest.mark.parametrize("lever", sorted(LEVERS))
+def test_lever_overlay_changes_only_its_keys(capsys, lever: str) -> None:
+    base = _merged(capsys, "default")["model"]["init_args"]
+    cfg = _merged(capsys, "default", lever)
+    model = cfg["model"]["init_args"]
+    net, loss = LEVERS[lever]
+    assert cfg["trainer"]["default_root_dir"] == f"runs/{lever}"
+    assert model["network"] == {**base["network"], **net}
+    assert model["network"]["t_param"] == "residual_prior"  # a lever on top of the default's T
+    assert model["loss"] == {**base["loss"], **loss}
+    assert {k: v for k, v in model.items() if k not in ("network", "loss")} == {
+        k: v for k, v in base.items() if k not in ("network", "loss")}
+
+
+@pytest.mark.parametrize("coupling", [True, False])
+def test_without_the_coupling_the_path_logits_send_no_gradient_to_the_residual_t_head(coupling: bool) -> None:
+    # What configs/decoupled.yaml claims: nnPU (on the path logits) no longer moves T, whose
+    # correction delta then learns from the anchors and priors alone.
+    torch.manual_seed(0)
+    net = build_network(image_scale=2, t_param="residual_prior", trav_coupling=coupling).train()
+    image, lidar = probe_inputs(32, 32, 2, seed=0)
+    net(image, lidar)["path_logits"].mean().backward()
+    grad = sum(float(p.grad.abs().sum()) for n, p in net.named_parameters()
+               if n.startswith("trav_head.") and p.grad is not None)
+    assert (grad > 0) is coupling
