@@ -29,9 +29,10 @@
 #        JOBS: fits run at once (default 1; each then gets 2/JOBS torch threads on this 2-core box)
 #        CKPT: which checkpoint of each fit of this run is scored: best (default: the one its
 #          checkpoint callback selected, by val_dfrechet_m in default.yaml) or last (last.ckpt)
-#        VARIANTS_ONLY=1: fit only the VARIANTS' models and stop before the benchmark (to train new
-#          recipes while another run on the same OUT trains the default's; a later run without it
-#          skips the finished fits and scores them all)
+#        VARIANTS_ONLY=1: train and score only the VARIANTS, not the default recipe (to train new
+#          recipes while another run on the same OUT trains the default's; the benchmark's baseline
+#          rows are the same in every scoring of one OUT, so their rows.csv pair up query by query)
+#        FITS_ONLY=1: stop after the fits (a later run skips them and scores)
 #        BENCH: the benchmark's folder under OUT (default benchmark; its log is OUT/BENCH.log), so a
 #          second scoring of the same OUT keeps the first one's
 #   --quick: 6 + 4 scenes, 2 epochs, seeds "0 1" (about 10 CPU-min; below the issue's minimums)
@@ -55,7 +56,13 @@ CKPT=${CKPT:-best}
 case "$CKPT" in best|last) ;; *) echo "error: CKPT: '$CKPT' is not best or last" >&2; exit 2;; esac
 BEFORE_DIR=${BEFORE_DIR:-}
 VARIANTS_ONLY=${VARIANTS_ONLY:-0}
-case "$VARIANTS_ONLY" in 0|1) ;; *) echo "error: VARIANTS_ONLY: '$VARIANTS_ONLY' is not 0 or 1" >&2; exit 2;; esac
+FITS_ONLY=${FITS_ONLY:-0}
+for FLAG in VARIANTS_ONLY FITS_ONLY; do
+  case "${!FLAG}" in 0|1) ;; *) echo "error: $FLAG: '${!FLAG}' is not 0 or 1" >&2; exit 2;; esac
+done
+if [ "$VARIANTS_ONLY" = 1 ] && [ -z "$VARIANTS" ]; then
+  echo "error: VARIANTS_ONLY=1 needs VARIANTS" >&2; exit 2
+fi
 BENCH=${BENCH:-benchmark}
 case "$BENCH" in ""|*[!A-Za-z0-9_.-]*|.*) echo "error: BENCH: '$BENCH' is not a plain folder name" >&2; exit 2;; esac
 mkdir -p "$OUT"
@@ -158,14 +165,14 @@ for F in "${FITS[@]}"; do
   if [ "$RUNNING" -ge "$JOBS" ]; then wait -n; RUNNING=$((RUNNING - 1)); fi
 done
 while [ "$RUNNING" -gt 0 ]; do wait -n; RUNNING=$((RUNNING - 1)); done
-if [ "$VARIANTS_ONLY" = 1 ]; then
-  echo "fitted (VARIANTS_ONLY): ${FITS[*]}"
+if [ "$FITS_ONLY" = 1 ]; then
+  echo "fitted (FITS_ONLY): ${FITS[*]}"
   exit 0
 fi
 
 MODELS=()
 for S in $SEEDS; do
-  MODELS+=(--model "s$S=$(scored "$OUT/train_s$S")")
+  [ "$VARIANTS_ONLY" = 1 ] || MODELS+=(--model "s$S=$(scored "$OUT/train_s$S")")
   for SPEC in $VARIANTS; do
     MODELS+=(--model "${SPEC%%=*}_s$S=$(scored "$OUT/${SPEC%%=*}_s$S")")
   done
@@ -180,7 +187,7 @@ $PY -m lightning_trav benchmark --scenes "$OUT/unseen/scenes" --split-file "$OUT
   "${MODELS[@]}" --oracle-costmap "truth=$OUT/unseen/raw/truth/{scene}_cost.tif" --k "$K" \
   --no-figures --no-progress --out "$B" > "$OUT/$BENCH.log"
 
-GROUPS_EXTRA="$GROUPS_EXTRA" $PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
+GROUPS_EXTRA="$GROUPS_EXTRA" VARIANTS_ONLY="$VARIANTS_ONLY" $PY - "$B" "$(( $(date +%s) - T0 ))" $SEEDS <<'EOF'
 import csv, json, math, os, sys
 import numpy as np
 from lightning_trav.benchmark.stats import paired_wilcoxon
@@ -204,7 +211,8 @@ for key, w in (("geometric", doc["geometric_weights"]), ("geometric_insample", d
         print(f"  {key} weights, site {site}: tuned on {v['tuned_on_kind']} ({v['n_trajectories']} trajectories of "
               f"{len(v['tuned_on'])} scenes): " + ", ".join(f"{f} {x:.2f}" for f, x in v["weights"].items() if x > 0))
 arr = {m: np.array([per[q][m] for q in common]) for m in kinds}  # (n, 2): d_F@1, d_F@K
-seeded = {"learned": learned, **{g: [f"{g}_s{s}" for s in seeds] for g in extra}}
+seeded = {} if os.environ.get("VARIANTS_ONLY") == "1" else {"learned": learned}
+seeded.update({g: [f"{g}_s{s}" for s in seeds] for g in extra})
 grouped = {m for ms in seeded.values() for m in ms}
 groups = {**seeded, **{m: [m] for m in kinds if m not in grouped}}
 def se(v): return float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
