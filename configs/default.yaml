@@ -43,7 +43,11 @@ model:
       image_encoder: small_cnn
       image_scale: 2
       fusion_stride: 4
-      trav_coupling: true  # path logits add logit(T); false: heads share only F (models/network.py)
+      # false: the path head reads only the shared features F, so nnPU's push down on the unlabeled
+      # cells (most of every crop) no longer lowers T everywhere; T's correction learns from the
+      # anchors and priors (true: path logits add logit(T), configs/coupled.yaml; models/network.py).
+      # Measured on an unseen world, 3 seeds: docs/results.md, "Levers tried".
+      trav_coupling: false
       decoder: unet  # heads at the LiDAR grid with a full-resolution LiDAR skip; bilinear: at 1/fusion_stride, resized
       # T = sigmoid(logit(P) + delta): starts as the LiDAR priors' map P, learns the correction
       # (models/prior_logit.py); free: T's logit is the head's output (configs/t_param_free.yaml).
@@ -51,7 +55,10 @@ model:
       t_param: residual_prior
     loss:
       variant: D
-      warmup_epochs: 3
+      # Anchors and priors at full weight from the first step: without the coupling they are T's
+      # training signal, and T already starts at the priors (residual_prior), so the paper's
+      # 3-epoch ramp (configs/paper.yaml) only halves that signal over a short fit.
+      warmup_epochs: 0
     optimizer: adamw
     lr: 0.002
     weight_decay: 0.0001

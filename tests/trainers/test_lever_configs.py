@@ -12,8 +12,8 @@ from tests.trainers.conftest import CONFIGS, run_main
 
 # overlay -> (network keys, loss keys) it changes on top of default.yaml
 LEVERS = {
-    "decoupled": ({"trav_coupling": False}, {}),
-    "decoupled_w0": ({"trav_coupling": False}, {"warmup_epochs": 0.0}),
+    "coupled": ({"trav_coupling": True}, {"warmup_epochs": 3.0}),  # the previous default
+    "decoupled": ({"trav_coupling": False}, {"warmup_epochs": 3.0}),
 }
 
 
@@ -38,9 +38,16 @@ def test_lever_overlay_changes_only_its_keys(capsys, lever: str) -> None:
         k: v for k, v in base.items() if k not in ("network", "loss")}
 
 
+def test_the_default_is_the_measured_lever(capsys) -> None:
+    # docs/results.md, "Levers tried": the recipe adopted as the default (decoupled_w0 there)
+    model = _merged(capsys, "default")["model"]["init_args"]
+    assert model["network"]["t_param"] == "residual_prior" and model["network"]["trav_coupling"] is False
+    assert model["loss"]["warmup_epochs"] == 0
+
+
 @pytest.mark.parametrize("coupling", [True, False])
 def test_without_the_coupling_the_path_logits_send_no_gradient_to_the_residual_t_head(coupling: bool) -> None:
-    # What configs/decoupled.yaml claims: nnPU (on the path logits) no longer moves T, whose
+    # What default.yaml's trav_coupling: false claims: nnPU (on the path logits) no longer moves T, whose
     # correction delta then learns from the anchors and priors alone.
     torch.manual_seed(0)
     net = build_network(image_scale=2, t_param="residual_prior", trav_coupling=coupling).train()
