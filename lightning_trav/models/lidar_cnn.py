@@ -31,14 +31,18 @@ class ChannelScale(nn.Module):
 
 
 class LidarCNN(nn.Module):
-    """(B, C, H, W) -> (B, width, H/stride, W/stride): 3 conv stages at full resolution, then average pooling.
+    """(B, C, H, W) -> (B, out_channels, H/stride, W/stride): 3 conv stages at full resolution, then average pooling.
 
     ``full_resolution`` exposes the features before the pooling: the U-Net decoder's skip, which
     keeps fine geometry such as a 1-cell ditch that the pooled fusion grid averages away.
+    The full-resolution stages are most of a training step's arithmetic (benchmarks/bench_train_step.py
+    --profile), so their ``width`` can be narrower than the fused features: a 1x1 conv at the
+    fusion grid (16x fewer cells at stride 4) then widens the pooled features to ``out_channels``.
     """
 
     def __init__(
-        self, channels: tuple[str, ...] = LIDAR_CHANNELS, width: int = 64, stride: int = 4
+        self, channels: tuple[str, ...] = LIDAR_CHANNELS, width: int = 64, stride: int = 4,
+        out_channels: int | None = None,
     ) -> None:
         super().__init__()
         self.channels = tuple(channels)
@@ -49,6 +53,9 @@ class LidarCNN(nn.Module):
             conv_norm_act(width, width), nn.Conv2d(width, width, 3, padding=1)
         )
         self.stride = stride
+        self.out_channels = width if out_channels is None else int(out_channels)
+        # Only when the widths differ, so a default network's weights are unchanged.
+        self.widen = nn.Conv2d(width, self.out_channels, 1) if self.out_channels != width else None
 
     def full_resolution(self, lidar: torch.Tensor) -> torch.Tensor:
         """Scaled stack -> stage features (stage 3 residual) at the LiDAR grid."""
@@ -56,8 +63,9 @@ class LidarCNN(nn.Module):
         return F.relu(x + self.stage3(x))
 
     def pool(self, feats: torch.Tensor) -> torch.Tensor:
-        """Full-resolution features -> the fusion grid (average pooling by ``stride``)."""
-        return F.avg_pool2d(feats, self.stride) if self.stride > 1 else feats
+        """Full-resolution features -> the fusion grid (average pooling by ``stride``), ``out_channels`` wide."""
+        x = F.avg_pool2d(feats, self.stride) if self.stride > 1 else feats
+        return x if self.widen is None else self.widen(x)
 
     def forward(self, lidar: torch.Tensor) -> torch.Tensor:
         """Scaled stack -> features at the fusion grid."""

@@ -78,6 +78,7 @@ class TravNet(nn.Module):
         fixed_tile: int | None = None,
         lidar_channels: tuple[str, ...] = LIDAR_CHANNELS,
         t_param: str = "free",
+        lidar_full_width: int | None = None,
     ) -> None:
         super().__init__()
         if not isinstance(trav_coupling, bool):  # a YAML "false" string would read as True
@@ -92,14 +93,15 @@ class TravNet(nn.Module):
             )
         self.image_encoder = image_encoder
         self.lidar_channels = tuple(lidar_channels)  # the ``lidar`` input's order (export records it)
-        self.lidar = LidarCNN(self.lidar_channels, lidar_width, fusion_stride)
+        full_width = lidar_width if lidar_full_width is None else int(lidar_full_width)
+        self.lidar = LidarCNN(self.lidar_channels, full_width, fusion_stride, out_channels=lidar_width)
         self.film = SpatialFiLM(feat_channels, feat_channels, hidden=feat_channels)
         self.refine = Refinement(feat_channels, n_refine)
         self.decoder_name = decoder
         # The heads read F at the fusion grid, or the decoder's features at the LiDAR grid.
         head_in = feat_channels
         if decoder == "unet":
-            self.decoder = UNetDecoder(feat_channels, lidar_width, decoder_width)
+            self.decoder = UNetDecoder(feat_channels, full_width, decoder_width)
             head_in = decoder_width
         self.trav_head = Head(head_in, hidden=head_in)
         self.t_param = t_param
@@ -246,6 +248,7 @@ def network_from_options(opts: NetworkOptions) -> TravNet:
         decoder_width=opts.decoder_width,
         lidar_channels=tuple(opts.lidar_channels),
         t_param=opts.t_param,
+        lidar_full_width=opts.lidar_full_width,
     )
 
 

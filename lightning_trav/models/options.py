@@ -41,6 +41,9 @@ class NetworkOptions:
         decoder: "bilinear" predicts at the fusion grid and resizes the logits; "unet" upsamples F,
             joins the full-resolution LiDAR features and predicts both heads at the LiDAR grid.
         decoder_width: channels of the full-resolution decoder and heads ("unet" only).
+        lidar_full_width: channels of the LiDAR stream's full-resolution stages (and of the U-Net
+            decoder's skip); null: feat_channels. Narrower is faster to train (those stages are
+            most of a step's arithmetic); a 1x1 conv at the fusion grid widens them to feat_channels.
         lidar_channels: the LiDAR input channels in order: the default stack
             (``data.channels.LIDAR_CHANNELS``), then any ground rasters (``OPTIONAL_CHANNELS``, e.g.
             configs/ground.yaml); null: the default stack. Scenes must hold every raster named.
@@ -64,6 +67,7 @@ class NetworkOptions:
     trav_coupling: bool = True
     decoder: Decoder = "unet"
     decoder_width: int = 32
+    lidar_full_width: int | None = None
     lidar_channels: list[str] | None = None
     t_param: TParam = "free"
 
@@ -83,6 +87,8 @@ class NetworkOptions:
                 _bad(key, getattr(self, key), "a positive integer")
         if not _is_int(self.n_refine) or self.n_refine < 0:
             _bad("n_refine", self.n_refine, "an integer >= 0")
+        if self.lidar_full_width is not None and (not _is_int(self.lidar_full_width) or self.lidar_full_width < 2):
+            _bad("lidar_full_width", self.lidar_full_width, "an integer >= 2 or null")
         if self.tile is not None and (not _is_int(self.tile) or self.tile < 1):
             _bad("tile", self.tile, "a positive integer or null")
         if self.encoder_kwargs is not None and not isinstance(self.encoder_kwargs, dict):
