@@ -122,6 +122,7 @@ class Stepper:
         self.forward: Callable = torch.compile(net) if v.compile else net
 
     def step(self) -> None:
+        """Forward (autocast when bf16), loss, backward, optimiser step."""
         b = self.batch
         ctx = torch.autocast("cpu", dtype=torch.bfloat16) if self.v.bf16 else nullcontext()
         with ctx:

@@ -50,6 +50,7 @@ class TravTask(LightningModule):
         val_routes: int = 16,
         val_maps: int = 2,
         init_weights: str | None = None,
+        channels_last: bool = False,
     ) -> None:
         """Build the network and loss from their kwargs.
 
@@ -81,6 +82,10 @@ class TravTask(LightningModule):
             val_maps: validation scenes whose T map is logged as an image each epoch.
             init_weights: a TravTask checkpoint whose network weights (only: no optimiser, epoch
                 or schedule) initialise ``fit``, e.g. a synthetic-world pretraining to fine-tune.
+            channels_last: hold the network's weights and inputs channels-last (NHWC): oneDNN's
+                convolutions run faster on that layout on CPU (benchmarks/bench_train_step.py).
+                Only the memory layout changes: the same arithmetic up to float rounding, and the
+                checkpoint's weights load into either layout (export and deploy never see it).
         """
         super().__init__()
         network = NetworkOptions.from_dict(network).as_kwargs()  # hparams hold plain dicts (weights_only loading)
@@ -88,6 +93,8 @@ class TravTask(LightningModule):
             raise InputError(f"model.optimizer: '{optimizer}' is not one of {list(OPTIMIZERS)}")
         if scheduler not in SCHEDULERS:
             raise InputError(f"model.scheduler: '{scheduler}' is not one of {list(SCHEDULERS)}")
+        if not isinstance(channels_last, bool):  # a YAML "false" string would read as True
+            raise InputError(f"model.channels_last: {channels_last!r} is not true or false")
         if feature_cache_dtype not in CACHE_DTYPES:
             raise InputError(f"model.feature_cache_dtype: '{feature_cache_dtype}' is not one of {list(CACHE_DTYPES)}")
         from lightning_trav.runtime.constraints import Constraints
@@ -112,6 +119,8 @@ class TravTask(LightningModule):
         from lightning_trav.models.network import network_from_options
 
         self.net = network_from_options(NetworkOptions.from_dict(self.hparams.network))
+        if self.hparams.get("channels_last", False):
+            self.net.to(memory_format=torch.channels_last)
 
     def configure_losses(self) -> None:
         """The composite loss, from ``hparams['loss']``."""
@@ -191,6 +200,9 @@ class TravTask(LightningModule):
 
     def forward(self, image, lidar, start=None, goal=None, image_feats=None) -> dict:
         """The network's outputs (traversability, path_logits)."""
+        if self.hparams.get("channels_last", False):
+            nhwc = torch.channels_last
+            image, lidar = (None if x is None else x.contiguous(memory_format=nhwc) for x in (image, lidar))
         return self.net(image, lidar, start=start, goal=goal, image_feats=image_feats)
 
     def fractional_epoch(self, batch_idx: int) -> float:
