@@ -72,6 +72,8 @@ VARIANTS = {
         Variant("fast_channels_last", network={"lidar_full_width": 32, "decoder_width": 16}, channels_last=True,
                 note="fast + NHWC"),
         Variant("fast_bf16", network={"lidar_full_width": 32, "decoder_width": 16}, bf16=True, note="fast + bf16"),
+        Variant("lidar32_channels_last", network={"lidar_full_width": 32}, channels_last=True,
+                note="configs/fast_lidar32.yaml"),
         Variant("bilinear", network={"decoder": "bilinear"}, note="no full-resolution decoder"),
         Variant("compile", compile=True, note="torch.compile (inductor), compile time excluded"),
     )
