@@ -35,7 +35,7 @@ $PY -m lightning_trav synth --out "$OUT/raw" --scenes "$SCENES" --seed 0
 
 stage prepare
 echo "== 2/6 prepare: co-registered scenes -> $OUT/scenes"
-$PY -m lightning_trav prepare --raw "$OUT/raw" --out "$OUT/scenes" --workers 2  # both cores, as synth
+$PY -m lightning_trav prepare --raw "$OUT/raw" --out "$OUT/scenes"
 
 stage fit
 echo "== 3/6 fit: default config, $EPOCHS epochs on CPU -> $OUT/train"
