@@ -59,9 +59,6 @@ model:
     constraints: null  # lethal/unknown thresholds (runtime/constraints.py Constraints); null: its defaults
     val_routes: 16
     val_maps: 2
-    # NHWC weights and inputs: oneDNN's CPU convolutions are ~1.1x faster on that layout; the same
-    # network and arithmetic up to float rounding (docs/training_speed.md, tests/models/test_channels_last.py).
-    channels_last: true
 data:
   class_path: lightning_trav.data.training.datamodule.TravDataModule
   init_args:
