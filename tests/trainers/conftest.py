@@ -65,7 +65,11 @@ def run_main(capsys: pytest.CaptureFixture, args: list[str]) -> tuple[int, str, 
 
 @pytest.fixture(scope="session")
 def trained(prepared_scenes: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """One short real fit with the default config (1 epoch, 4 steps): its folder and last.ckpt."""
+    """One short real fit with the default config (1 epoch, 4 steps): its folder and last.ckpt.
+
+    The anchors and priors ramp in over 3 epochs here (the paper's schedule, ``configs/paper.yaml``;
+    the default has none) so ``test_fit_logs_every_term_and_ramps_alpha_per_step`` sees the ramp.
+    """
     from lightning_trav.main import main
 
     tmp = tmp_path_factory.mktemp("trained")
@@ -73,6 +77,7 @@ def trained(prepared_scenes: Path, tmp_path_factory: pytest.TempPathFactory) -> 
         "fit", "--config", str(CONFIGS / "default.yaml"), "--config", str(overlay(tmp)), *SMALL,
         "--data.init_args.scenes_root", str(prepared_scenes),
         "--trainer.max_epochs", "1", "--trainer.log_every_n_steps", "1",
+        "--model.init_args.loss.warmup_epochs", "3",
     ])
     assert rc == 0
     metrics = tmp / "logs" / "csv" / "version_0" / "metrics.csv"
