@@ -63,9 +63,10 @@ def test_finetune_config_starts_from_the_pretrained_weights(
     tuned = torch.load(tmp_path / "ckpt" / "last.ckpt", map_location="cpu", weights_only=True)
     assert tuned["epoch"] == 0 and tuned["global_step"] == 1  # weights only: epoch and step start afresh
     assert tuned["hyper_parameters"]["init_weights"] == str(trained["ckpt"])
-    params = [f"net.{k}" for k, _ in _task().net.named_parameters()]
+    net_cfg = pre["hyper_parameters"]["network"]  # default.yaml's network, whatever it is
+    params = [f"net.{k}" for k, _ in _task(**net_cfg).net.named_parameters()]
     assert params and all(torch.equal(tuned["state_dict"][k], pre["state_dict"][k]) for k in params)
-    untouched = _task().state_dict()
+    untouched = _task(**net_cfg).state_dict()
     assert not all(torch.equal(tuned["state_dict"][k], untouched[k]) for k in params)
 
 
