@@ -335,8 +335,8 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, *, trusted: bool = Fals
     """
     from lightning_trav.models.network import _load_checkpoint, network_from_checkpoint
 
-    net, hparams = network_from_checkpoint(ckpt, trusted=trusted)
-    raw = _load_checkpoint(Path(ckpt), trusted)  # the one checkpoint reader; the grid is not in the hparams
+    raw = _load_checkpoint(Path(ckpt), trusted)  # read once: the grid and calibration are not in the hparams
+    net, hparams = network_from_checkpoint(ckpt, trusted=trusted, loaded=raw)
     grid = grid_from_checkpoint(raw.get("grid") if isinstance(raw, dict) else None, net, g_res, str(ckpt))
     cal = raw.get(CALIBRATION_KEY) if isinstance(raw, dict) else None  # written by `lightning-trav calibrate`
     return export_network(net, out, hparams, g_res=grid["g_res"], img_res=grid["img_res"],

@@ -94,11 +94,11 @@ class LearnedCostmap:
 
         from lightning_trav.models.network import _load_checkpoint, network_from_checkpoint
 
+        raw = _load_checkpoint(self.path, trusted=False)  # read once: the calibration is beside the hparams
         try:
-            net, hparams = network_from_checkpoint(self.path)
+            net, hparams = network_from_checkpoint(self.path, loaded=raw)
         except (RuntimeError, KeyError, OSError, ValueError) as exc:
             raise InputError(f"{self.path}: cannot load the checkpoint ({str(exc).splitlines()[0][:160]})") from None
-        raw = _load_checkpoint(self.path, trusted=False)  # the calibration is beside the hparams, not in them
         self._calibration = Calibration.from_dict(raw.get(CALIBRATION_KEY), f"{self.path}: checkpoint calibration")
         net = net.eval().cpu()
         if (hparams or {}).get("constraints"):

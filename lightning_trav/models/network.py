@@ -305,13 +305,16 @@ def _load_checkpoint(path: Path, trusted: bool) -> dict:
         raise InputError(f"{path}: cannot read checkpoint ({type(e).__name__}: {first})") from None
 
 
-def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False) -> tuple[TravNet, dict]:
+def network_from_checkpoint(ckpt_path: str | Path, trusted: bool = False,
+                            loaded: dict | None = None) -> tuple[TravNet, dict]:
     """Rebuild the network of a Lightning checkpoint: (net in eval mode, hyper_parameters dict).
 
     The options come from hparams['network'], the weights from the ``net.``-prefixed state_dict.
+    ``loaded``: the checkpoint already read by ``_load_checkpoint`` (a caller that also needs its
+    other keys, e.g. the grid or the calibration, reads the file once).
     """
     path = Path(ckpt_path)
-    ckpt = _load_checkpoint(path, trusted)
+    ckpt = loaded if loaded is not None else _load_checkpoint(path, trusted)
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
         raise InputError(f"{path}: not a Lightning checkpoint (no state_dict)")
     hparams = dict(ckpt.get("hyper_parameters") or {})

@@ -6,15 +6,18 @@ nav2 coding (``nav2_costmap_2d/cost_values.hpp``): 0 free, 1-252 traversable (co
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+import rasterio
 from scipy.ndimage import distance_transform_edt
 
 from lightning_trav import InputError
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.raster_io import read_geotiff, write_geotiff
 from lightning_trav.planning.costs import LETHAL
+from lightning_trav.runtime.calibration import IDENTITY, Calibration
 
 NAV2_FREE, NAV2_INSCRIBED, NAV2_LETHAL, NAV2_UNKNOWN = 0, 253, 254, 255
 NAV2_MAX_TRAVERSABLE = 252
@@ -91,22 +94,16 @@ def read_costmap(path: str | Path) -> tuple[np.ndarray, SceneGrid]:
 CALIBRATION_TAG = "calibration"  # JSON of the T-to-cost calibration the cost was built with (onboard writes it)
 
 
-def costmap_calibration(path: str | Path):
+def costmap_calibration(path: str | Path) -> Calibration:
     """The calibration a costmap GeoTIFF records (``onboard`` tags it), the identity when it records none.
 
     The cost in the file is already calibrated; what replan and the ROS node take from it is the
     length weight to plan at (``Calibration.length_weight``).
     """
-    import json
-
-    import rasterio
-
-    from lightning_trav.runtime.calibration import Calibration
-
     with rasterio.open(path) as src:
         raw = src.tags().get(CALIBRATION_TAG)
     if not raw:
-        return Calibration()
+        return IDENTITY
     try:
         d = json.loads(raw)
     except json.JSONDecodeError:
