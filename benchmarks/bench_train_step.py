@@ -75,7 +75,9 @@ VARIANTS = {
         Variant("lidar32_channels_last", network={"lidar_full_width": 32}, channels_last=True,
                 note="configs/fast_lidar32.yaml"),
         Variant("bilinear", network={"decoder": "bilinear"}, note="no full-resolution decoder"),
+        Variant("bf16_channels_last", channels_last=True, bf16=True, note="bf16 + NHWC"),
         Variant("compile", compile=True, note="torch.compile (inductor), compile time excluded"),
+        Variant("compile_bf16", compile=True, bf16=True, note="torch.compile + bf16"),
     )
 }
 DEFAULT_SET = "default,channels_last,bf16,threads1,image_scale1,lidar32,lidar16,decoder16,lidar32_dec16,bilinear"

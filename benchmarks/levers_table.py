@@ -67,6 +67,9 @@ def main() -> None:
     ap.add_argument("--groups", nargs="+", required=True,
                     help="learned and/or VARIANTS names, NAME:S[,S] for fewer seeds than --seeds")
     ap.add_argument("--seeds", nargs="+", default=["0", "1", "2"])
+    ap.add_argument("--default", default="learned",
+                    help="the group the 'vs default' column pairs with (a VARIANTS name when OUT's own default "
+                         "fits are of an older recipe)")
     ap.add_argument("--val-drives", type=int, default=16, help="drives per validation (default.yaml's val_routes)")
     a = ap.parse_args()
 
@@ -121,12 +124,12 @@ def main() -> None:
         sp = np.mean([rho.get(m, np.nan) for m in ms])
         avg = np.mean([arr[m] for m in ms], axis=0)
         vs = []
-        for ref in ("geometric", "priors", "learned"):
-            if ref == "learned" and (g == "learned" or "learned" not in learned):
+        for ref in ("geometric", "priors", a.default):
+            if ref == a.default and (g == a.default or a.default not in learned):
                 vs.append("-")
                 continue
             # against the default, on the same seeds (a screen is paired with its seeds' default fits)
-            ref_arr = (np.mean([arr[_method("learned", x)] for x in seeds[g]], axis=0) if ref == "learned"
+            ref_arr = (np.mean([arr[_method(a.default, x)] for x in seeds[g]], axis=0) if ref == a.default
                        else arr[ref])
             vs.append(", ".join(
                 f"{(avg[:, j] - ref_arr[:, j]).mean():+.2f} ({paired_wilcoxon(avg[:, j], ref_arr[:, j]):.2g})"

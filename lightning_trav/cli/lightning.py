@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,7 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
 
     from lightning.pytorch.cli import LightningCLI
 
+    from lightning_trav.cli.precision_hint import bf16_hint
     from lightning_trav.data.training.datamodule import TravDataModule
     from lightning_trav.fit_summary import FitSummary
     from lightning_trav.learning_curves import LearningCurves
@@ -70,6 +72,9 @@ def run_lightning(subcommand: str, argv: list[str]) -> int:
                 trainer = cfg.get("trainer")
                 root = Path((trainer.get("default_root_dir") if trainer is not None else None) or ".")
                 held.enter_context(folder_lock(root / LOCK_NAME, root, "fit"))
+                hint = bf16_hint(trainer.get("accelerator"), trainer.get("precision")) if trainer is not None else None
+                if hint:
+                    print(hint, file=sys.stderr)
 
         def _parse_ckpt_path(self) -> None:
             # LightningCLI reads the checkpoint's hyperparameters (weights only) right after parsing

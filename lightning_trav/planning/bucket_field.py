@@ -168,18 +168,26 @@ def _bucket_search(
 
 
 def goal_field(
-    w: np.ndarray, shape: tuple[int, int], goal: int, bound_node: int, bound_factor: float, length_weight: float
+    w: np.ndarray, shape: tuple[int, int], goal: int, bound_node: int, bound_factor: float, length_weight: float,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(g, parent) of ``run_search(w, shape, goal, -1, bound_node=..., bound_factor=...)`` on its settled cells.
 
     Cells left at ``inf`` have parent -1 here (the heap search may leave a stale id there; no
-    reader follows a parent out of an ``inf`` cell).
+    reader follows a parent out of an ``inf`` cell). ``out``: a (float64, int32) pair of flat
+    arrays of the grid's size to write into and return (a replan's old field): refilling them
+    costs a pass over memory already mapped, a new pair costs the page faults of ~200 MB at 4096².
     """
     e_min, e_max = _edge_range(w, length_weight)
     h, wd = int(shape[0]), int(shape[1])
     if e_min > 0 and bound_factor >= 1.0 and w[goal] < np.inf and e_max / e_min < 1e6:
-        g = np.full(h * wd, np.inf)
-        tree = np.full(h * wd, -1, dtype=np.int32)
+        if out is None:
+            g = np.full(h * wd, np.inf)
+            tree = np.full(h * wd, -1, dtype=np.int32)
+        else:
+            g, tree = out
+            g.fill(np.inf)
+            tree.fill(-1)
         top = _bucket_search(w, h, wd, float(length_weight), int(goal), int(bound_node), float(bound_factor),
                              e_min, e_max, _DR, _DC, _STEP, g, tree, _NO_SEEDS, math.inf)
         if e_min > top * _ABSORB:
@@ -203,9 +211,12 @@ def repair_field(
     if seeds.size == 0:
         return
     if e_min > 0 and e_max / e_min < 1e6:
-        scratch = np.full(h * wd, -1, dtype=np.int32)
+        # The search's parents are discarded: the space's parent array (all -1 between searches)
+        # serves as scratch and is filled back, a pass over mapped memory instead of a new array.
+        scratch = space.parent
         _bucket_search(w, h, wd, float(length_weight), -1, -1, math.inf, e_min, e_max, _DR, _DC, _STEP, field,
                        scratch, seeds, float(gcap))
+        scratch.fill(-1)
         return
     run_search(w, shape, int(seeds[0]), -1, length_weight=length_weight, space=space, seeds=seeds, gcap=gcap, g=field)
     space.reset()

@@ -28,10 +28,12 @@ from lightning_trav.planning.grid_search import _DC, _DR, _STEP, MAX_FINITE, Sea
 
 
 @njit(cache=True, nogil=True)
-def _subtrees(field, tree, changed, height, width):
-    """Cells (finite in ``field``) whose tree path to the root passes a ``changed`` cell, and a mask of them."""
-    mark = np.zeros(field.shape[0], dtype=np.uint8)
-    out = np.empty(field.shape[0], dtype=np.int64)
+def _subtrees(field, tree, changed, height, width, mark, out):
+    """Cells (finite in ``field``) whose tree path to the root passes a ``changed`` cell, marked in ``mark``.
+
+    ``mark`` comes in all 0 and ``out`` has a slot per cell; returns ``out``'s filled part (the
+    caller clears their marks after use).
+    """
     n = 0
     for v in changed:
         if field[v] < np.inf and mark[v] == 0:
@@ -53,7 +55,7 @@ def _subtrees(field, tree, changed, height, width):
                     mark[v] = 1
                     out[n] = v
                     n += 1
-    return out[:n], mark
+    return out[:n]
 
 
 @njit(cache=True, nogil=True)
@@ -102,6 +104,8 @@ class PlanCache:
         self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
         self.corridor: np.ndarray | None = None  # refinement corridor, all 0 between plans
         self.sharp: np.ndarray | None = None  # the penalised searches' sharpened heuristic, scratch
+        self._mark: np.ndarray | None = None  # a repair's subtree mask (all 0 between repairs) and cell list
+        self._cells: np.ndarray | None = None
         self._key: tuple | None = None
         self._w: np.ndarray | None = None
         self._field: np.ndarray | None = None
@@ -119,6 +123,7 @@ class PlanCache:
             self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
             self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
             self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
+            self._mark = self._cells = None  # made by the first repair
             self._key = self._w = self._field = self._tree = None
 
     def goal_field(
@@ -131,16 +136,19 @@ class PlanCache:
         self.buffers(shape)
         key = (goal, float(length_weight))
         if self._key == key and not np.array_equal(self._w, w):
-            self._repair(w, shape, goal, length_weight)
-        if self._key == key and np.array_equal(self._w, w):
+            self._repair(w, shape, goal, length_weight)  # leaves _w equal to w, or drops the field
+        if self._key == key:
             hmax = self._field[start] * bound_factor
             if np.isfinite(self._field[start]) and hmax <= self._bound:
                 self.hits += 1
                 return self._field, self._tree, min(hmax, MAX_FINITE)
         self.misses += 1
         wider = bound_factor * (1.0 + self.margin)
-        field, tree = goal_field(w, shape, goal, start, wider, length_weight)
-        self._key, self._w, self._field, self._tree = key, w.copy(), field, tree
+        # The old field's arrays (same shape: buffers() drops them on a new one) are refilled, not reallocated.
+        old = (self._field, self._tree) if self._field is not None else None
+        field, tree = goal_field(w, shape, goal, start, wider, length_weight, out=old)
+        self._key, self._field, self._tree = key, field, tree
+        self._keep_weights(w)
         self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
         return field, tree, min(field[start] * bound_factor, MAX_FINITE)
 
@@ -156,9 +164,20 @@ class PlanCache:
             self._key = None
             return
         h, wd = shape
-        cells, mark = _subtrees(self._field, self._tree, changed, h, wd)
-        seeds = _seed(self._field, w, cells, mark, h, wd, float(length_weight))
+        if self._mark is None:
+            self._mark = np.zeros(h * wd, dtype=np.uint8)
+            self._cells = np.empty(h * wd, dtype=np.int64)
+        cells = _subtrees(self._field, self._tree, changed, h, wd, self._mark, self._cells)
+        seeds = _seed(self._field, w, cells, self._mark, h, wd, float(length_weight))
+        self._mark[cells] = 0
         repair_field(w, shape, self._field, seeds, self._bound, float(length_weight), self.space)
         canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
-        self._w = w.copy()
+        self._keep_weights(w)
         self.repairs += 1
+
+    def _keep_weights(self, w: np.ndarray) -> None:
+        """The weights the field is of: a copy (the caller's array may change), into the old one when it fits."""
+        if self._w is not None and self._w.shape == w.shape:
+            np.copyto(self._w, w)
+        else:
+            self._w = w.copy()

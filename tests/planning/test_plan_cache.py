@@ -153,3 +153,21 @@ def test_repaired_field_equals_the_cold_field_after_obstacles(make):
             ok = np.isfinite(cold)
             assert np.array_equal(tree[ok], cold_tree[ok])
     assert checked >= 2
+
+
+def test_a_new_goal_refills_the_old_field_with_nothing_stale():
+    # A miss writes the new goal's field into the old one's arrays (no new ~200 MB at 4096^2):
+    # every cell, settled or not, is the cold search's, so nothing of the first goal survives.
+    c = blocks_map()
+    w = traversal_weights(c)
+    start, near_goal, far_goal = 5 * 120 + 5, 30 * 120 + 20, 85 * 120 + 110
+    cache = PlanCache()
+    first, first_tree, _ = cache.goal_field(w, c.shape, far_goal, start, LW, 1.5)
+    field, tree, hmax = cache.goal_field(w, c.shape, near_goal, start, LW, 1.5)
+    assert field is first and tree is first_tree and cache.misses == 2
+    cold, cold_tree, _ = run_search(w, c.shape, near_goal, -1, length_weight=LW, bound_node=start,
+                                    bound_factor=1.5 * (1.0 + cache.margin))
+    assert np.array_equal(field, cold)  # inf beyond the wider bound, as the cold search leaves it
+    ok = np.isfinite(cold)
+    assert np.array_equal(tree[ok], cold_tree[ok]) and np.all(tree[~ok] == -1)
+    assert hmax == cold[start] * 1.5
