@@ -8,6 +8,7 @@ obstacles burnt into the costmap and the goal's cost-to-go kept across replans.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -239,6 +240,30 @@ class Replanner:
         self.obstacles.clear()
 
     # -- planning --------------------------------------------------------------------------
+    def warm_up(self) -> float:
+        """Load every compiled kernel a replan uses (numba's on-disk cache) on a small map; seconds taken.
+
+        A process's first plan otherwise pays ~0.7 s of loading on top of the search (the first
+        goal through the ROS 2 node: 1.2 s against 0.5 s for the next ones), and its first obstacle
+        the field repair's. Plans with this planner's settings (mode, K, weights) a cold plan, a
+        pose replan on the cached field, an obstacle repair and the waypoints of a route, on a
+        48 x 48 map with a wall, in a throwaway cache: the planner's own state is left alone.
+        """
+        t0 = time.perf_counter()
+        n = 48
+        cost = np.full((n, n), 0.3)
+        cost[8:40, 22:26] = self.lethal  # a wall: the distinct mode finds a route on each side
+        cache = PlanCache()
+        start, goal = (n - 3, 2), (2, n - 3)
+        best = plan_with(cost, start, goal, self.settings, cache=cache)[0].cells
+        plan_with(cost, tuple(int(v) for v in best[3]), goal, self.settings, cache=cache)  # the cached field
+        r, c = (int(v) for v in best[len(best) // 2])
+        cost[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = self.lethal  # an obstacle: the field repair
+        cells = plan_with(cost, start, goal, self.settings, cache=cache)[0].cells
+        grid = replace(self.grid, width=n, height=n)
+        route_waypoints(cells, grid, self.spacing_m, self.utm_crs, cost=cost, lethal=self.lethal)
+        return time.perf_counter() - t0
+
     def plan(self) -> list[Route]:
         """K routes (best first) from the pose to the goal; InputError if unset or unreachable."""
         if self.pose is None or self.goal is None:

@@ -264,6 +264,10 @@ class PlannerNode(Node):
     # -- the planner thread -----------------------------------------------------------------
     def _plan_loop(self) -> None:
         """Plan on the newest state until the node is destroyed; a failing pass is logged, never fatal."""
+        try:  # while the node waits for its first goal, not in front of it
+            self.get_logger().info(f"planner warmed up in {self.planner.warm_up():.2f} s")
+        except Exception as exc:  # noqa: BLE001 - a failed warm-up only leaves the first plan slower
+            self.get_logger().warning(f"planner warm-up failed ({type(exc).__name__}: {exc}); the first plan loads it")
         while (snap := self.inbox.take()) is not None:
             try:
                 self._plan_pass(snap)

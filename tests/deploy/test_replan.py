@@ -214,3 +214,21 @@ def test_waypoint_spacing_is_metres(res: float) -> None:
         assert gaps.sum() == pytest.approx(r.length_m, rel=0.1)  # chords of the same route, in metres
         x, y = grid.cell_to_world(*r.cells[0])
         assert (wp.easting[0], wp.northing[0]) == pytest.approx((float(x), float(y)))
+
+
+@pytest.mark.parametrize("mode", ["distinct", "exact"])
+def test_warm_up_leaves_the_planner_as_it_was(mode: str) -> None:
+    # The ROS 2 node warms up before its first goal: the planner's costmap, pose, goal, obstacles
+    # and cached field are untouched, and the routes are those of a planner that never warmed up.
+    rp, cold = (Replanner(corridor_costmap(), GRID, k=2, spacing_m=5.0, mode=mode) for _ in range(2))
+    for p in (rp, cold):
+        p.set_pose(*world(20, 2))
+        p.set_goal(*world(20, 57))
+        p.add_obstacle(*world(20, 30), radius=4.0)
+    cost, obstacles = rp.cost.copy(), list(rp.obstacles)
+    assert rp.warm_up() > 0
+    assert np.array_equal(rp.cost, cost) and rp.obstacles == obstacles and rp.pose == cold.pose
+    assert (rp.cache.hits, rp.cache.misses, rp.cache.repairs) == (0, 0, 0)
+    got, ref = rp.plan(), cold.plan()
+    assert [r.cost for r in got] == [r.cost for r in ref]
+    assert all(np.array_equal(a.cells, b.cells) for a, b in zip(got, ref))
