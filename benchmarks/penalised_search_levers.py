@@ -70,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
             dt = time.thread_time() - t0
             route = cells_of(_trace(parent, si, ti), n)
             true = path_cost(c, route, length_weight=LW, lethal=DEFAULTS.lethal)
+            penalised = float(g[ti])  # before reset() restores the space's g to inf
             space.reset()
-            print(f"  {label:<26s} {dt:7.3f} {expanded:10d} {expanded / (n * n):6.1%} {g[ti]:10.2f} {true:10.2f}")
+            print(f"  {label:<26s} {dt:7.3f} {expanded:10d} {expanded / (n * n):6.1%} {penalised:10.2f} {true:10.2f}")
 
         for eps in a.eps:
             one("exact A*" if eps == 0 else f"weighted A*, eps {eps:g}", to_goal * (1.0 + eps), bump)
