@@ -63,6 +63,14 @@ def run_main(capsys: pytest.CaptureFixture, args: list[str]) -> tuple[int, str, 
     return rc, out, err
 
 
+def merged_config(capsys: pytest.CaptureFixture, *configs: str) -> dict:
+    """The config ``fit --config configs/<c>.yaml ...`` resolves to (``--print_config``), as a dict."""
+    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
+    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
+    assert rc == 0, err
+    return yaml.safe_load(out)
+
+
 @pytest.fixture(scope="session")
 def trained(prepared_scenes: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     """One short real fit with the default config (1 epoch, 4 steps): its folder and last.ckpt.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from tests.trainers.conftest import CONFIGS, run_main
+from tests.trainers.conftest import CONFIGS, merged_config
 
 
 def _load(name: str) -> dict:
@@ -32,16 +32,9 @@ def test_overlays_hold_only_what_differs():
         assert args == {"network": net, "loss": {"variant": v}}, v
 
 
-def _merged(capsys, *configs: str) -> dict:
-    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
-    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
-    assert rc == 0, err
-    return yaml.safe_load(out)
-
-
 def test_overlay_merges_onto_default(capsys) -> None:
-    base = _merged(capsys, "default")
-    cfg = _merged(capsys, "default", "ablation_A")
+    base = merged_config(capsys, "default")
+    cfg = merged_config(capsys, "default", "ablation_A")
     assert cfg["trainer"]["default_root_dir"] == "runs/ablation_A"
     assert cfg["trainer"]["logger"]["init_args"]["name"] == "ablation_A"
     assert cfg["trainer"]["logger"]["init_args"]["project"] == "lightning_trav"  # kept from default.yaml

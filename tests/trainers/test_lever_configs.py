@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
-import yaml
 
 from lightning_trav.models.network import build_network
 from tests.helpers.trained_like import probe_inputs
-from tests.trainers.conftest import CONFIGS, run_main
+from tests.trainers.conftest import merged_config
 
 # overlay -> (network keys, loss keys) it changes on top of default.yaml
 LEVERS = {
@@ -17,17 +16,10 @@ LEVERS = {
 }
 
 
-def _merged(capsys, *configs: str) -> dict:
-    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
-    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
-    assert rc == 0, err
-    return yaml.safe_load(out)
-
-
 @pytest.mark.parametrize("lever", sorted(LEVERS))
 def test_lever_overlay_changes_only_its_keys(capsys, lever: str) -> None:
-    base = _merged(capsys, "default")["model"]["init_args"]
-    cfg = _merged(capsys, "default", lever)
+    base = merged_config(capsys, "default")["model"]["init_args"]
+    cfg = merged_config(capsys, "default", lever)
     model = cfg["model"]["init_args"]
     net, loss = LEVERS[lever]
     assert cfg["trainer"]["default_root_dir"] == f"runs/{lever}"
@@ -40,7 +32,7 @@ def test_lever_overlay_changes_only_its_keys(capsys, lever: str) -> None:
 
 def test_the_default_is_the_measured_lever(capsys) -> None:
     # docs/results.md, "Levers tried": the recipe adopted as the default (decoupled_w0 there)
-    model = _merged(capsys, "default")["model"]["init_args"]
+    model = merged_config(capsys, "default")["model"]["init_args"]
     assert model["network"]["t_param"] == "residual_prior" and model["network"]["trav_coupling"] is False
     assert model["loss"]["warmup_epochs"] == 0
 

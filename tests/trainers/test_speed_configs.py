@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import pytest
-import yaml
 
 from lightning_trav.cli import precision_hint
-from tests.trainers.conftest import CONFIGS, run_main
+from tests.trainers.conftest import merged_config
 
 # overlay -> (trainer keys, model keys besides network, network keys) it changes on top of default.yaml
 SPEED = {
@@ -16,16 +15,9 @@ SPEED = {
 }
 
 
-def _merged(capsys, *configs: str) -> dict:
-    args = [a for c in configs for a in ("--config", CONFIGS / f"{c}.yaml")]
-    rc, out, err = run_main(capsys, ["fit", *args, "--print_config"])
-    assert rc == 0, err
-    return yaml.safe_load(out)
-
-
 @pytest.mark.parametrize("overlay", sorted(SPEED))
 def test_speed_overlay_changes_only_its_keys(capsys, overlay: str) -> None:
-    base, cfg = _merged(capsys, "default"), _merged(capsys, "default", overlay)
+    base, cfg = merged_config(capsys, "default"), merged_config(capsys, "default", overlay)
     trainer, model, net = SPEED[overlay]
     drop = {"default_root_dir", "callbacks", "logger"}  # the run folder names follow the last config
     assert {k: v for k, v in cfg["trainer"].items() if k not in drop} == {
