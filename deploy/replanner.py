@@ -247,7 +247,8 @@ class Replanner:
         goal through the ROS 2 node: 1.2 s against 0.5 s for the next ones), and its first obstacle
         the field repair's. Plans with this planner's settings (mode, K, weights) a cold plan, a
         pose replan on the cached field, an obstacle repair and the waypoints of a route, on a
-        48 x 48 map with a wall, in a throwaway cache: the planner's own state is left alone.
+        48 x 48 map with a wall, in a throwaway cache, then pages in this map's search arrays
+        (:meth:`PlanCache.prepare`): the planner's costmap, pose, goal and field are left alone.
         """
         t0 = time.perf_counter()
         n = 48
@@ -262,6 +263,7 @@ class Replanner:
         cells = plan_with(cost, start, goal, self.settings, cache=cache)[0].cells
         grid = replace(self.grid, width=n, height=n)
         route_waypoints(cells, grid, self.spacing_m, self.utm_crs, cost=cost, lethal=self.lethal)
+        self.cache.prepare(self.cost.shape)  # the search arrays of this map, paged in before the first plan
         return time.perf_counter() - t0
 
     def plan(self) -> list[Route]:

@@ -126,6 +126,25 @@ class PlanCache:
             self._mark = self._cells = None  # made by the first repair
             self._key = self._w = self._field = self._tree = None
 
+    def prepare(self, shape: tuple[int, int]) -> None:
+        """Make the buffers for ``shape`` and write every page of them now (a session's start).
+
+        numpy maps large arrays lazily: the first plan on a 4096^2 map otherwise pays the page
+        faults of ~1 GB of search arrays (about a second here). The values are what
+        :meth:`buffers` makes them (the scratch arrays' contents are never read before written).
+        """
+        self.buffers(shape)
+        sp = self.space
+        for a in (sp.hkey, sp.hg, sp.hnode, sp.touched, self.sharp):
+            a.fill(0)
+        for a in (self.bump, self.corridor):  # np.zeros: mapped on first write, so write the zeros
+            a.fill(0.0)
+        if self._field is None:  # the arrays the first field is written into (no field yet: _key stays None)
+            n = shape[0] * shape[1]
+            self._field = np.full(n, np.inf)
+            self._tree = np.full(n, -1, dtype=np.int32)
+            self._w = np.full(n, np.inf)
+
     def goal_field(
         self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float
     ) -> tuple[np.ndarray, np.ndarray, float]:

@@ -171,3 +171,20 @@ def test_a_new_goal_refills_the_old_field_with_nothing_stale():
     ok = np.isfinite(cold)
     assert np.array_equal(tree[ok], cold_tree[ok]) and np.all(tree[~ok] == -1)
     assert hmax == cold[start] * 1.5
+
+
+def test_a_prepared_cache_plans_as_a_fresh_one():
+    # prepare() pages the search arrays in at a session's start; the plans are a fresh cache's.
+    c = terrain(seed=2)
+    start, goal = (5, 5), (c.shape[0] - 6, c.shape[1] - 6)
+    c[start] = c[goal] = 0.2
+    prepared = PlanCache()
+    prepared.prepare(c.shape)
+    assert (prepared.hits, prepared.misses, prepared.repairs) == (0, 0, 0)
+    assert not prepared.space.n_touched and not prepared.bump.any() and not prepared.corridor.any()
+    first = distinct_alternatives(c, start, goal, 4, cache=prepared, **KW)
+    assert prepared.misses == 1 and same_routes(first, distinct_alternatives(c, start, goal, 4, **KW))
+    pose = tuple(int(x) for x in first[0].cells[5])
+    assert same_routes(distinct_alternatives(c, pose, goal, 4, cache=prepared, **KW),
+                       distinct_alternatives(c, pose, goal, 4, **KW))
+    assert prepared.hits == 1
