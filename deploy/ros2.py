@@ -158,6 +158,10 @@ class PlannerNode(Node):
         self.planner = Replanner(cost, grid, utm_crs=self.frame.utm_crs, k=int(p["k"]), mode=str(p["mode"]),
                                  lethal=float(p["lethal"]), spacing_m=float(p["spacing"]),
                                  snap_radius_m=float(p["snap_radius"]), length_weight=length_weight)
+        try:  # before any publisher or subscription: discovery then matches a node that is ready
+            self.get_logger().info(f"planner warmed up in {self.planner.warm_up():.2f} s")
+        except Exception as exc:  # noqa: BLE001 - a failed warm-up only leaves the first plan slower
+            self.get_logger().warning(f"planner warm-up failed ({type(exc).__name__}: {exc}); the first plan loads it")
         self.unknown = None if unknown is None else np.asarray(unknown, bool)
         self.obstacle_cost = None if math.isnan(p["obstacle_cost"]) else float(p["obstacle_cost"])
         self.obstacle_radius = float(p["obstacle_radius"])
@@ -264,10 +268,6 @@ class PlannerNode(Node):
     # -- the planner thread -----------------------------------------------------------------
     def _plan_loop(self) -> None:
         """Plan on the newest state until the node is destroyed; a failing pass is logged, never fatal."""
-        try:  # while the node waits for its first goal, not in front of it
-            self.get_logger().info(f"planner warmed up in {self.planner.warm_up():.2f} s")
-        except Exception as exc:  # noqa: BLE001 - a failed warm-up only leaves the first plan slower
-            self.get_logger().warning(f"planner warm-up failed ({type(exc).__name__}: {exc}); the first plan loads it")
         while (snap := self.inbox.take()) is not None:
             try:
                 self._plan_pass(snap)
