@@ -91,6 +91,13 @@ def toposort(graph: onnx.GraphProto) -> None:
 # every pair sum of the non-VNNI AVX2/SSE kernels (2 x 255 x 64 = 32640) inside int16: nothing
 # saturates on any x86-64 CPU, so the integer part is exact everywhere (benchmarks/bench_deploy.py).
 # Keeping FiLM, the logit convs and the sigmoid in float changed the trained net's error by < 0.001.
+# Since the second session of 2026-12-20 only Conv is quantised, and the convs that read the raw
+# LiDAR stack stay float: on real scenes (the route-quality world's 4 unseen scenes, the default
+# network trained 3 epochs), quantising every op gave max |T error| 0.60 / mean 0.047 (random [0, 1]
+# inputs, what the gate measured, showed 0.087): the prior's arithmetic (slopes, height gradients)
+# and the stem conv, whose one per-tensor uint8 scale spans heights of +-25 m and 0-1 masks, lose it.
+# Conv only, stem in float: max 0.042 / mean 1.1e-3, at 0.45 CPU s per 512^2 T-only tile against
+# 0.34 (every op) and 1.02 (fp32).
 CALIBRATION_SEEDS = tuple(range(100, 108))  # none of the seeds the checks measure with
 CALIBRATION_TILE = 64
 
@@ -105,9 +112,23 @@ def calibration_batches(s: int, names: list[str]) -> list[dict]:
     return batches
 
 
+def raw_input_convs(model: onnx.ModelProto, name: str) -> list[str]:
+    """The Conv nodes that read graph input ``name`` through no other Conv (shape queries not followed)."""
+    frontier, convs = {name}, []
+    for node in model.graph.node:  # ONNX graphs are topologically sorted
+        if node.op_type in ("Shape", "Size") or not any(i in frontier for i in node.input):
+            continue
+        if node.op_type == "Conv":
+            convs.append(node.name)
+        else:
+            frontier.update(node.output)
+    return convs
+
+
 def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
     """Statically quantised int8 copy of ``src``: QDQ, uint8 activations, per-channel 7-bit int8 weights.
 
+    Only Conv is quantised, except the convs reading the raw LiDAR stack (see the note above).
     Calibrated on ``calibration_batches``.
     """
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
@@ -119,10 +140,12 @@ def int8_static_model(src: str | Path, dst: str | Path, s: int) -> None:
         def get_next(self) -> dict | None:
             return next(self.feeds, None)
 
-    names = [i.name for i in onnx.load(str(src)).graph.input]
+    model = onnx.load(str(src))
+    names = [i.name for i in model.graph.input]
     quantize_static(str(src), str(dst), Batches(calibration_batches(s, names)), quant_format=QuantFormat.QDQ,
                     per_channel=True, reduce_range=True, activation_type=QuantType.QUInt8,
-                    weight_type=QuantType.QInt8)
+                    weight_type=QuantType.QInt8, op_types_to_quantize=["Conv"],
+                    nodes_to_exclude=raw_input_convs(model, "lidar"))
 
 
 def reduced_precision_model(src: str | Path, dst: str | Path, precision: str, s: int = 2) -> None:

@@ -12,6 +12,7 @@ from lightning_trav_export.__main__ import cli
 from lightning_trav_export.onnx_export import example_inputs, export_checkpoint
 from lightning_trav_export.onnx_validate import (
     parity_check,
+    raw_input_convs,
     reduced_precision_error,
     reduced_precision_model,
 )
@@ -153,7 +154,17 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     init, dq = {t.name: t for t in model.graph.initializer}, {n.output[0]: n for n in model.graph.node
                                                              if n.op_type == "DequantizeLinear"}
     conv_w = [init[dq[n.input[1]].input[1]] for n in model.graph.node if n.op_type == "Conv" and n.input[1] in dq]
-    assert len(conv_w) == ops["Conv"]  # every Conv runs on int8 weights, one scale per output channel
+    # every Conv runs on int8 weights, one scale per output channel, but the LiDAR stem: its input mixes
+    # heights in metres with 0-1 masks, which one uint8 scale cannot hold (export/onnx_validate.py)
+    stem = raw_input_convs(onnx.load(str(small_onnx)), "lidar")
+    assert len(stem) == 1 and len(conv_w) == ops["Conv"] - 1
+    float_convs = [n for n in model.graph.node if n.op_type == "Conv" and n.input[1] not in dq]
+    assert [n.input[0] for n in float_convs] == [n.input[0] for n in onnx.load(str(small_onnx)).graph.node
+                                                 if n.name in stem]
+    # only Conv is quantised: no other op reads an int8 tensor of the graph's weights (the prior's arithmetic
+    # on slopes and heights stays float; Q/DQ pairs elsewhere only round a Conv's own input or output)
+    weight_dq = {n.output[0] for n in model.graph.node if n.op_type == "DequantizeLinear" and n.input[0] in init}
+    assert {n.op_type for n in model.graph.node if weight_dq & set(n.input)} == {"Conv"}
     assert all(len(t.dims) == 1 for t in conv_w) and sum(t.dims[0] > 1 for t in conv_w) >= len(conv_w) - 2
     # uint8 activations (onnxruntime's fast x86 kernels are u8 x s8) and 7-bit weights, so that the int16
     # pair sums of non-VNNI kernels cannot saturate (2 x 255 x 64 < 32767): the same integers on any x86-64
