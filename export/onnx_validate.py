@@ -6,6 +6,7 @@ and never the other way round.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -167,14 +168,33 @@ def reduced_precision_model(src: str | Path, dst: str | Path, precision: str, s:
         raise ValueError(f"precision must be fp16 or int8, got {precision!r}")
 
 
+# The value ranges of the LiDAR channels in metres or radians, for the gate's second batch: random
+# [0, 1] inputs alone passed an int8 copy that erred by 0.60 on real scenes (heights of +-25 m beside
+# 0-1 masks); on this batch it erred by 0.59, and the export of today by 0.016 (0.042 on the scenes).
+GATE_RANGES = {"height": (-25.0, 25.0), "slope": (0.0, math.pi / 2), "dtm": (-25.0, 25.0), "chm": (0.0, 30.0),
+               "ground_slope": (0.0, math.pi / 2), "ground_step": (0.0, 2.0), "ground_roughness": (0.0, 1.0)}
+
+
+def gate_inputs(h: int, w: int, s: int, seed: int, names: list[str]) -> tuple[np.ndarray, ...]:
+    """``example_inputs`` with the LiDAR channels ``names`` in their physical ranges (``GATE_RANGES``; others 0-1)."""
+    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed, channels=len(names)))
+    for j, name in enumerate(names):
+        if name in GATE_RANGES:
+            lo, hi = GATE_RANGES[name]
+            lidar[:, j] = lo + (hi - lo) * lidar[:, j]
+    return image, lidar, start, goal
+
+
 def reduced_precision_error(
     fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2
 ) -> float:
-    """Max |variant - fp32| on traversability for one random h x w batch under onnxruntime."""
+    """Max |variant - fp32| on traversability under onnxruntime, over two h x w batches.
+
+    One of random [0, 1] inputs (``example_inputs``), one with the LiDAR channels in their physical
+    ranges (``gate_inputs``).
+    """
     fp32 = ModelSession(fp32_path)
-    n = len(fp32.meta.lidar_channels)
-    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, s, seed=seed, channels=n))
-    ref = fp32.run(image, lidar, start, goal)["traversability"]
+    channels = list(fp32.meta.lidar_channels)
     # The variant's metadata is written after this measurement: check it as a raw session.
     import onnxruntime as ort
 
@@ -182,6 +202,12 @@ def reduced_precision_error(
 
     sess = ort.InferenceSession(str(variant_path), sess_options=session_options(), providers=["CPUExecutionProvider"])
     names = [i.name for i in sess.get_inputs()]
-    feeds = dict(zip(INPUT_ORDER, (image, lidar, start, goal)))
-    out = sess.run(["traversability"], {k: v for k, v in feeds.items() if k in names})[0]
-    return float(np.abs(out.astype(np.float32) - ref).max())
+    worst = 0.0
+    for batch in ((t.numpy() for t in example_inputs(h, w, s, seed=seed, channels=len(channels))),
+                  gate_inputs(h, w, s, seed, channels)):
+        image, lidar, start, goal = batch
+        ref = fp32.run(image, lidar, start, goal)["traversability"]
+        feeds = dict(zip(INPUT_ORDER, (image, lidar, start, goal)))
+        out = sess.run(["traversability"], {k: v for k, v in feeds.items() if k in names})[0]
+        worst = max(worst, float(np.abs(out.astype(np.float32) - ref).max()))
+    return worst

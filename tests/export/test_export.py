@@ -11,6 +11,8 @@ import torch
 from lightning_trav_export.__main__ import cli
 from lightning_trav_export.onnx_export import example_inputs, export_checkpoint
 from lightning_trav_export.onnx_validate import (
+    GATE_RANGES,
+    gate_inputs,
     parity_check,
     raw_input_convs,
     reduced_precision_error,
@@ -46,13 +48,17 @@ def _torch_vs_onnx(net, sess: ModelSession, h: int, w: int, seed: int) -> tuple[
             float(np.abs(out["path_logits"] - ref["path_logits"].numpy()).max()))
 
 
-def _variant_errors(fp32, variant, h: int, w: int, seed: int) -> tuple[float, float, float]:
-    """(max, mean) |variant - fp32| on traversability and the fp32 map's range, one example batch."""
+def _variant_errors(fp32, variant, h: int, w: int, seed: int, physical: bool = False) -> tuple[float, float, float]:
+    """(max, mean) |variant - fp32| on traversability and the fp32 map's range, one example batch.
+
+    ``physical``: the gate's second batch (LiDAR channels in metres and radians) instead.
+    """
     import onnxruntime as ort
 
     from lightning_trav.runtime.session import session_options
 
-    image, lidar, start, goal = (t.numpy() for t in example_inputs(h, w, 2, seed=seed))
+    batch = gate_inputs(h, w, 2, seed, list(LIDAR_CHANNELS)) if physical else example_inputs(h, w, 2, seed=seed)
+    image, lidar, start, goal = (np.asarray(t) for t in batch)
     ref = ModelSession(fp32).run(image, lidar, start, goal)["traversability"]
     sess = ort.InferenceSession(str(variant), sess_options=session_options(), providers=["CPUExecutionProvider"])
     out = sess.run(["traversability"], {"image": image, "lidar": lidar, "start": start, "goal": goal})[0]
@@ -176,10 +182,24 @@ def test_int8_variant(small_onnx, tmp_path) -> None:
     assert all(w.dtype == np.int8 and int(np.abs(w.astype(np.int16)).max()) <= 64 for w in weights)
     err = reduced_precision_error(small_onnx, q, 2, 48, 64)
     e_max, e_mean, rng = _variant_errors(small_onnx, q, 48, 64, seed=2)
+    p_max = _variant_errors(small_onnx, q, 48, 64, seed=2, physical=True)[0]
+    assert err == pytest.approx(max(e_max, p_max))  # the gate judges the worse of the two batches
     # Measured: see INT8_MEAN (48x64 seed 2, the bench's batch). This trained-like net is int8's worst case (a
     # TravNet trained 30 steps: 0.038 / 0.0036 on AVX-512 and Haswell alike); a broken export's mean is ~0.25.
-    assert rng > 0.5 and err == pytest.approx(e_max)
+    assert rng > 0.5
     assert 0 < e_max and e_mean < INT8_MEAN * rng
+
+
+def test_the_gate_batch_holds_lidar_channels_in_their_units() -> None:
+    # heights in metres and slopes in radians beside 0-1 masks: what the stem's input scale must hold
+    names = list(LIDAR_CHANNELS)
+    _, lidar, _, _ = gate_inputs(48, 64, 2, 2, names)
+    _, unit, _, _ = (t.numpy() for t in example_inputs(48, 64, 2, seed=2))
+    for j, name in enumerate(names):
+        lo, hi = GATE_RANGES.get(name, (0.0, 1.0))
+        assert lo <= lidar[0, j].min() and lidar[0, j].max() <= hi
+        assert np.allclose(lidar[0, j], lo + (hi - lo) * unit[0, j], atol=1e-5)
+    assert lidar[0, names.index("height")].min() < -20 and lidar[0, names.index("height")].max() > 20
 
 
 def test_int8_export_loads_with_the_fp32_metadata(small_ckpt, tmp_path) -> None:
