@@ -2,7 +2,8 @@
 
 The export gate measures the int8 error on random [0, 1] inputs; real LiDAR stacks hold heights in
 metres beside 0-1 masks. This runs ``onboard``'s tiled inference (``predict_scene``) with both models
-on every scene of ``--scenes`` and prints, per scene, max / mean / p99.9 of |T_int8 - T_fp32|, then
+on every scene of ``--scenes`` (``onnx_validate.scene_errors``, what ``export --check-scenes`` gates on)
+and prints, per scene, max / mean / p99.9 of |T_int8 - T_fp32|, then
 both models' CPU time on one ``--tile``^2 tile (T only, 2 intra-op threads, best of 3).
 
     .venv/bin/python benchmarks/int8_scene_error.py --model m.onnx [--int8 m.int8.onnx] --scenes SCENES
@@ -24,7 +25,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lightning_trav.data.scene import META_FILE, load_scene  # noqa: E402
 from lightning_trav.runtime.session import MAP_OUTPUTS, ModelSession  # noqa: E402
 
 
@@ -44,7 +44,7 @@ def tile_cpu_s(session: ModelSession, tile: int, repeat: int = 3) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lightning_trav_deploy.onboard import predict_scene
+    from lightning_trav_export.onnx_validate import scene_errors
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, required=True, help="the fp32 ONNX written by export")
@@ -53,22 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tile", type=int, default=512)
     a = ap.parse_args(argv)
     q_path = a.int8 or a.model.with_name(a.model.stem + ".int8.onnx")
+    per = scene_errors(a.model, q_path, a.scenes)  # the export gate's own measure (export --check-scenes)
+    print(f"{q_path.name} vs {a.model.name} on {len(per)} scenes of {a.scenes}")
+    print(f"  {'scene':<14s} {'max':>8s} {'mean':>9s} {'p99.9':>8s}")
+    for name, e_max, e_mean, e_p in per:
+        print(f"  {name:<14s} {e_max:8.4f} {e_mean:9.2e} {e_p:8.4f}")
+    print(f"  {'all':<14s} {max(e[1] for e in per):8.4f} {float(np.mean([e[2] for e in per])):9.2e}")
     fp32, q = ModelSession(a.model, outputs=MAP_OUTPUTS), ModelSession(q_path, outputs=MAP_OUTPUTS)
-    scenes = sorted(p for p in a.scenes.iterdir() if (p / META_FILE).is_file())
-    if not scenes:
-        print(f"error: {a.scenes}: no prepared scene folder ({META_FILE}) in it", file=sys.stderr)
-        return 2
-    print(f"{q_path.name} vs {a.model.name} on {len(scenes)} scenes of {a.scenes}")
-    print(f"  {'scene':<14s} {'cells':>9s} {'max':>8s} {'mean':>9s} {'p99.9':>8s}")
-    worst = []
-    for p in scenes:
-        scene = load_scene(p)
-        d = np.abs(predict_scene(q, scene, None, None, progress=False) - predict_scene(fp32, scene, None, None,
-                                                                                       progress=False))
-        worst.append((d.max(), d.mean()))
-        print(f"  {p.name:<14s} {d.size:9d} {d.max():8.4f} {d.mean():9.2e} {np.quantile(d, 0.999):8.4f}")
-    e = np.array(worst)
-    print(f"  {'all':<14s} {'':>9s} {e[:, 0].max():8.4f} {e[:, 1].mean():9.2e}")
     tq, tf = tile_cpu_s(q, a.tile), tile_cpu_s(fp32, a.tile)
     print(f"one {a.tile}^2 T-only tile: int8 {tq:.2f} CPU s, fp32 {tf:.2f} CPU s ({tf / tq:.2f}x)")
     return 0

@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-variant-error", type=float, default=None, metavar="E",
                     help="largest max|T difference| vs fp32 for the --fp16/--int8 copy to be written "
                          "(default: 0.05 for fp16, 0.1 for int8)")
+    ap.add_argument("--check-scenes", type=Path, default=None, metavar="SCENES",
+                    help="prepared scenes (a scene folder or a root of them) the --fp16/--int8 copy is also run "
+                         "on, by onboard's tiled inference; the gate judges its worst error there too")
     ap.add_argument("--trusted", action="store_true",
                     help="allow pickled objects in the checkpoint (trusted files only)")
     return ap
@@ -98,7 +101,8 @@ def _run(args: argparse.Namespace) -> int:
         with stage_lines() as stage:
             res = export_checkpoint(args.ckpt, args.out, trusted=args.trusted, opset=args.opset, tile=args.tile,
                                     exporter=args.exporter, g_res=args.g_res, precision=precision,
-                                    variant_max_error=args.max_variant_error, stage=stage)
+                                    variant_max_error=args.max_variant_error, check_scenes=args.check_scenes,
+                                    stage=stage)
     except ExportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

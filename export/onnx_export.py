@@ -20,6 +20,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import onnx
 import torch
 from lightning_trav_export.onnx_validate import (
@@ -28,6 +29,7 @@ from lightning_trav_export.onnx_validate import (
     parity_check,
     reduced_precision_error,
     reduced_precision_model,
+    scene_errors,
 )
 from torch import nn
 
@@ -233,6 +235,7 @@ def export_network(
     calibration: dict | None = None,
     precision: str | None = None,
     variant_max_error: float | None = None,
+    check_scenes: str | Path | None = None,
     parity_atol: float = PARITY_ATOL,
     log=print,
     stage=lambda text: None,
@@ -287,7 +290,7 @@ def export_network(
         limit = variant_max_error if variant_max_error is not None else VARIANT_MAX_ERROR[precision]
         stage(f"writing the {precision} variant and its error vs fp32 ...")
         result.variant_path, result.variant_max_abs_diff = write_reduced_precision(
-            out, model, meta, precision, (ph, pw), log, max_error=limit
+            out, model, meta, precision, (ph, pw), log, max_error=limit, check_scenes=check_scenes
         )
     return result
 
@@ -301,27 +304,40 @@ VARIANT_MAX_ERROR = {"fp16": 0.05, "int8": 0.1}
 
 
 def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, precision: str,
-                            shape: tuple[int, int], log=print, *, max_error: float) -> tuple[Path, float]:
+                            shape: tuple[int, int], log=print, *, max_error: float,
+                            check_scenes: str | Path | None = None) -> tuple[Path, float]:
     """``<out stem>.<precision>.onnx`` beside the fp32 model; its max error vs fp32 is measured and stored.
 
+    The error is the worse of the two example batches (``reduced_precision_error``) and, with
+    ``check_scenes``, of onboard's inference on those prepared scenes (``scene_errors``).
     ExportError (and no variant file; the fp32 model stays) when that error exceeds ``max_error``.
     """
     path = out.with_name(f"{out.stem}.{precision}{out.suffix}")
     with atomic_path(path) as tmp:
         reduced_precision_model(out, tmp, precision, meta.image_scale)
         err = reduced_precision_error(out, tmp, meta.image_scale, *shape)
-        if not err <= max_error:
-            raise ExportError(f"{path}: the {precision} copy's traversability differs from fp32 by up to {err:.3f} "
-                              f"> {max_error:g} at {shape[0]}x{shape[1]}: this network does not quantise well enough "
-                              f"to offer; not written ({out.name} is; use it, or --fp16)")
+        where = f"at {shape[0]}x{shape[1]}"
         red = onnx.load(str(tmp))
         vmeta = ModelMeta(**meta.__dict__)
         vmeta.precision = precision
+        set_metadata(red, vmeta)  # a ModelSession (the scenes' check) needs it
+        onnx.save(red, str(tmp))
+        if check_scenes is not None:
+            per = scene_errors(out, tmp, check_scenes)
+            worst = max(e[1] for e in per)
+            log(f"{precision} variant on {len(per)} scene(s) of {check_scenes}: traversability max|diff| vs fp32 "
+                f"{worst:.2e}, mean {float(np.mean([e[2] for e in per])):.2e}")
+            if worst > err:
+                err, where = worst, f"on the scenes of {check_scenes}"
+        if not err <= max_error:
+            raise ExportError(f"{path}: the {precision} copy's traversability differs from fp32 by up to {err:.3f} "
+                              f"> {max_error:g} {where}: this network does not quantise well enough "
+                              f"to offer; not written ({out.name} is; use it, or --fp16)")
         vmeta.reduced_precision_max_abs_diff = float(err)
         set_metadata(red, vmeta)
         onnx.checker.check_model(red, full_check=True)
         onnx.save(red, str(tmp))
-    log(f"{precision} variant {path.name}: traversability max|diff| vs fp32 {err:.2e} at {shape[0]}x{shape[1]}")
+    log(f"{precision} variant {path.name}: traversability max|diff| vs fp32 {err:.2e} {where}")
     return path, float(err)
 
 

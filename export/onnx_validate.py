@@ -185,6 +185,34 @@ def gate_inputs(h: int, w: int, s: int, seed: int, names: list[str]) -> tuple[np
     return image, lidar, start, goal
 
 
+def scene_errors(fp32_path: str | Path, variant_path: str | Path, scenes: str | Path) -> list[tuple[str, float, ...]]:
+    """Per prepared scene, (name, max, mean, p99.9) of |T_variant - T_fp32| by onboard's tiled inference.
+
+    ``scenes``: one prepared scene folder or a root holding them (InputError when it holds none).
+    """
+    from lightning_trav_deploy.onboard import predict_scene
+
+    from lightning_trav import InputError
+    from lightning_trav.data.scene import META_FILE, load_scene
+    from lightning_trav.runtime.session import MAP_OUTPUTS
+
+    root = Path(scenes)
+    if (root / META_FILE).is_file():
+        dirs = [root]
+    else:
+        dirs = sorted(p for p in root.iterdir() if (p / META_FILE).is_file()) if root.is_dir() else []
+    if not dirs:
+        raise InputError(f"{root}: no prepared scene here (a folder with {META_FILE}, or a root of them)")
+    ref, var = ModelSession(fp32_path, outputs=MAP_OUTPUTS), ModelSession(variant_path, outputs=MAP_OUTPUTS)
+    out = []
+    for d in dirs:
+        scene = load_scene(d)
+        diff = np.abs(predict_scene(var, scene, None, None, progress=False)
+                      - predict_scene(ref, scene, None, None, progress=False))
+        out.append((d.name, float(diff.max()), float(diff.mean()), float(np.quantile(diff, 0.999))))
+    return out
+
+
 def reduced_precision_error(
     fp32_path: str | Path, variant_path: str | Path, s: int, h: int, w: int, seed: int = 2
 ) -> float:

@@ -370,3 +370,31 @@ def test_traversability_only_session_of_the_network(small_onnx) -> None:
     image, lidar, start, goal = (t.numpy() for t in example_inputs(48, 112, 2, seed=3))
     np.testing.assert_array_equal(t_only.traversability(image, lidar), full.run(image, lidar, start, goal)[
         "traversability"])
+
+
+def test_check_scenes_gates_the_variant_on_prepared_scenes(small_ckpt, prepared_scenes, tmp_path, capsys) -> None:
+    # export --check-scenes runs the copy and fp32 on real scene inputs by onboard's tiled inference; the
+    # error recorded (and gated) is the worse of the example batches and the scenes.
+    from lightning_trav_export.onnx_validate import scene_errors
+
+    out = tmp_path / "m.onnx"
+    scene = prepared_scenes / "s03"
+    assert cli(["--ckpt", str(small_ckpt), "--out", str(out), "--tile", "64", "--g-res", "1.0", "--fp16",
+                "--check-scenes", str(scene)]) == 0
+    half = out.with_name("m.fp16.onnx")
+    per = scene_errors(out, half, scene)
+    assert [p[0] for p in per] == ["s03"] and 0 < per[0][1] < 0.05 and 0 < per[0][2] <= per[0][1]
+    recorded = ModelSession(half).meta.reduced_precision_max_abs_diff
+    printed = capsys.readouterr()
+    assert recorded >= per[0][1] and "fp16 variant on 1 scene(s) of" in printed.out + printed.err
+    assert len(scene_errors(out, half, prepared_scenes)) == 4  # a root: every scene under it
+    # a limit below the scenes' error refuses the copy and names where it was measured
+    limit = per[0][1] * 0.5
+    out2 = tmp_path / "n.onnx"
+    rc = cli(["--ckpt", str(small_ckpt), "--out", str(out2), "--tile", "64", "--g-res", "1.0", "--fp16",
+              "--check-scenes", str(scene), "--max-variant-error", f"{limit:.3g}"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error:")]
+    assert rc != 0 and len(err) == 1 and "n.fp16.onnx" in err[0] and "not written" in err[0]
+    assert not out2.with_name("n.fp16.onnx").exists()
+    with pytest.raises(InputError, match="no prepared scene"):
+        scene_errors(out, half, tmp_path)
