@@ -247,10 +247,10 @@ class Replanner:
         goal through the ROS 2 node: 1.2 s against 0.5 s for the next ones), and its first obstacle
         the field repair's. The node calls it before it creates its publishers and subscriptions
         (run beside them, it delayed their discovery by ~2.4 s in 3 of 5 starts, and a goal that
-        came meanwhile still waited for it). Plans with this planner's settings (mode, K, weights) a cold plan, a
-        pose replan on the cached field, an obstacle repair and the waypoints of a route, on a
-        48 x 48 map with a wall, in a throwaway cache, then pages in this map's search arrays
-        (:meth:`PlanCache.prepare`): the planner's costmap, pose, goal and field are left alone.
+        came meanwhile still waited for it). Plans with this planner's settings (mode, K, weights)
+        a cold plan, a pose replan on the cached field, an obstacle repair and the waypoints of a
+        route, on a 48 x 48 map with a wall, in a throwaway cache, then pages in this map's search
+        arrays (:meth:`PlanCache.prepare`): the planner's costmap, pose, goal and field are left alone.
         """
         t0 = time.perf_counter()
         n = 48

@@ -320,9 +320,9 @@ def write_reduced_precision(out: Path, model: onnx.ModelProto, meta: ModelMeta, 
         red = onnx.load(str(tmp))
         vmeta = ModelMeta(**meta.__dict__)
         vmeta.precision = precision
-        set_metadata(red, vmeta)  # a ModelSession (the scenes' check) needs it
-        onnx.save(red, str(tmp))
         if check_scenes is not None:
+            set_metadata(red, vmeta)  # the scenes' check opens it as a ModelSession, which needs it
+            onnx.save(red, str(tmp))
             per = scene_errors(out, tmp, check_scenes)
             worst = max(e[1] for e in per)
             log(f"{precision} variant on {len(per)} scene(s) of {check_scenes}: traversability max|diff| vs fp32 "

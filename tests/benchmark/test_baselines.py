@@ -28,7 +28,8 @@ from lightning_trav.benchmark.baselines import (
 from lightning_trav.data.channels import LIDAR_CHANNELS
 from lightning_trav.data.scene import load_scene
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import PlannerSettings, astar, cells_to_world
+from lightning_trav.planning import PlannerSettings
+from tests.helpers.drives import optimal_drives
 
 
 def test_horn_slope_of_a_plane():
@@ -121,13 +122,7 @@ def _site(seed: int, true_w: np.ndarray, n_traj: int = 6, size: int = 40) -> Sit
     feats = np.stack(feats).astype(np.float32)
     grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, size, size)
     cost = blend(feats, true_w)
-    trajs = []
-    while len(trajs) < n_traj:
-        a, b = rng.integers(2, size - 2, size=(2, 2))
-        if np.hypot(*(a - b)) < size * 0.6:
-            continue
-        p = astar(cost, tuple(a), tuple(b), length_weight=0.05)
-        trajs.append({"id": f"t{len(trajs)}", "xy": cells_to_world(grid, p.cells)})
+    trajs = optimal_drives(cost, grid, n_traj, rng, 0.05)
     return SiteTrajectories(f"site{seed}", feats, grid, trajs)
 
 

@@ -13,9 +13,10 @@ from lightning_trav import InputError
 from lightning_trav.benchmark.baselines import SiteTrajectories
 from lightning_trav.benchmark.calibrate import calibration_grid, tune_calibration
 from lightning_trav.geo.grid import SceneGrid
-from lightning_trav.planning import DEFAULTS, PlannerSettings, astar, cells_to_world
+from lightning_trav.planning import DEFAULTS, PlannerSettings
 from lightning_trav.runtime.calibration import IDENTITY, Calibration
 from lightning_trav.runtime.constraints import cost_from_traversability
+from tests.helpers.drives import optimal_drives
 
 T = np.array([[0.0, 1e-8, 0.25], [0.5, 0.9, 1.0]], np.float32)
 
@@ -70,13 +71,7 @@ def _scene(seed: int, true: Calibration, n_traj: int = 6, size: int = 40) -> Sit
     t = ((f - f.min()) / np.ptp(f)).astype(np.float32)
     grid = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, size, size)
     cost = cost_from_traversability(t, true)
-    trajs = []
-    while len(trajs) < n_traj:
-        a, b = rng.integers(2, size - 2, size=(2, 2))
-        if np.hypot(*(a - b)) < size * 0.6:
-            continue
-        p = astar(cost, tuple(a), tuple(b), length_weight=true.planner_length_weight(DEFAULTS.length_weight))
-        trajs.append({"id": f"t{len(trajs)}", "xy": cells_to_world(grid, p.cells)})
+    trajs = optimal_drives(cost, grid, n_traj, rng, true.planner_length_weight(DEFAULTS.length_weight))
     return SiteTrajectories(f"s{seed}", t[None], grid, trajs)
 
 
