@@ -8,13 +8,16 @@ Memory: peak RSS rise over the stage (sampled every 2 ms; numba's allocations by
 tracemalloc), with the search's own arrays stated beside.
 
 Replanning (K = 4, distinct mode): per --replan-sizes, on the ROS 2 node's benchmark map, CPU
-and wall time of a cold plan (a fresh session), a new goal in a session that planned to another
-goal before (buffers kept, field new), a warm replan with the pose moved 10 % along the best
-route (same goal: the PlanCache's field serves) and a warm replan after a lethal obstacle on
-the best route, beside scipy's compiled whole-map Dijkstra from the goal on the same map (whose
-cost the best route must equal) and the planner of commit --ref-rev (imported from a temporary
-copy of its lightning_trav/planning, with its own PlanCache primed alike) on the same inputs,
-with checks that both return the same routes and costs.
+(every thread of the process) and wall time of a cold plan (a fresh session), a new goal in a
+session that planned to another goal before (buffers kept, field new), a warm replan with the
+pose moved 10 % along the best route (same goal: the PlanCache's field serves) and a warm
+replan after a lethal obstacle on the best route, beside scipy's compiled whole-map Dijkstra
+from the goal on the same map (whose cost the best route must equal) and the planner of commit
+--ref-rev (imported from a temporary copy of its lightning_trav/planning, with its own
+PlanCache primed alike) on the same inputs, with checks that both return the same routes and
+costs (on a map whose alternatives are pooled, ours differ by design: both sets of route costs
+are printed). Ratios: ours/scipy is our wall time over scipy's CPU time, ref/ours the
+reference's wall time over ours.
 
     .venv/bin/python benchmarks/bench_planner.py [--size 1024] [--repeat 3] [--seeds 0 1]
     .venv/bin/python benchmarks/bench_planner.py --replan-only [--replan-sizes 1024 4096]
@@ -232,18 +235,20 @@ def reference_planning(rev: str):
 
 
 def timed(fn, repeat: int, before=None):
-    """(best CPU s of this thread, best wall s, last result); ``before`` runs untimed ahead of each try.
+    """(best CPU s of the process, best wall s, last result); ``before`` runs untimed ahead of each try.
 
-    The planners' kernels run in the calling thread, so its CPU time is what a replan costs when
-    the shared machine is not oversubscribed; the wall time shows the load on top.
+    The process's CPU time counts every thread: on a map whose alternatives are pooled the
+    planner searches them in a second thread beside the exact field, so the wall time is what
+    the robot waits for and the CPU time what both cores spent (on a loaded machine the wall
+    time shows the load on top).
     """
     cpu, wall, out = math.inf, math.inf, None
     for _ in range(repeat):
         if before is not None:
             before()
-        t, tc = time.perf_counter(), time.thread_time()
+        t, tc = time.perf_counter(), time.process_time()
         out = fn()
-        cpu = min(cpu, time.thread_time() - tc)
+        cpu = min(cpu, time.process_time() - tc)
         wall = min(wall, time.perf_counter() - t)
     return cpu, wall, out
 
@@ -318,8 +323,8 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
         graph = grid_csr(cost)
         scipy_of[key] = timed(lambda graph=graph: sp_dijkstra(graph, indices=t[0] * n + t[1]), rep)
     ref_name = "ref " + (REF_REV_USED[0] if ref is not None else "-")
-    print(f"  {'':<34s} {'ours cpu':>8s} {'wall':>6s} {ref_name + ' cpu':>13s} {'scipy cpu':>9s} {'wall':>6s}"
-          f" {'ours/scipy':>10s} {'ref/ours':>8s}  checks")
+    print(f"  {'':<34s} {'ours cpu':>8s} {'wall':>6s} {ref_name + ' cpu':>13s} {'wall':>6s} {'scipy cpu':>9s}"
+          f" {'wall':>6s} {'ours/scipy':>10s} {'ref/ours':>8s}  checks")
     for name, (cost, start, cpu, wall, routes) in ours.items():
         sc_cpu, sc_wall, dist = scipy_of["blocked" if cost is blocked else "free"]
         exact = float(dist[start[0] * n + start[1]])
@@ -327,14 +332,16 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
         if name != COLD:
             cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
             checks.append(f"cached = cold: {same_routes(routes, cold)}")
-        ref_cpu = ratio = ""
+        ref_cpu = ref_wall = ratio = ""
         if theirs is not None:
-            rc = theirs[name][2]
-            ref_cpu, ratio = f"{rc:13.3f}", f"{rc / cpu:8.2f}"
-            rr_ = theirs[name][4]
+            rc, rw, rr_ = theirs[name][2], theirs[name][3], theirs[name][4]
+            ref_cpu, ref_wall, ratio = f"{rc:13.3f}", f"{rw:6.2f}", f"{rw / wall:8.2f}"
             checks.append(f"= ref: routes {same_routes(routes, rr_)}, costs {same_costs(routes, rr_)}")
-        print(f"  {name:<34s} {cpu:8.3f} {wall:6.2f} {ref_cpu:>13s} {sc_cpu:9.3f} {sc_wall:6.2f}"
-              f" {cpu / sc_cpu:10.2f} {ratio:>8s}  {'; '.join(checks)}")
+        print(f"  {name:<34s} {cpu:8.3f} {wall:6.2f} {ref_cpu:>13s} {ref_wall:>6s} {sc_cpu:9.3f} {sc_wall:6.2f}"
+              f" {wall / sc_cpu:10.2f} {ratio:>8s}  {'; '.join(checks)}")
+        costs = " / ".join(f"{r.cost:.1f}" for r in routes)
+        ref_costs = " / ".join(f"{r.cost:.1f}" for r in theirs[name][4]) if theirs is not None else "-"
+        print(f"  {'':<34s} route costs: ours {costs}; ref {ref_costs}")
 
 
 def main(argv: list[str] | None = None) -> int:

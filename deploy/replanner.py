@@ -21,6 +21,7 @@ from lightning_trav.geo.crs import linear_unit_to_metres, transformer
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.planning import DEFAULTS, NoPathFound, PlanCache, PlannerSettings, plan_with, snap_to_traversable
 from lightning_trav.planning.metrics import path_length
+from lightning_trav.planning.pooled_grid import pool_factor
 
 DEFAULT_SPACING_M = 10.0  # waypoint spacing along a route
 
@@ -249,20 +250,24 @@ class Replanner:
         (run beside them, it delayed their discovery by ~2.4 s in 3 of 5 starts, and a goal that
         came meanwhile still waited for it). Plans with this planner's settings (mode, K, weights)
         a cold plan, a pose replan on the cached field, an obstacle repair and the waypoints of a
-        route, on a 48 x 48 map with a wall, in a throwaway cache, then pages in this map's search
-        arrays (:meth:`PlanCache.prepare`): the planner's costmap, pose, goal and field are left alone.
+        route, on a 48 x 48 map with a wall (pooled too when this map's alternatives are), in a
+        throwaway cache, then pages in this map's search arrays (:meth:`PlanCache.prepare`): the
+        planner's costmap, pose, goal and field are left alone.
         """
         t0 = time.perf_counter()
         n = 48
         cost = np.full((n, n), 0.3)
         cost[8:40, 22:26] = self.lethal  # a wall: the distinct mode finds a route on each side
         cache = PlanCache()
+        settings = self.settings
+        if pool_factor(self.cost.shape, settings.alt_cells) > 1:  # this map's alternatives are pooled: so these
+            settings = replace(settings, alt_cells=(n // 2) ** 2)
         start, goal = (n - 3, 2), (2, n - 3)
-        best = plan_with(cost, start, goal, self.settings, cache=cache)[0].cells
-        plan_with(cost, tuple(int(v) for v in best[3]), goal, self.settings, cache=cache)  # the cached field
+        best = plan_with(cost, start, goal, settings, cache=cache)[0].cells
+        plan_with(cost, tuple(int(v) for v in best[3]), goal, settings, cache=cache)  # the cached field
         r, c = (int(v) for v in best[len(best) // 2])
         cost[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = self.lethal  # an obstacle: the field repair
-        cells = plan_with(cost, start, goal, self.settings, cache=cache)[0].cells
+        cells = plan_with(cost, start, goal, settings, cache=cache)[0].cells
         grid = replace(self.grid, width=n, height=n)
         route_waypoints(cells, grid, self.spacing_m, self.utm_crs, cost=cost, lethal=self.lethal)
         self.cache.prepare(self.cost.shape)  # the search arrays of this map, paged in before the first plan

@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"cost at or above which a cell is impassable (default {d.lethal})")
     p.add_argument("--snap-radius", type=float, default=d.snap_radius_m,
                    help=f"metres an endpoint may move to the nearest traversable cell (default {d.snap_radius_m:g})")
+    p.add_argument("--alt-cells", type=int, default=d.alt_cells,
+                   help=f"distinct mode: on a costmap of more cells, alternatives are searched on it pooled to at most "
+                   f"this many (default {d.alt_cells}; the cheapest route is always exact)")
     p.add_argument("--tune-split", default="train",
                    help="split whose trajectories tune the geometric weights: each site on its own scenes there, "
                    "a site without any on all of them ('global'); evaluated scenes are never read (default train)")
@@ -141,7 +144,7 @@ def main(args: argparse.Namespace) -> int:
     constraints = constraints_from_args(args, base)
     length_weight = args.length_weight if args.length_weight is not None else DEFAULTS.length_weight
     settings = PlannerSettings(k=args.k, mode=args.mode, length_weight=length_weight, lethal=args.lethal,
-                               snap_radius_m=args.snap_radius)
+                               snap_radius_m=args.snap_radius, alt_cells=args.alt_cells)
     config = RunConfig(settings=settings, constraints=constraints, sweep_step=args.sweep_step, tune_k=args.tune_k,
                        figures=not args.no_figures, progress=not args.no_progress,
                        endpoint_radius_m=args.corridor_radius, corridor_frechet_m=args.corridor_frechet,

@@ -26,11 +26,21 @@ the plain field outside by the least excess over the region's boundary, is only 
 there for regions of 4 k to 250 k cells (a boundary cell beside the goal enters it across the
 band, paying the cone alone) and saves 3 % of the expansions. The shared stretch's penalty is a
 joint property of terrain and penalty that only a penalised field over the map would bound.
+
+On a large map (more than ``alt_cells`` cells: 4096^2 corner to corner, each penalised search
+settles 26-28 % of the map, 2-2.7 s here) the alternatives are searched on the map pooled into
+``p x p`` blocks (:mod:`pooled_grid`), by this same function with every length divided by ``p``,
+in a second thread while the exact field of the full map is computed. Each pooled route is then
+re-optimised on TRUE costs inside a corridor round its blocks at full resolution and kept if it
+passes the criterion and the stretch bound there. The optimum is never pooled: it is traced in
+the exact field, bit for bit the route an unpooled plan returns. One more pooled route than
+needed is searched, because the pooled optimum usually refines back onto the exact one.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
@@ -46,6 +56,7 @@ from lightning_trav.planning.grid_search import (
 )
 from lightning_trav.planning.path import GridPath, path_cost, traversal_weights
 from lightning_trav.planning.plan_cache import PlanCache
+from lightning_trav.planning.pooled_grid import block_centres, pool_factor, pooled_costs
 from lightning_trav.planning.settings import DEFAULTS
 
 
@@ -139,20 +150,47 @@ def _tighten(h, g, pos, touched, nt, total):
             h[v] = max(h[v], total - g[v])
 
 
-def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray:
-    """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``."""
-    if radius <= 0:
-        return cells
+def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray | None:
+    """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``; None if none there."""
     corridor = cache.corridor.reshape(shape)
     _stamp_penalty(corridor, cells[:, 0], cells[:, 1], radius + 1.0)  # > 0 within radius + 1
     g, parent, _ = run_search(
         w, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
         allow=cache.corridor, space=cache.space,
     )
-    out = cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else cells
+    out = cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else None
     cache.space.reset()
     _clear_around(corridor, cells[:, 0], cells[:, 1], radius + 1.0)
     return out
+
+
+def _pooled_routes(c, s, t, p, k, kw, cache) -> list[GridPath]:
+    """The distinct mode on the map pooled into ``p x p`` blocks (lengths in blocks), ``k`` routes."""
+    pooled = pooled_costs(c, p, kw["lethal"], (s, t))
+    scaled = {**kw, "buffer": kw["buffer"] / p, "penalty_radius": kw["penalty_radius"] / p,
+              "refine_radius": kw["refine_radius"] / p}
+    return distinct_alternatives(pooled, (s[0] // p, s[1] // p), (t[0] // p, t[1] // p), k, cache=cache,
+                                 alt_cells=pooled.size, **scaled)
+
+
+def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw, cache):
+    """``kept`` (the exact optimum) and, in cost order, the pooled routes brought to full resolution.
+
+    Each is re-optimised on TRUE costs inside a corridor round its blocks (``refine`` cells
+    beyond them) and kept if it is distinct from those kept before and within the stretch limit.
+    """
+    found = []
+    for route in coarse:
+        cells = _refine(w, c.shape, block_centres(route.cells, p, c.shape), si, ti, to_goal, hmax, refine + p - 1,
+                        kw["length_weight"], cache)
+        if cells is not None:
+            found.append(GridPath(cells, path_cost(c, cells, length_weight=kw["length_weight"], lethal=kw["lethal"])))
+    for route in sorted(found, key=lambda r: r.cost):
+        if len(kept) == k or route.cost > limit:
+            break
+        if _distinct_from(kept, route.cells, buffer, max_overlap):
+            kept.append(route)
+    return kept
 
 
 def distinct_alternatives(
@@ -170,6 +208,7 @@ def distinct_alternatives(
     penalty_radius: float | None = DEFAULTS.penalty_radius,
     tries: int = DEFAULTS.tries,
     refine_radius: float | None = DEFAULTS.refine_radius,
+    alt_cells: int = DEFAULTS.alt_cells,
     cache: PlanCache | None = None,
 ) -> list[GridPath]:
     """Up to ``k`` routes, the optimum first, pairwise distinct and each competitive.
@@ -183,7 +222,10 @@ def distinct_alternatives(
     a corridor of ``refine_radius`` cells around it (default ``buffer`` / 2), which undoes the
     penalty's push away from the shared ends. Fewer than ``k`` routes means no further
     competitive distinct route was found. Routes come in increasing TRUE (unpenalised) cost,
-    which ``GridPath.cost`` holds. ``cache``: a :class:`PlanCache` kept across replans (same
+    which ``GridPath.cost`` holds. On a map of more than ``alt_cells`` cells the alternatives
+    are searched on the map pooled into blocks (:mod:`pooled_grid`), in a second thread while
+    the exact field is computed, then brought to full resolution; the optimum never is pooled.
+    ``cache``: a :class:`PlanCache` kept across replans (same
     routes as without it, faster towards a goal already planned for).
     """
     c = check_costmap(cost, length_weight)
@@ -197,8 +239,19 @@ def distinct_alternatives(
     if not (w[si] < np.inf and w[ti] < np.inf) or k < 1:
         return []
     cache = PlanCache(margin=0.0) if cache is None else cache  # one plan: no wider field to keep
+    p = pool_factor(c.shape, alt_cells)
+    pooled = None
+    if p > 1 and k > 1 and s != t:
+        kw = {"length_weight": length_weight, "lethal": lethal, "max_overlap": max_overlap,
+              "max_stretch": max_stretch, "penalty": penalty, "tries": tries, "buffer": buffer,
+              "penalty_radius": radius, "refine_radius": refine}
+        # One more than needed: the pooled optimum usually refines back onto the exact one.
+        pool = ThreadPoolExecutor(1)
+        pooled = pool.submit(_pooled_routes, c, s, t, p, k + 1, kw, cache.pooled())
+        pool.shutdown(wait=False)
     # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
     to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch)
+    coarse = pooled.result() if pooled is not None else None  # waited for even when the goal is out of reach
     if not np.isfinite(to_goal[si]):
         return []
     best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)
@@ -206,6 +259,9 @@ def distinct_alternatives(
     if si == ti:
         return kept
     limit = (1.0 + max_stretch) * kept[0].cost
+    if coarse is not None:
+        return _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw,
+                            cache)
     bump = cache.bump.reshape(c.shape)
     _stamp_penalty(bump, best[:, 0], best[:, 1], radius)
     strength = penalty
@@ -226,9 +282,12 @@ def distinct_alternatives(
             space.reset()
             if not found:
                 break
-            refined = _refine(w, c.shape, raw, si, ti, to_goal, hmax, refine, length_weight, cache)
+            refined = raw
+            if refine > 0:
+                refined = _refine(w, c.shape, raw, si, ti, to_goal, hmax, refine, length_weight, cache)
             # The refined route is cheaper but may slide back towards a kept one: then try the raw.
-            cells = next((r for r in (refined, raw) if _distinct_from(kept, r, buffer, max_overlap)), None)
+            candidates = (r for r in (refined, raw) if r is not None)
+            cells = next((r for r in candidates if _distinct_from(kept, r, buffer, max_overlap)), None)
             if cells is None:
                 strength *= 2.0
                 left -= 1

@@ -111,6 +111,7 @@ class PlanCache:
         self._field: np.ndarray | None = None
         self._tree: np.ndarray | None = None
         self._bound = -np.inf
+        self._pooled: PlanCache | None = None
         self.hits = 0
         self.misses = 0
         self.repairs = 0
@@ -144,6 +145,12 @@ class PlanCache:
             self._field = np.full(n, np.inf)
             self._tree = np.full(n, -1, dtype=np.int32)
             self._w = np.full(n, np.inf)
+
+    def pooled(self) -> PlanCache:
+        """The cache of the pooled grid the distinct mode searches alternatives on (a large map's)."""
+        if self._pooled is None:
+            self._pooled = PlanCache(self.margin)
+        return self._pooled
 
     def goal_field(
         self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float

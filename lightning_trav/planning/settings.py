@@ -33,6 +33,7 @@ class PlannerSettings:
     penalty_radius: float | None = None  # cells the penalty decays over (None: 2 x buffer)
     tries: int = 4  # penalty doublings before giving up on another route
     refine_radius: float | None = None  # corridor (cells) of the re-optimisation (None: buffer / 2)
+    alt_cells: int = 2_000_000  # larger maps: alternatives searched on the map pooled to at most this many cells
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -43,6 +44,8 @@ class PlannerSettings:
             raise InputError(f"planner length_weight: must be finite and >= 0, got {self.length_weight}")
         if not self.lethal > 0:
             raise InputError(f"planner lethal: must be > 0, got {self.lethal}")
+        if not (isinstance(self.alt_cells, int) and self.alt_cells >= 1):
+            raise InputError(f"planner alt_cells: need at least one cell, got {self.alt_cells}")
         if not (math.isfinite(self.snap_radius_m) and self.snap_radius_m >= 0):
             raise InputError(f"planner snap_radius_m: must be a number of metres >= 0, got {self.snap_radius_m}")
 
@@ -54,7 +57,8 @@ class PlannerSettings:
         """Keywords of ``distinct_alternatives`` (the search's and the distinct criterion's)."""
         return {**self.search_kw(), "buffer": self.buffer, "max_overlap": self.max_overlap,
                 "max_stretch": self.max_stretch, "penalty": self.penalty, "penalty_radius": self.penalty_radius,
-                "tries": self.tries, "refine_radius": self.refine_radius}
+                "tries": self.tries, "refine_radius": self.refine_radius,
+                "alt_cells": self.alt_cells}
 
     def mode_kw(self) -> dict:
         """Keywords of ``plan_routes`` in this settings' mode."""

@@ -48,7 +48,7 @@ def test_plan_with_is_plan_routes_with_the_settings() -> None:
 
 
 @pytest.mark.parametrize("bad", [{"mode": "fast"}, {"k": 0}, {"length_weight": -1.0}, {"lethal": 0.0},
-                                 {"snap_radius_m": float("nan")}])
+                                 {"snap_radius_m": float("nan")}, {"alt_cells": 0}, {"alt_cells": 2.5e6}])
 def test_bad_settings_are_input_errors(bad) -> None:
     with pytest.raises(InputError):
         PlannerSettings(**bad)
