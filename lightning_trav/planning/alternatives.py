@@ -150,13 +150,16 @@ def _tighten(h, g, pos, touched, nt, total):
             h[v] = max(h[v], total - g[v])
 
 
-def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache) -> np.ndarray | None:
-    """The cheapest route (true costs) inside the ``radius`` corridor around ``cells``; None if none there."""
+def _refine(w, shape, cells, si, ti, to_goal, hmax, radius, length_weight, cache, bump=None, strength=0.0):
+    """The cheapest route inside the ``radius`` corridor around ``cells``; None if none there.
+
+    On TRUE costs, or on ``w + strength * bump`` when a penalty ``bump`` is given.
+    """
     corridor = cache.corridor.reshape(shape)
     _stamp_penalty(corridor, cells[:, 0], cells[:, 1], radius + 1.0)  # > 0 within radius + 1
     g, parent, _ = run_search(
         w, shape, si, ti, length_weight=length_weight, hmode=H_FIELD, hfield=to_goal, hmax=hmax,
-        allow=cache.corridor, space=cache.space,
+        allow=cache.corridor, space=cache.space, bump=bump, strength=strength,
     )
     out = cells_of(_trace(parent, si, ti), shape[1]) if np.isfinite(g[ti]) else None
     cache.space.reset()
@@ -174,23 +177,39 @@ def _pooled_routes(c, s, t, p, k, kw, cache) -> list[GridPath]:
 
 
 def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw, cache):
-    """``kept`` (the exact optimum) and, in cost order, the pooled routes brought to full resolution.
+    """``kept`` (the exact optimum) and the pooled routes brought to full resolution, in the pooled order.
 
-    Each is re-optimised on TRUE costs inside a corridor round its blocks (``refine`` cells
-    beyond them) and kept if it is distinct from those kept before and within the stretch limit.
+    As a penalised route of the unpooled loop: each is re-optimised on TRUE costs inside a
+    corridor round its blocks (``refine`` cells beyond them; skipped when ``refine`` is 0) and, if
+    that slides back onto a kept route, on the penalised costs (the penalty stamped round the
+    routes kept so far) inside the blocks' own corridor; the first that passes the criterion is
+    kept if it is within the stretch limit.
     """
-    found = []
-    for route in coarse:
-        cells = _refine(w, c.shape, block_centres(route.cells, p, c.shape), si, ti, to_goal, hmax, refine + p - 1,
-                        kw["length_weight"], cache)
-        if cells is not None:
-            found.append(GridPath(cells, path_cost(c, cells, length_weight=kw["length_weight"], lethal=kw["lethal"])))
-    for route in sorted(found, key=lambda r: r.cost):
-        if len(kept) == k or route.cost > limit:
-            break
-        if _distinct_from(kept, route.cells, buffer, max_overlap):
-            kept.append(route)
-    return kept
+    lw, lethal, radius = kw["length_weight"], kw["lethal"], kw["penalty_radius"]
+    bump = cache.bump.reshape(c.shape)
+    for path in kept:
+        _stamp_penalty(bump, path.cells[:, 0], path.cells[:, 1], radius)
+    try:
+        for route in coarse:
+            if len(kept) == k:
+                break
+            centres = block_centres(route.cells, p, c.shape)
+            tries = [(refine + p - 1, None)] if refine > 0 else []
+            tries.append((p - 1, cache.bump))
+            for corridor, pen in tries:
+                cells = _refine(w, c.shape, centres, si, ti, to_goal, hmax, corridor, lw, cache, pen, kw["penalty"])
+                if cells is not None and _distinct_from(kept, cells, buffer, max_overlap):
+                    break
+            else:
+                continue
+            cost = path_cost(c, cells, length_weight=lw, lethal=lethal)
+            if cost <= limit:
+                kept.append(GridPath(cells, cost))
+                _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
+    finally:  # the penalty buffer goes back all 0
+        for path in kept:
+            _clear_around(bump, path.cells[:, 0], path.cells[:, 1], radius)
+    return sorted(kept, key=lambda r: r.cost)
 
 
 def distinct_alternatives(
