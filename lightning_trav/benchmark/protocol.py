@@ -24,6 +24,7 @@ the row's ``status``, never raised.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -197,8 +198,9 @@ def endpoint_cell(
 
 # The fill (see fill_candidates): the distinct planner's penalised re-planning with its criteria
 # lifted: a 2-cell buffer, any overlap, any route up to twice the optimum's cost, no
-# re-optimisation (which would pull each detour back onto the optimum).
-FILL_PLANNER = {"buffer": 2.0, "max_overlap": 1.0, "max_stretch": 1.0, "refine_radius": 0.0}
+# re-optimisation (which would pull each detour back onto the optimum), never on a pooled map
+# (detours a few cells apart are finer than its blocks).
+FILL_PLANNER = {"buffer": 2.0, "max_overlap": 1.0, "max_stretch": 1.0, "refine_radius": 0.0, "alt_cells": sys.maxsize}
 
 
 def fill_candidates(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -147,6 +148,9 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
     costs = r.candidate_plan_cost
     assert costs[0] == min(costs) and costs[1:] == sorted(costs[1:])
     assert r.d_frechet_1_m == r.candidate_d_frechet_m[0] and r.d_frechet_m == min(r.candidate_d_frechet_m)
+    # On a map whose alternatives are pooled the fill is not: its detours are a few cells apart.
+    pooled = evaluate_trajectory(cost, grid, {"id": "t", "xy": xy}, replace(settings, alt_cells=50))
+    assert [c.tobytes() for c in pooled.candidates[1:]] == [c.tobytes() for c in r.candidates[1:]]
 
 
 def test_tuning_on_another_scenes_folder(tmp_path, prepared_scenes, monkeypatch):
