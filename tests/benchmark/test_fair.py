@@ -13,15 +13,16 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter
 
 from lightning_trav.benchmark import runner
 from lightning_trav.benchmark.cli import cli
-from lightning_trav.benchmark.protocol import evaluate_trajectory
+from lightning_trav.benchmark.protocol import FILL_PLANNER, evaluate_trajectory, fill_candidates
 from lightning_trav.data.scene import load_scene
 from lightning_trav.data.training.splits import split_ids
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import resample_by_arclength
-from lightning_trav.planning import PlannerSettings, frechet, plan_routes
+from lightning_trav.planning import PlannerSettings, distinct_alternatives, frechet, plan_routes
 
 FAST = ("--sweep-step", "0.5")  # 21 weightings instead of 126: the tests check what is read, not the optimum
 
@@ -148,9 +149,24 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
     costs = r.candidate_plan_cost
     assert costs[0] == min(costs) and costs[1:] == sorted(costs[1:])
     assert r.d_frechet_1_m == r.candidate_d_frechet_m[0] and r.d_frechet_m == min(r.candidate_d_frechet_m)
-    # On a map whose alternatives are pooled the fill is not: its detours are a few cells apart.
-    pooled = evaluate_trajectory(cost, grid, {"id": "t", "xy": xy}, replace(settings, alt_cells=50))
-    assert [c.tobytes() for c in pooled.candidates[1:]] == [c.tobytes() for c in r.candidates[1:]]
+
+
+def test_the_fill_is_never_pooled():
+    """Detours a few cells apart are finer than a block: the fill plans them unpooled on any map."""
+    rng = np.random.default_rng(0)
+    cost = gaussian_filter(rng.random((90, 90)), 4).astype(np.float32)
+    cost = 0.9 * (cost - cost.min()) / (cost.max() - cost.min())
+    start, goal = (3, 3), (86, 86)
+    best = plan_routes(cost, start, goal, k=1)
+    settings = PlannerSettings(k=4)
+    filled = fill_candidates(cost, start, goal, best, settings)
+    assert len(filled) == 4
+    pooled = fill_candidates(cost, start, goal, best, replace(settings, alt_cells=400))
+    assert [p.cells.tobytes() for p in pooled] == [p.cells.tobytes() for p in filled]
+    # What pooling would have given instead (the test's own check that it makes a difference).
+    fill = {**settings.distinct_kw(), **FILL_PLANNER, "alt_cells": 400}
+    assert [p.cells.tobytes() for p in distinct_alternatives(cost, start, goal, 5, **fill)[1:4]] != [
+        p.cells.tobytes() for p in filled[1:]]
 
 
 def test_tuning_on_another_scenes_folder(tmp_path, prepared_scenes, monkeypatch):
