@@ -176,6 +176,13 @@ def _pooled_routes(c, s, t, p, k, kw, cache) -> list[GridPath]:
                                  alt_cells=pooled.size, **scaled)
 
 
+def _pooled_job(c, s, t, p, k, kw, cache) -> list[GridPath]:
+    """The second thread's work: the map's search buffers (paged in while the field is computed), the pooled routes."""
+    if cache.buffers(c.shape):
+        cache.page_in()
+    return _pooled_routes(c, s, t, p, k, kw, cache.pooled())
+
+
 def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw, cache):
     """``kept`` (the exact optimum) and the pooled routes brought to full resolution, in the pooled order.
 
@@ -266,11 +273,12 @@ def distinct_alternatives(
               "penalty_radius": radius, "refine_radius": refine}
         # One more than needed: the pooled optimum usually refines back onto the exact one.
         pool = ThreadPoolExecutor(1)
-        pooled = pool.submit(_pooled_routes, c, s, t, p, k + 1, kw, cache.pooled())
+        pooled = pool.submit(_pooled_job, c, s, t, p, k + 1, kw, cache)
         pool.shutdown(wait=False)
     # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
     to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch)
     coarse = pooled.result() if pooled is not None else None  # waited for even when the goal is out of reach
+    cache.buffers(c.shape)  # made by the pooled job when there was one
     if not np.isfinite(to_goal[si]):
         return []
     best = cells_of(_trace(tree, ti, si)[::-1].copy(), width)

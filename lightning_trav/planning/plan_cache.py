@@ -99,7 +99,8 @@ class PlanCache:
         # The field is settled (1 + margin) x further than a cold plan needs, so that an obstacle
         # that lengthens the route by up to that much is repaired, not recomputed.
         self.margin = float(margin)
-        self.shape: tuple[int, int] | None = None
+        self.shape: tuple[int, int] | None = None  # the search buffers' grid
+        self._field_shape: tuple[int, int] | None = None  # the field's
         self.space: SearchSpace | None = None
         self.bump: np.ndarray | None = None  # penalty around kept routes, all 0 between plans
         self.corridor: np.ndarray | None = None  # refinement corridor, all 0 between plans
@@ -116,15 +117,27 @@ class PlanCache:
         self.misses = 0
         self.repairs = 0
 
-    def buffers(self, shape: tuple[int, int]) -> None:
-        """Make ``space``, ``bump``, ``corridor`` and ``sharp`` fit ``shape`` (a new shape drops the field)."""
-        if self.shape != shape:
-            self.shape = shape
-            self.space = SearchSpace(shape)
-            self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
-            self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
-            self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
-            self._mark = self._cells = None  # made by the first repair
+    def buffers(self, shape: tuple[int, int]) -> bool:
+        """Make ``space``, ``bump``, ``corridor`` and ``sharp`` fit ``shape``; True when they were made anew.
+
+        The field has a shape of its own (:meth:`goal_field` drops it on a new one), so that a
+        second thread can make these while the field is computed (the distinct mode's pooled
+        search does on a large map: ~1 GB of arrays at 4096^2).
+        """
+        if self.shape == shape:
+            return False
+        self.shape = shape
+        self.space = SearchSpace(shape)
+        self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
+        self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
+        self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
+        self._mark = self._cells = None  # made by the first repair
+        return True
+
+    def _fit_field(self, shape: tuple[int, int]) -> None:
+        """Drop the field when the grid's shape changed."""
+        if self._field_shape != shape:
+            self._field_shape = shape
             self._key = self._w = self._field = self._tree = None
 
     def prepare(self, shape: tuple[int, int]) -> None:
@@ -138,13 +151,18 @@ class PlanCache:
         sp = self.space
         for a in (sp.hkey, sp.hg, sp.hnode, sp.touched, self.sharp):
             a.fill(0)
-        for a in (self.bump, self.corridor):  # np.zeros: mapped on first write, so write the zeros
-            a.fill(0.0)
+        self.page_in()
+        self._fit_field(shape)
         if self._field is None:  # the arrays the first field is written into (no field yet: _key stays None)
             n = shape[0] * shape[1]
             self._field = np.full(n, np.inf)
             self._tree = np.full(n, -1, dtype=np.int32)
             self._w = np.full(n, np.inf)
+
+    def page_in(self) -> None:
+        """Write the zeros of ``bump`` and ``corridor`` now (np.zeros maps them on first write: a plan's stamps)."""
+        for a in (self.bump, self.corridor):
+            a.fill(0.0)
 
     def pooled(self) -> PlanCache:
         """The cache of the pooled grid the distinct mode searches alternatives on (a large map's)."""
@@ -159,7 +177,7 @@ class PlanCache:
 
         Bounded at ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``.
         """
-        self.buffers(shape)
+        self._fit_field(shape)
         key = (goal, float(length_weight))
         if self._key == key and not np.array_equal(self._w, w):
             self._repair(w, shape, goal, length_weight)  # leaves _w equal to w, or drops the field
@@ -170,7 +188,7 @@ class PlanCache:
                 return self._field, self._tree, min(hmax, MAX_FINITE)
         self.misses += 1
         wider = bound_factor * (1.0 + self.margin)
-        # The old field's arrays (same shape: buffers() drops them on a new one) are refilled, not reallocated.
+        # The old field's arrays (same shape: _fit_field() drops them on a new one) are refilled, not reallocated.
         old = (self._field, self._tree) if self._field is not None else None
         field, tree = goal_field(w, shape, goal, start, wider, length_weight, out=old)
         self._key, self._field, self._tree = key, field, tree
@@ -190,6 +208,7 @@ class PlanCache:
             self._key = None
             return
         h, wd = shape
+        self.buffers(shape)  # the repair's search space (made already: this field was computed on this shape)
         if self._mark is None:
             self._mark = np.zeros(h * wd, dtype=np.uint8)
             self._cells = np.empty(h * wd, dtype=np.int64)
