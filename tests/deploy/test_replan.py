@@ -13,6 +13,7 @@ from rasterio.crs import CRS
 from lightning_trav import InputError
 from lightning_trav.geo.crs import to_wgs84
 from lightning_trav.geo.grid import SceneGrid
+from lightning_trav.planning import DEFAULTS
 
 GRID = SceneGrid(CRS.from_epsg(26910), 500_000.0, 4_900_000.0, 1.0, 60, 40)  # 60 m x 40 m, 1 m cells
 
@@ -216,11 +217,13 @@ def test_waypoint_spacing_is_metres(res: float) -> None:
         assert (wp.easting[0], wp.northing[0]) == pytest.approx((float(x), float(y)))
 
 
-@pytest.mark.parametrize("mode", ["distinct", "exact"])
-def test_warm_up_leaves_the_planner_as_it_was(mode: str) -> None:
+@pytest.mark.parametrize(("mode", "alt_cells"), [("distinct", DEFAULTS.alt_cells), ("distinct", 600), ("exact", 600)])
+def test_warm_up_leaves_the_planner_as_it_was(mode: str, alt_cells: int) -> None:
     # The ROS 2 node warms up before its first goal: the planner's costmap, pose, goal, obstacles
-    # and cached field are untouched, and the routes are those of a planner that never warmed up.
-    rp, cold = (Replanner(corridor_costmap(), GRID, k=2, spacing_m=5.0, mode=mode) for _ in range(2))
+    # and cached field are untouched, and the routes are those of a planner that never warmed up
+    # (alt_cells 600: this map's alternatives are pooled, and so are the warm-up's).
+    rp, cold = (Replanner(corridor_costmap(), GRID, k=2, spacing_m=5.0, mode=mode, alt_cells=alt_cells)
+                for _ in range(2))
     for p in (rp, cold):
         p.set_pose(*world(20, 2))
         p.set_goal(*world(20, 57))
