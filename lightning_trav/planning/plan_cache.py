@@ -171,16 +171,19 @@ class PlanCache:
         return self._pooled
 
     def goal_field(
-        self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float
+        self, w: np.ndarray, shape: tuple[int, int], goal: int, start: int, length_weight: float, bound_factor: float,
+        keep: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """(cost-to-go, goal-rooted tree, hmax): the field a cold plan would compute.
 
         Bounded at ``bound_factor`` x cost-to-go of ``start``; read it only where it is ``<= hmax``.
+        ``keep``: the cache may hold ``w`` itself instead of a copy (the caller never changes it
+        afterwards; a copy of a 4096^2 map costs 0.05-0.3 s).
         """
         self._fit_field(shape)
         key = (goal, float(length_weight))
         if self._key == key and not np.array_equal(self._w, w):
-            self._repair(w, shape, goal, length_weight)  # leaves _w equal to w, or drops the field
+            self._repair(w, shape, goal, length_weight, keep)  # leaves _w equal to w, or drops the field
         if self._key == key:
             hmax = self._field[start] * bound_factor
             if np.isfinite(self._field[start]) and hmax <= self._bound:
@@ -192,11 +195,11 @@ class PlanCache:
         old = (self._field, self._tree) if self._field is not None else None
         field, tree = goal_field(w, shape, goal, start, wider, length_weight, out=old)
         self._key, self._field, self._tree = key, field, tree
-        self._keep_weights(w)
+        self._keep_weights(w, keep)
         self._bound = field[start] * wider if np.isfinite(field[start]) else -np.inf  # where the search stopped
         return field, tree, min(field[start] * bound_factor, MAX_FINITE)
 
-    def _repair(self, w: np.ndarray, shape: tuple[int, int], goal: int, length_weight: float) -> None:
+    def _repair(self, w: np.ndarray, shape: tuple[int, int], goal: int, length_weight: float, keep: bool) -> None:
         """Bring the cached field to weights ``w`` when they only rose (else drop it)."""
         # Rounding must not absorb an edge (cost >= length_weight) anywhere below the bound.
         exact = length_weight > 0 and math.isfinite(self._bound) and length_weight > self._bound * 2.0**-40
@@ -217,12 +220,14 @@ class PlanCache:
         self._mark[cells] = 0
         repair_field(w, shape, self._field, seeds, self._bound, float(length_weight), self.space)
         canonical_parents(self._field, w, self._tree, cells, h, wd, float(length_weight))
-        self._keep_weights(w)
+        self._keep_weights(w, keep)
         self.repairs += 1
 
-    def _keep_weights(self, w: np.ndarray) -> None:
-        """The weights the field is of: a copy (the caller's array may change), into the old one when it fits."""
-        if self._w is not None and self._w.shape == w.shape:
+    def _keep_weights(self, w: np.ndarray, keep: bool) -> None:
+        """The weights the field is of: ``w`` itself when ``keep``, else a copy (into the old array when it fits)."""
+        if keep:
+            self._w = w
+        elif self._w is not None and self._w.shape == w.shape and self._w is not w:
             np.copyto(self._w, w)
         else:
             self._w = w.copy()
