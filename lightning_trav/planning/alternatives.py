@@ -275,9 +275,10 @@ def distinct_alternatives(
         pool = ThreadPoolExecutor(1)
         pooled = pool.submit(_pooled_job, c, s, t, p, k + 1, kw, cache)
         pool.shutdown(wait=False)
-    # Cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route.
-    to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch, keep=True)
-    coarse = pooled.result() if pooled is not None else None  # waited for even when the goal is out of reach
+    try:  # cost-to-go, settled only up to the stretch bound: cells beyond it cannot lie on a kept route
+        to_goal, tree, hmax = cache.goal_field(w, c.shape, ti, si, length_weight, 1.0 + max_stretch, keep=True)
+    finally:  # the pooled job is waited for whatever happens: it writes into this cache
+        coarse = pooled.result() if pooled is not None else None
     cache.buffers(c.shape)  # made by the pooled job when there was one
     if not np.isfinite(to_goal[si]):
         return []
