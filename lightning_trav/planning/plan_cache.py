@@ -19,6 +19,7 @@ absorb, so the repair runs only with ``length_weight > 0`` (else the field is co
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 from numba import njit
@@ -113,6 +114,7 @@ class PlanCache:
         self._tree: np.ndarray | None = None
         self._bound = -np.inf
         self._pooled: PlanCache | None = None
+        self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
         self.repairs = 0
@@ -122,17 +124,19 @@ class PlanCache:
 
         The field has a shape of its own (:meth:`goal_field` drops it on a new one), so that a
         second thread can make these while the field is computed (the distinct mode's pooled
-        search does on a large map: ~1 GB of arrays at 4096^2).
+        search does on a large map: ~1 GB of arrays at 4096^2); a lock keeps a repair in the
+        other thread from reading them half made.
         """
-        if self.shape == shape:
-            return False
-        self.shape = shape
-        self.space = SearchSpace(shape)
-        self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
-        self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
-        self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
-        self._mark = self._cells = None  # made by the first repair
-        return True
+        with self._lock:
+            if self.shape == shape:
+                return False
+            self.space = SearchSpace(shape)
+            self.bump = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self.corridor = np.zeros(shape[0] * shape[1], dtype=np.float64)
+            self.sharp = np.empty(shape[0] * shape[1], dtype=np.float64)
+            self._mark = self._cells = None  # made by the first repair
+            self.shape = shape
+            return True
 
     def _fit_field(self, shape: tuple[int, int]) -> None:
         """Drop the field when the grid's shape changed."""
