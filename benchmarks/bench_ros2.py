@@ -1,4 +1,7 @@
-"""Replanning latency through the ROS 2 node, message in -> Path out, beside the < 1 s budget.
+"""Replanning latency through the ROS 2 node, message in -> Path out, beside its budget.
+
+The budgets are issue 22's targets: 1 s for every event at 1024^2; beyond, 5 s for a goal (the
+cold plan's) and 2 s for an obstacle (the replan's).
 
 The node (``lightning-trav ros2 --costmap ...``, K = 4 distinct routes) runs in its own process
 on a synthetic off-road costmap (``bench_deploy.terrain``) of 1024^2 and 4096^2 one-metre cells;
@@ -35,7 +38,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 DOMAIN_ID = 1 + os.getpid() % 100
-BUDGET_S = 1.0
+BUDGET_S = 1.0  # issue 22's targets: 1 s message-to-Path at 1024^2; on larger maps the planner's own
+LARGE_BUDGET_S = {"goal": 5.0, "obstacle": 2.0}  # (cold plan <= 5 s, obstacle replan <= 2 s at 4096^2)
+
+
+def budget(n: int, label: str) -> float:
+    """The latency target of one event on an n^2 map."""
+    if n <= 1024:
+        return BUDGET_S
+    return LARGE_BUDGET_S["obstacle" if label.startswith("obstacle") else "goal"]
 
 import rclpy  # noqa: E402 - after the environment above: rclpy reads it on import
 from bench_deploy import terrain  # noqa: E402
@@ -225,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
     print(f"ROS 2 node replanning latency (message published -> ~/path received), K = 4 distinct, "
-          f"domain {DOMAIN_ID}, loopback; budget {BUDGET_S:.1f} s")
+          f"domain {DOMAIN_ID}, loopback; budget {BUDGET_S:.1f} s up to 1024^2, beyond: goal "
+          f"{LARGE_BUDGET_S['goal']:.0f} s, obstacle {LARGE_BUDGET_S['obstacle']:.0f} s")
     print("   latency = wall time on this (shared) machine; node cpu s = CPU the node process used meanwhile;")
     print("   planner alone = the same replan by deploy.replan.Replanner in this process, without ROS")
     print(
@@ -238,9 +250,10 @@ def main(argv: list[str] | None = None) -> int:
                 rows = bench_size(n, args.repeat, context, Path(tmp))
                 for label, dt, cpu, alone in rows:
                     timed = "->" in label and "Path" in label
-                    verdict = ("ok" if dt < BUDGET_S else ("cpu ok" if cpu < BUDGET_S else "MISSED")) if timed else "-"
+                    b = budget(n, label)
+                    verdict = ("ok" if dt < b else ("cpu ok" if cpu < b else "MISSED")) if timed else "-"
                     print(f"{f'{n}^2':>10} {label:>30} {dt:>10.3f} {cpu:>11.3f} {alone:>16.3f} "
-                          f"{BUDGET_S if timed else float('nan'):>9.1f} {verdict:>8}")
+                          f"{b if timed else float('nan'):>9.1f} {verdict:>8}")
                 sel = [r for r in rows if r[0].startswith(("goal ", "obstacle "))]
                 lat, cpu = [r[1] for r in sel], [r[2] for r in sel]
                 print(
