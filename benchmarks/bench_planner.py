@@ -333,14 +333,15 @@ def bench_replan(n: int, seed: int, repeat: int, ref) -> None:
             cold = distinct_alternatives(cost, start, t, 4, length_weight=LW)
             checks.append(f"cached = cold: {same_routes(routes, cold)}")
         ref_cpu = ref_wall = ratio = ""
+        ref_costs = "-"
         if theirs is not None:
             rc, rw, rr_ = theirs[name][2], theirs[name][3], theirs[name][4]
             ref_cpu, ref_wall, ratio = f"{rc:13.3f}", f"{rw:6.2f}", f"{rw / wall:8.2f}"
+            ref_costs = " / ".join(f"{r.cost:.1f}" for r in rr_)
             checks.append(f"= ref: routes {same_routes(routes, rr_)}, costs {same_costs(routes, rr_)}")
         print(f"  {name:<34s} {cpu:8.3f} {wall:6.2f} {ref_cpu:>13s} {ref_wall:>6s} {sc_cpu:9.3f} {sc_wall:6.2f}"
               f" {wall / sc_cpu:10.2f} {ratio:>8s}  {'; '.join(checks)}")
         costs = " / ".join(f"{r.cost:.1f}" for r in routes)
-        ref_costs = " / ".join(f"{r.cost:.1f}" for r in theirs[name][4]) if theirs is not None else "-"
         print(f"  {'':<34s} route costs: ours {costs}; ref {ref_costs}")
 
 

@@ -38,15 +38,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 DOMAIN_ID = 1 + os.getpid() % 100
-BUDGET_S = 1.0  # issue 22's targets: 1 s message-to-Path at 1024^2; on larger maps the planner's own
-LARGE_BUDGET_S = {"goal": 5.0, "obstacle": 2.0}  # (cold plan <= 5 s, obstacle replan <= 2 s at 4096^2)
-
-
-def budget(n: int, label: str) -> float:
-    """The latency target of one event on an n^2 map."""
-    if n <= 1024:
-        return BUDGET_S
-    return LARGE_BUDGET_S["obstacle" if label.startswith("obstacle") else "goal"]
+BUDGET_S = 1.0  # issue 22's target at 1024^2: every event, message to Path
+LARGE_BUDGET_S = {"goal": 5.0, "obstacle": 2.0}  # beyond: its 4096^2 targets (cold plan, obstacle replan)
 
 import rclpy  # noqa: E402 - after the environment above: rclpy reads it on import
 from bench_deploy import terrain  # noqa: E402
@@ -62,6 +55,13 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from lightning_trav.geo.grid import SceneGrid  # noqa: E402
 from lightning_trav.planning import snap_to_traversable  # noqa: E402
 from lightning_trav.runtime.costmap_io import write_costmaps  # noqa: E402
+
+
+def budget(n: int, label: str) -> float:
+    """The latency target of one event on an n^2 map."""
+    if n <= 1024:
+        return BUDGET_S
+    return LARGE_BUDGET_S["obstacle" if label.startswith("obstacle") else "goal"]
 
 NODE = "/lightning_trav_planner"
 

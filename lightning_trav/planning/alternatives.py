@@ -183,16 +183,17 @@ def _pooled_job(c, s, t, p, k, kw, cache) -> list[GridPath]:
     return _pooled_routes(c, s, t, p, k, kw, cache.pooled())
 
 
-def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw, cache):
+def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, kept, k, limit, kw, cache):
     """``kept`` (the exact optimum) and the pooled routes brought to full resolution, in the pooled order.
 
     As a penalised route of the unpooled loop: each is re-optimised on TRUE costs inside a
-    corridor round its blocks (``refine`` cells beyond them; skipped when ``refine`` is 0) and, if
+    corridor round its blocks (``refine_radius`` cells beyond them; skipped when it is 0) and, if
     that slides back onto a kept route, on the penalised costs (the penalty stamped round the
     routes kept so far) inside the blocks' own corridor; the first that passes the criterion is
     kept if it is within the stretch limit.
     """
-    lw, lethal, radius = kw["length_weight"], kw["lethal"], kw["penalty_radius"]
+    lw, radius, refine = kw["length_weight"], kw["penalty_radius"], kw["refine_radius"]
+    corridors = ([(refine + p - 1, None)] if refine > 0 else []) + [(p - 1, cache.bump)]
     bump = cache.bump.reshape(c.shape)
     for path in kept:
         _stamp_penalty(bump, path.cells[:, 0], path.cells[:, 1], radius)
@@ -201,15 +202,13 @@ def _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit,
             if len(kept) == k:
                 break
             centres = block_centres(route.cells, p, c.shape)
-            tries = [(refine + p - 1, None)] if refine > 0 else []
-            tries.append((p - 1, cache.bump))
-            for corridor, pen in tries:
-                cells = _refine(w, c.shape, centres, si, ti, to_goal, hmax, corridor, lw, cache, pen, kw["penalty"])
-                if cells is not None and _distinct_from(kept, cells, buffer, max_overlap):
-                    break
-            else:
+            candidates = (_refine(w, c.shape, centres, si, ti, to_goal, hmax, r, lw, cache, pen, kw["penalty"])
+                          for r, pen in corridors)
+            cells = next((x for x in candidates
+                          if x is not None and _distinct_from(kept, x, kw["buffer"], kw["max_overlap"])), None)
+            if cells is None:
                 continue
-            cost = path_cost(c, cells, length_weight=lw, lethal=lethal)
+            cost = path_cost(c, cells, length_weight=lw, lethal=kw["lethal"])
             if cost <= limit:
                 kept.append(GridPath(cells, cost))
                 _stamp_penalty(bump, cells[:, 0], cells[:, 1], radius)
@@ -288,8 +287,7 @@ def distinct_alternatives(
         return kept
     limit = (1.0 + max_stretch) * kept[0].cost
     if coarse is not None:
-        return _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, refine, kept, k, limit, buffer, max_overlap, kw,
-                            cache)
+        return _from_pooled(coarse, c, w, p, si, ti, to_goal, hmax, kept, k, limit, kw, cache)
     bump = cache.bump.reshape(c.shape)
     _stamp_penalty(bump, best[:, 0], best[:, 1], radius)
     strength = penalty

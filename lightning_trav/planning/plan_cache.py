@@ -158,10 +158,9 @@ class PlanCache:
         self.page_in()
         self._fit_field(shape)
         if self._field is None:  # the arrays the first field is written into (no field yet: _key stays None)
-            n = shape[0] * shape[1]
+            n = shape[0] * shape[1]  # (no weights array: the distinct mode hands its own over, keep=True)
             self._field = np.full(n, np.inf)
             self._tree = np.full(n, -1, dtype=np.int32)
-            self._w = np.full(n, np.inf)
 
     def page_in(self) -> None:
         """Write the zeros of ``bump`` and ``corridor`` now (np.zeros maps them on first write: a plan's stamps)."""

@@ -67,8 +67,6 @@ def pooled_costs(cost: np.ndarray, p: int, lethal: float, keep: tuple[tuple[int,
     return out
 
 
-
-
 def block_centres(blocks: np.ndarray, p: int, shape: tuple[int, int]) -> np.ndarray:
     """Full-resolution cells at the blocks' centres (clipped into partial edge blocks)."""
     centre = np.asarray(blocks, dtype=np.int64) * p + p // 2

@@ -13,7 +13,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.ndimage import gaussian_filter
 
 from lightning_trav.benchmark import runner
 from lightning_trav.benchmark.cli import cli
@@ -23,6 +22,7 @@ from lightning_trav.data.training.splits import split_ids
 from lightning_trav.geo.grid import SceneGrid
 from lightning_trav.geo.polyline import resample_by_arclength
 from lightning_trav.planning import PlannerSettings, distinct_alternatives, frechet, plan_routes
+from tests.planning.test_alternatives import terrain
 
 FAST = ("--sweep-step", "0.5")  # 21 weightings instead of 126: the tests check what is read, not the optimum
 
@@ -153,10 +153,9 @@ def test_fill_gives_k_routes_where_the_distinct_planner_finds_one():
 
 def test_the_fill_is_never_pooled():
     """Detours a few cells apart are finer than a block: the fill plans them unpooled on any map."""
-    rng = np.random.default_rng(0)
-    cost = gaussian_filter(rng.random((90, 90)), 4).astype(np.float32)
-    cost = 0.9 * (cost - cost.min()) / (cost.max() - cost.min())
+    cost = terrain(90, seed=0)
     start, goal = (3, 3), (86, 86)
+    cost[start] = cost[goal] = 0.2
     best = plan_routes(cost, start, goal, k=1)
     settings = PlannerSettings(k=4)
     filled = fill_candidates(cost, start, goal, best, settings)
